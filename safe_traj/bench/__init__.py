@@ -1,0 +1,1 @@
+"""Benchmarks run by ``safe-traj bench TARGET --json FILE`` (commands, not tests)."""

@@ -1,0 +1,1 @@
+"""The experiment side: scenario, closed-loop simulation, metrics, viewer, campaigns."""

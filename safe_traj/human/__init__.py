@@ -1,0 +1,1 @@
+"""The human side: kinematic model, limits, reachable occupancy predictors, state estimation."""

@@ -1,0 +1,1 @@
+"""The robot side: kinematic model and link capsules, safety constraints, QP controller."""
