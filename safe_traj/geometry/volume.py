@@ -123,7 +123,6 @@ class SweptVolume:
 
 def _merge_coincident(v: np.ndarray) -> np.ndarray:
     """Drop vertices within MERGE_TOLERANCE_M of an earlier one (keeps the hull unchanged)."""
-    key = np.round(v / MERGE_TOLERANCE_M) if False else None  # noqa: F841 (tolerance merge below)
     keep = np.ones(len(v), dtype=bool)
     # O(k^2) is fine: k is a few dozen and this runs once per volume.
     d2 = ((v[:, None, :] - v[None, :, :]) ** 2).sum(axis=2)

@@ -1,0 +1,377 @@
+"""Robot kinematic model: Pinocchio model + link capsules (model) and per-tick buffers (data).
+
+Model/data separation as in Pinocchio: :class:`RobotModel` is immutable and built once from a
+URDF and a link-geometry TOML; :class:`RobotData` holds every per-tick buffer, allocated once.
+:meth:`RobotModel.forward` fills a data object from (q, qdot) with ONE forward-kinematics pass:
+
+- for every link capsule (the "rigid beam" of Ragaglia et al. Fig. 2) the world positions of its
+  end points ``r_a, r_b`` (m) and their position Jacobians ``J_a, J_b`` (3 x n, the linear part of
+  Pinocchio's ``LOCAL_WORLD_ALIGNED`` frame Jacobian of a frame placed at the point);
+- for the TCP its pose, 6 x n Jacobian (``LOCAL_WORLD_ALIGNED``) and the drift term Jdot*qdot
+  (Pinocchio's *classical* acceleration with zero joint acceleration; the spatial acceleration
+  would miss the omega x v term).
+
+The capsule-point Jacobians are computed in one vectorised numpy expression from the joint
+Jacobians in the world frame, ``J_p = J_lin + J_ang x p`` (a column-wise cross product, masked to
+the joints that support the point), which is identical to ``pin.getFrameJacobian(...,
+LOCAL_WORLD_ALIGNED)[:3]`` (tested) but avoids one Python call per point.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from safe_traj.errors import ConfigurationError, ModelError
+
+#: repository directory holding robot descriptions (``robots/`` next to the package).
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+
+
+@dataclass(frozen=True)
+class CapsuleEndpoint:
+    """A point fixed to a URDF frame: ``frame`` name and ``offset`` (m) in that frame's axes."""
+
+    frame: str
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class LinkCapsule:
+    """A link enclosed in the capsule ``segment(a, b) ⊕ B(radius)``; ``radius`` in m."""
+
+    name: str
+    a: CapsuleEndpoint
+    b: CapsuleEndpoint
+    radius: float
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.radius) and self.radius >= 0.0):
+            raise ConfigurationError(f"capsule {self.name!r}: radius must be finite and >= 0 m, got {self.radius!r}")
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint limits in the model's joint order (``names``): rad, rad/s, rad/s^2.
+
+    Acceleration limits are symmetric: ``-accel_max <= u <= accel_max``.
+    """
+
+    names: tuple[str, ...]
+    position_min: np.ndarray
+    position_max: np.ndarray
+    velocity_max: np.ndarray
+    accel_max: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        for fname in ("position_min", "position_max", "velocity_max", "accel_max"):
+            arr = np.array(getattr(self, fname), dtype=np.float64).reshape(-1)
+            if arr.shape != (n,):
+                raise ConfigurationError(f"JointLimits.{fname}: expected {n} values, got {arr.shape[0]}")
+            arr.setflags(write=False)
+            object.__setattr__(self, fname, arr)
+        for i, name in enumerate(self.names):
+            if not self.position_min[i] < self.position_max[i]:
+                raise ConfigurationError(f"joint {name!r}: position_min {self.position_min[i]} >= position_max {self.position_max[i]}")
+            for fname in ("velocity_max", "accel_max"):
+                v = getattr(self, fname)[i]
+                if not (np.isfinite(v) and v > 0.0):
+                    raise ConfigurationError(f"joint {name!r}: {fname} must be finite and > 0, got {v}")
+
+    @property
+    def velocity_min(self) -> np.ndarray:
+        return -self.velocity_max
+
+    @property
+    def accel_min(self) -> np.ndarray:
+        return -self.accel_max
+
+
+@dataclass
+class RobotData:
+    """Per-tick buffers filled by :meth:`RobotModel.forward` (allocated once, overwritten)."""
+
+    pin_data: pin.Data
+    q: np.ndarray
+    v: np.ndarray
+    points: np.ndarray  # (2m, 3) capsule end points, a's then b's, m
+    point_jacobians: np.ndarray  # (2m, 3, n)
+    tcp_position: np.ndarray  # (3,) m
+    tcp_rotation: np.ndarray  # (3, 3)
+    tcp_jacobian: np.ndarray  # (6, n) LOCAL_WORLD_ALIGNED, linear rows first
+    tcp_velocity: np.ndarray  # (6,) m/s, rad/s
+    tcp_drift: np.ndarray  # (6,) Jdot*qdot, m/s^2, rad/s^2
+    _zero: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+
+    @property
+    def n_capsules(self) -> int:
+        return self.points.shape[0] // 2
+
+    @property
+    def r_a(self) -> np.ndarray:
+        return self.points[: self.n_capsules]
+
+    @property
+    def r_b(self) -> np.ndarray:
+        return self.points[self.n_capsules :]
+
+    @property
+    def J_a(self) -> np.ndarray:
+        return self.point_jacobians[: self.n_capsules]
+
+    @property
+    def J_b(self) -> np.ndarray:
+        return self.point_jacobians[self.n_capsules :]
+
+
+class RobotModel:
+    """Immutable kinematic model of a serial robot with capsule link geometry.
+
+    Build with :meth:`from_files` (any URDF + links TOML), :meth:`irb140` (the case-study robot)
+    or :meth:`from_urdf` (capsules given in Python).
+    """
+
+    def __init__(
+        self,
+        pin_model: pin.Model,
+        capsules: Sequence[LinkCapsule],
+        tcp_frame: str,
+        accel_max: np.ndarray | None = None,
+        braking_time: float | None = None,
+        name: str = "robot",
+        urdf_path: Path | None = None,
+        package_dirs: Sequence[str] = (),
+    ) -> None:
+        self.pin_model = pin_model
+        self.name = name
+        self.urdf_path = urdf_path
+        self.package_dirs = tuple(package_dirs)
+        if pin_model.nq != pin_model.nv:
+            raise ModelError(f"{name}: only robots with nq == nv (revolute/prismatic joints) are supported, got nq={pin_model.nq}, nv={pin_model.nv}")
+        self.nq = int(pin_model.nq)
+        if not capsules:
+            raise ConfigurationError(f"{name}: at least one link capsule is required")
+        self.capsules = tuple(capsules)
+        self.tcp_frame = tcp_frame
+        self.tcp_frame_id = self._frame_id(tcp_frame, "tcp_frame")
+
+        names = tuple(pin_model.names[1:])
+        vmax = np.array(pin_model.velocityLimit, dtype=float)
+        if accel_max is None:
+            if braking_time is None:
+                raise ConfigurationError(f"{name}: give accel_max (rad/s^2) or braking_time (s)")
+            if not (np.isfinite(braking_time) and braking_time > 0):
+                raise ConfigurationError(f"{name}: braking_time must be > 0 s, got {braking_time!r}")
+            accel_max = vmax / braking_time  # the IRB 140 choice: full-speed stop takes T_s
+        self.limits = JointLimits(
+            names=names,
+            position_min=np.array(pin_model.lowerPositionLimit, dtype=float),
+            position_max=np.array(pin_model.upperPositionLimit, dtype=float),
+            velocity_max=vmax,
+            accel_max=np.asarray(accel_max, dtype=float),
+        )
+
+        # Resolve every capsule end point to (parent joint, point in joint frame) once.
+        parents: list[int] = []
+        local: list[np.ndarray] = []
+        for end in ("a", "b"):
+            for c in self.capsules:
+                ep: CapsuleEndpoint = getattr(c, end)
+                fid = self._frame_id(ep.frame, f"capsule {c.name!r} end {end}")
+                frame = pin_model.frames[fid]
+                parents.append(int(frame.parentJoint))
+                local.append(frame.placement.act(np.asarray(ep.offset, dtype=float)))
+        self._point_parent = np.array(parents, dtype=int)
+        self._point_local = np.array(local, dtype=float)
+        self._unique_parents = np.unique(self._point_parent)
+        self._parent_slot = np.searchsorted(self._unique_parents, self._point_parent)
+        # support[k, i] = joint velocity i moves point k (joint i is an ancestor of its parent).
+        support = np.zeros((len(parents), self.nq), dtype=bool)
+        for k, j in enumerate(parents):
+            jj = j
+            while jj > 0:
+                jm = pin_model.joints[jj]
+                support[k, jm.idx_v : jm.idx_v + jm.nv] = True
+                jj = pin_model.parents[jj]
+        self._support = support
+        self.capsule_radii = np.array([c.radius for c in self.capsules], dtype=float)
+        self.capsule_radii.setflags(write=False)
+        self.capsule_names = tuple(c.name for c in self.capsules)
+        #: capsules that can move (some joint supports an end point); static ones yield zero rows.
+        m = len(self.capsules)
+        self.moving_capsules = np.flatnonzero(support[:m].any(axis=1) | support[m:].any(axis=1))
+
+    # ------------------------------------------------------------------ construction helpers
+    def _frame_id(self, frame: str, what: str) -> int:
+        if not self.pin_model.existFrame(frame):
+            known = ", ".join(f.name for f in self.pin_model.frames[1:])
+            raise ModelError(f"{self.name}: {what} names unknown frame {frame!r} (known frames: {known})")
+        return int(self.pin_model.getFrameId(frame))
+
+    @classmethod
+    def from_urdf(
+        cls,
+        urdf_path: str | Path,
+        capsules: Sequence[LinkCapsule],
+        tcp_frame: str,
+        *,
+        package_dirs: Sequence[str | Path] = (),
+        accel_max: np.ndarray | None = None,
+        braking_time: float | None = None,
+    ) -> "RobotModel":
+        """Load a URDF (kinematics only; ``package_dirs`` only matter for meshes)."""
+        path = Path(urdf_path)
+        if not path.is_file():
+            raise ModelError(f"URDF not found: {str(path)!r}")
+        try:
+            pm = pin.buildModelFromUrdf(str(path))
+        except Exception as exc:  # pinocchio raises ValueError/RuntimeError with its own text
+            raise ModelError(f"URDF {str(path)!r} does not load: {exc}") from exc
+        return cls(pm, capsules, tcp_frame, accel_max=accel_max, braking_time=braking_time,
+                   name=pm.name, urdf_path=path, package_dirs=[str(p) for p in package_dirs])
+
+    @classmethod
+    def from_files(cls, links_toml: str | Path, *, urdf: str | Path | None = None,
+                   package_dirs: Sequence[str | Path] = ()) -> "RobotModel":
+        """Build from a links TOML (``[robot]``, ``[limits]``, ``[[capsule]]``) next to its URDF."""
+        toml_path = Path(links_toml)
+        try:
+            cfg = tomllib.loads(toml_path.read_text())
+        except FileNotFoundError as exc:
+            raise ConfigurationError(f"link description not found: {str(toml_path)!r}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigurationError(f"{str(toml_path)!r}: invalid TOML: {exc}") from exc
+        robot = _table(cfg, "robot", toml_path)
+        urdf_path = Path(urdf) if urdf is not None else toml_path.parent / str(robot.get("urdf", ""))
+        tcp = robot.get("tcp_frame")
+        if not isinstance(tcp, str):
+            raise ConfigurationError(f"{str(toml_path)!r}: robot.tcp_frame must be a frame name")
+        limits = cfg.get("limits", {})
+        unknown = set(limits) - {"braking_time", "acceleration"}
+        if unknown:
+            raise ConfigurationError(f"{str(toml_path)!r}: unknown key(s) in [limits]: {sorted(unknown)}")
+        caps = [_capsule_from_toml(c, toml_path, i) for i, c in enumerate(cfg.get("capsule", []))]
+        accel = limits.get("acceleration")
+        return cls.from_urdf(urdf_path, caps, tcp, package_dirs=package_dirs,
+                             accel_max=None if accel is None else np.asarray(accel, float),
+                             braking_time=limits.get("braking_time"))
+
+    @classmethod
+    def irb140(cls) -> "RobotModel":
+        """The ABB IRB 140 of Ragaglia et al.'s case study (``robots/abb_irb140``)."""
+        return cls.from_files(ROBOTS_DIR / "abb_irb140" / "links.toml")
+
+    # ------------------------------------------------------------------ per-tick API
+    def create_data(self) -> RobotData:
+        n, p = self.nq, 2 * len(self.capsules)
+        return RobotData(
+            pin_data=self.pin_model.createData(),
+            q=np.zeros(n), v=np.zeros(n),
+            points=np.zeros((p, 3)), point_jacobians=np.zeros((p, 3, n)),
+            tcp_position=np.zeros(3), tcp_rotation=np.eye(3), tcp_jacobian=np.zeros((6, n)),
+            tcp_velocity=np.zeros(6), tcp_drift=np.zeros(6), _zero=np.zeros(n),
+        )
+
+    def forward(self, data: RobotData, q: np.ndarray, v: np.ndarray) -> None:
+        """Fill ``data`` from joint positions ``q`` (rad) and velocities ``v`` (rad/s).
+
+        One ``forwardKinematics(q, v, 0)`` pass, then joint Jacobians from the stored
+        placements; no quantity is computed twice. Inputs must already be validated.
+        """
+        m, d = self.pin_model, data.pin_data
+        data.q[:] = q
+        data.v[:] = v
+        pin.forwardKinematics(m, d, data.q, data.v, data._zero)
+        pin.computeJointJacobians(m, d)  # uses d.oMi from the pass above
+        # Capsule end points: p = R_parent * local + t_parent, vectorised over points.
+        R = np.empty((len(self._unique_parents), 3, 3))
+        t = np.empty((len(self._unique_parents), 3))
+        for s, j in enumerate(self._unique_parents):
+            M = d.oMi[int(j)]
+            R[s] = M.rotation
+            t[s] = M.translation
+        slot = self._parent_slot
+        np.einsum("kij,kj->ki", R[slot], self._point_local, out=data.points)
+        data.points += t[slot]
+        Jw = d.J  # (6, n) world-frame joint Jacobian columns (linear part at world origin)
+        # J_p[:, c] = J_lin[:, c] + J_ang[:, c] x p, for supporting joints c only.
+        cross = np.cross(Jw[3:].T[None, :, :], data.points[:, None, :])  # (p, n, 3)
+        cross += Jw[:3].T[None, :, :]
+        cross *= self._support[:, :, None]
+        data.point_jacobians[:] = cross.transpose(0, 2, 1)
+        # TCP
+        fid = self.tcp_frame_id
+        oMf = pin.updateFramePlacement(m, d, fid)
+        data.tcp_position[:] = oMf.translation
+        data.tcp_rotation[:] = oMf.rotation
+        data.tcp_jacobian[:] = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+        data.tcp_velocity[:] = data.tcp_jacobian @ data.v
+        data.tcp_drift[:] = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED).vector
+
+    def capsule_segments(self, q: np.ndarray, data: RobotData | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World end points ``(a (m,3), b (m,3))`` and radii ``(m,)`` of the link capsules at ``q``."""
+        data = data or self.create_data()
+        self.forward(data, q, np.zeros(self.nq))
+        return data.r_a.copy(), data.r_b.copy(), self.capsule_radii.copy()
+
+    def tcp_pose(self, q: np.ndarray) -> pin.SE3:
+        """TCP placement in the world at ``q`` (convenience, allocates)."""
+        d = self.pin_model.createData()
+        pin.framesForwardKinematics(self.pin_model, d, np.asarray(q, float))
+        return d.oMf[self.tcp_frame_id].copy()
+
+    def check_state(self, q: np.ndarray, v: np.ndarray, position_tolerance: float = 1e-9) -> str | None:
+        """``None`` if (q, v) is a usable state, else a one-line reason (for the tick's brake)."""
+        n = self.nq
+        q = np.asarray(q)
+        v = np.asarray(v)
+        if q.shape != (n,):
+            return f"q has shape {q.shape}, expected ({n},)"
+        if v.shape != (n,):
+            return f"qdot has shape {v.shape}, expected ({n},)"
+        if not np.all(np.isfinite(q)):
+            return f"q is not finite: {q.tolist()}"
+        if not np.all(np.isfinite(v)):
+            return f"qdot is not finite: {v.tolist()}"
+        lo = q < self.limits.position_min - position_tolerance
+        hi = q > self.limits.position_max + position_tolerance
+        if lo.any() or hi.any():
+            i = int(np.flatnonzero(lo | hi)[0])
+            return (f"q[{i}] ({self.limits.names[i]}) = {q[i]:.6g} rad outside "
+                    f"[{self.limits.position_min[i]:.6g}, {self.limits.position_max[i]:.6g}]")
+        return None
+
+
+def _table(cfg: dict, key: str, path: Path) -> dict:
+    t = cfg.get(key)
+    if not isinstance(t, dict):
+        raise ConfigurationError(f"{str(path)!r}: missing table [{key}]")
+    return t
+
+
+def _capsule_from_toml(c: dict, path: Path, i: int) -> LinkCapsule:
+    where = f"{str(path)!r}: capsule[{i}]"
+    unknown = set(c) - {"name", "a", "b", "radius"}
+    if unknown:
+        raise ConfigurationError(f"{where}: unknown key(s) {sorted(unknown)}")
+    try:
+        name = str(c["name"])
+        ends = []
+        for end in ("a", "b"):
+            e = c[end]
+            extra = set(e) - {"frame", "offset"}
+            if extra:
+                raise ConfigurationError(f"{where}.{end}: unknown key(s) {sorted(extra)}")
+            off = tuple(float(x) for x in e.get("offset", (0.0, 0.0, 0.0)))
+            if len(off) != 3:
+                raise ConfigurationError(f"{where}.{end}.offset must have 3 values, got {len(off)}")
+            ends.append(CapsuleEndpoint(str(e["frame"]), off))  # type: ignore[arg-type]
+        return LinkCapsule(name, ends[0], ends[1], float(c["radius"]))
+    except KeyError as exc:
+        raise ConfigurationError(f"{where}: missing key {exc.args[0]!r}") from exc
