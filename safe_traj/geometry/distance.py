@@ -34,13 +34,18 @@ _EZ = np.array([0.0, 0.0, 1.0])
 
 def rotation_z_to(direction: np.ndarray) -> np.ndarray:
     """A rotation matrix whose z column is the unit vector along ``direction`` (non-zero)."""
-    z = direction / np.linalg.norm(direction)
-    # pick the helper axis least aligned with z for a well-conditioned cross product
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return np.column_stack((x, y, z))
+    zx, zy, zz = (float(c) for c in direction)
+    n = (zx * zx + zy * zy + zz * zz) ** 0.5
+    zx, zy, zz = zx / n, zy / n, zz / n
+    # helper axis least aligned with z for a well-conditioned cross product (np.cross is slow)
+    if abs(zx) < 0.9:  # x = e_x × z
+        xx, xy, xz = 0.0, -zz, zy
+    else:  # x = e_y × z
+        xx, xy, xz = zz, 0.0, -zx
+    m = (xx * xx + xy * xy + xz * xz) ** 0.5
+    xx, xy, xz = xx / m, xy / m, xz / m
+    yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx
+    return np.array(((xx, yx, zx), (xy, yy, zy), (xz, yz, zz)))
 
 
 def segment_transform(a: np.ndarray, b: np.ndarray) -> tuple[coal.Transform3s, float]:

@@ -200,6 +200,7 @@ class RobotModel:
                 support[k, jm.idx_v : jm.idx_v + jm.nv] = True
                 jj = pin_model.parents[jj]
         self._support = support
+        self._support_f = support.astype(float)
         self.capsule_radii = np.array([c.radius for c in self.capsules], dtype=float)
         self.capsule_radii.setflags(write=False)
         self.capsule_names = tuple(c.name for c in self.capsules)
@@ -301,10 +302,14 @@ class RobotModel:
         data.points += t[slot]
         Jw = d.J  # (6, n) world-frame joint Jacobian columns (linear part at world origin)
         # J_p[:, c] = J_lin[:, c] + J_ang[:, c] x p, for supporting joints c only.
-        cross = np.cross(Jw[3:].T[None, :, :], data.points[:, None, :])  # (p, n, 3)
-        cross += Jw[:3].T[None, :, :]
-        cross *= self._support[:, :, None]
-        data.point_jacobians[:] = cross.transpose(0, 2, 1)
+        # explicit components: np.cross on small arrays costs ~50 µs of Python overhead
+        wx, wy, wz = Jw[3], Jw[4], Jw[5]  # (n,)
+        px, py, pz = data.points[:, 0:1], data.points[:, 1:2], data.points[:, 2:3]  # (p, 1)
+        Jp = data.point_jacobians
+        np.multiply(wy, pz, out=Jp[:, 0]); Jp[:, 0] -= wz * py; Jp[:, 0] += Jw[0]
+        np.multiply(wz, px, out=Jp[:, 1]); Jp[:, 1] -= wx * pz; Jp[:, 1] += Jw[1]
+        np.multiply(wx, py, out=Jp[:, 2]); Jp[:, 2] -= wy * px; Jp[:, 2] += Jw[2]
+        Jp *= self._support_f[:, None, :]
         # TCP
         fid = self.tcp_frame_id
         oMf = pin.updateFramePlacement(m, d, fid)

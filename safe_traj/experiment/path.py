@@ -1,0 +1,141 @@
+"""Pre-programmed pick-and-place TCP paths with a smooth timing law.
+
+A path is a chain of straight TCP segments between waypoints, each traversed with a quintic
+(minimum-jerk) timing law s(τ) = 10τ³ - 15τ⁴ + 6τ⁵, so velocity and acceleration are zero at
+every waypoint (the robot pauses at pick and place poses), with a constant downward tool
+orientation (TCP z axis = -world z). Segment durations follow from the peak-velocity and
+peak-acceleration limits of the quintic: v_peak = 15/8 L/T, a_peak = 10/√3 L/T².
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from safe_traj.errors import ConfigurationError
+from safe_traj.robot.controller.reference import TaskReference
+
+#: TCP pointing down: z axis along -world z, x axis along world x.
+DOWNWARD = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+@dataclass(frozen=True)
+class PathSegment:
+    start: np.ndarray
+    end: np.ndarray
+    t0: float
+    duration: float
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class PickAndPlacePath:
+    """Waypoints (m) joined by quintic straight segments; ``dwell`` s pause at each waypoint."""
+
+    waypoints: np.ndarray
+    max_speed: float = 0.8
+    max_accel: float = 3.0
+    dwell: float = 0.2
+    rotation: np.ndarray = field(default_factory=lambda: DOWNWARD.copy())
+    labels: tuple[str, ...] = ()
+    segments: tuple[PathSegment, ...] = field(init=False, default=())
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.waypoints, dtype=float)
+        if w.ndim != 2 or w.shape[1] != 3 or w.shape[0] < 2 or not np.all(np.isfinite(w)):
+            raise ConfigurationError(f"path waypoints must be a finite (k>=2, 3) array, got shape {w.shape}")
+        for name in ("max_speed", "max_accel"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigurationError(f"path {name} must be > 0, got {v!r}")
+        if not (np.isfinite(self.dwell) and self.dwell >= 0):
+            raise ConfigurationError(f"path dwell must be >= 0 s, got {self.dwell!r}")
+        object.__setattr__(self, "waypoints", w)
+        segs = []
+        t = self.dwell
+        for i in range(len(w) - 1):
+            L = float(np.linalg.norm(w[i + 1] - w[i]))
+            T = max(15.0 / 8.0 * L / self.max_speed, np.sqrt(10.0 / np.sqrt(3.0) * L / self.max_accel), 1e-3)
+            label = self.labels[i] if i < len(self.labels) else f"segment {i}"
+            segs.append(PathSegment(w[i], w[i + 1], t, T, label))
+            t += T + self.dwell
+        object.__setattr__(self, "segments", tuple(segs))
+
+    @property
+    def duration(self) -> float:
+        last = self.segments[-1]
+        return last.t0 + last.duration + self.dwell
+
+    def sample(self, t: float) -> TaskReference:
+        """Reference at time ``t`` (s); before the start / after the end it holds the end pose."""
+        pos, vel = self.position_velocity(t)
+        return TaskReference(pos, vel, self.rotation, np.zeros(3))
+
+    def position_velocity(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        for seg in self.segments:
+            if t < seg.t0:
+                return seg.start.copy(), np.zeros(3)
+            if t <= seg.t0 + seg.duration:
+                tau = (t - seg.t0) / seg.duration
+                s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+                ds = 30 * tau**2 * (1 - tau) ** 2 / seg.duration
+                d = seg.end - seg.start
+                return seg.start + s * d, ds * d
+        return self.segments[-1].end.copy(), np.zeros(3)
+
+    def segment_index(self, t: float) -> int:
+        """Index of the segment active (or about to start) at ``t``; len(segments) when done."""
+        for i, seg in enumerate(self.segments):
+            if t <= seg.t0 + seg.duration:
+                return i
+        return len(self.segments)
+
+
+def irb140_demo_path(cycles: int = 1) -> PickAndPlacePath:
+    """Rack -> box pick-and-place in front of the IRB 140 (within reach, tool down)."""
+    rack = np.array([0.45, -0.35, 0.30])
+    box = np.array([0.45, 0.35, 0.25])
+    up = np.array([0.0, 0.0, 0.18])
+    pts: list[np.ndarray] = []
+    labels: list[str] = []
+    for c in range(cycles):
+        pick = rack + np.array([0.0, 0.06 * c, 0.0])
+        pts += [pick + up, pick, pick + up, box + up, box, box + up]
+        labels += ["approach pick", "lift", "transfer", "approach place", "retract", "return"]
+    pts.append(rack + up)
+    return PickAndPlacePath(np.array(pts), labels=tuple(labels[: len(pts) - 1]))
+
+
+class ProgressClock:
+    """Path time that advances only as fast as the robot keeps up (time scaling of the path).
+
+    A pre-programmed path tracked by wall time runs away from a robot that had to slow down or
+    stop, and the QP then cuts corners to catch up. Instead the path time advances at rate
+    ``k = clip((lag_stop - lag) / (lag_stop - lag_free), 0, 1)`` of real time, where ``lag`` is
+    the TCP's distance from the reference (m); the reference velocity is scaled by the same
+    ``k`` so position and velocity references stay consistent (k = 0 means: hold still).
+    """
+
+    def __init__(self, path: PickAndPlacePath, lag_free: float = 0.01, lag_stop: float = 0.04) -> None:
+        if not 0 <= lag_free < lag_stop:
+            raise ConfigurationError(f"ProgressClock needs 0 <= lag_free < lag_stop, got {lag_free}, {lag_stop}")
+        self.path = path
+        self.lag_free = lag_free
+        self.lag_stop = lag_stop
+        self.t = 0.0
+        self.rate = 1.0
+
+    @property
+    def done(self) -> bool:
+        return self.t >= self.path.duration
+
+    def reference(self, dt: float, tcp_position: np.ndarray) -> TaskReference:
+        """Advance by one tick of ``dt`` s given the current TCP position (m); the k+1 reference."""
+        pos_now, _ = self.path.position_velocity(self.t)
+        lag = float(np.linalg.norm(tcp_position - pos_now))
+        self.rate = float(np.clip((self.lag_stop - lag) / (self.lag_stop - self.lag_free), 0.0, 1.0))
+        self.t += self.rate * dt
+        pos, vel = self.path.position_velocity(self.t)
+        return TaskReference(pos, self.rate * vel, self.path.rotation, np.zeros(3))

@@ -1,0 +1,349 @@
+"""The safety-aware trajectory generator of Ragaglia et al. section 5, one 4 ms tick per call.
+
+Each :meth:`SafeTrajectoryController.step` takes the robot state, the obstacle volumes (the
+predicted human occupancy) and the TCP reference at k+1, and returns the joint acceleration
+command u_k with the integrated references of eqs. (68)-(69) and full diagnostics. Stages:
+
+1. kinematics: one forward pass (:meth:`RobotModel.forward`);
+2. joint box (66d-f) and the next-velocity box it implies;
+3. distances (coal) and safety rows (66i) with exact pre-processing;
+4. the QP (66): tracking cost + TCP limits (66g-h) + safety rows, solved by ProxQP (warm,
+   one cold retry);
+5. verification of the solution against every kept constraint; on failure, on an infeasible
+   problem, on any non-finite input or output, or on any exception: the brake of eq. (67).
+
+Nothing inside a tick raises: every failure becomes a brake with the reason in the
+diagnostics.
+
+**Cost (eq. 66a, extended).** In acceleration units (the paper's cost divided by Δt²):
+
+- TCP linear velocity tracking, weight Q_v, of ``ẋ_ref + K_p (x_ref - x_{k+1})``. The paper's
+  cost tracks ``ẋ_ref`` and puts Q_p = 0.1 on the position error, which with Δt = 4 ms acts
+  like a position gain of Δt·Q_p/(2 Q_v) = 2e-4 s⁻¹ (a 5000 s time constant): after a deviation
+  the robot would never return to the path. The feedback gain ``position_gain`` K_p (1/s) fixes
+  that; ``position_gain = 0`` recovers the paper's cost exactly (the Q_p term is kept as is);
+- TCP orientation: angular velocity tracking of ``ω_ref + K_o log(R_ref Rᵀ)``, weight Q_o
+  (a pick-and-place tool must keep pointing down; the paper tracks position only);
+- ``regularisation ‖u‖²`` so the Hessian stays positive definite near singularities.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from safe_traj.errors import ConfigurationError
+from safe_traj.geometry.volume import SweptVolume
+from safe_traj.robot.constraints.cartesian import CartesianLimits, tcp_rows
+from safe_traj.robot.constraints.joint_limits import joint_box
+from safe_traj.robot.constraints.safety import SafetyConstraintBuilder, SafetyParameters, SafetyRows
+from safe_traj.robot.controller.brake import brake_command
+from safe_traj.robot.controller.qp import DenseQP
+from safe_traj.robot.controller.reference import TaskReference
+from safe_traj.robot.model import RobotModel
+
+#: status strings of :class:`TickDiagnostics`
+SOLVED = "solved"
+BRAKE_INVALID_INPUT = "brake_invalid_input"
+BRAKE_INFEASIBLE = "brake_infeasible"
+BRAKE_SOLVER_FAILURE = "brake_solver_failure"
+BRAKE_VERIFICATION = "brake_verification_failed"
+BRAKE_NONFINITE = "brake_nonfinite_output"
+BRAKE_EXCEPTION = "brake_exception"
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """Parameters of the QP controller (validated; SI units).
+
+    Attributes
+    ----------
+    dt: control period Δt, s (4 ms in the paper).
+    safety: braking time T_s (s) and safety margin (m) of the safety rows.
+    cartesian: TCP velocity (m/s) and acceleration (m/s²) limits, per axis (66g-h).
+    weight_velocity: Q_v (eq. 72), on the TCP velocity residual (m/s).
+    weight_position: Q_p (eq. 71), on the TCP position residual (m).
+    weight_orientation: Q_o, on the TCP angular-velocity residual (rad/s).
+    position_gain: K_p, 1/s, feedback toward the reference position (0 = paper's cost).
+    orientation_gain: K_o, 1/s, feedback toward the reference orientation.
+    regularisation: λ on ‖u‖², (m/s²)² per (rad/s²)².
+    position_lookahead: strengthen (66d) so the robot can always brake before a joint limit.
+    preprocess: drop provably inactive safety rows (exact; False only for tests/benchmarks).
+    qp_eps_abs: ProxQP absolute tolerance; qp_max_iter: iteration cap.
+    verify_tolerance: largest constraint violation accepted from the solver (constraint units).
+    """
+
+    dt: float = 0.004
+    safety: SafetyParameters = field(default_factory=SafetyParameters)
+    cartesian: CartesianLimits = field(default_factory=CartesianLimits)
+    weight_velocity: float = 1.0
+    weight_position: float = 0.1
+    weight_orientation: float = 0.3
+    position_gain: float = 8.0
+    orientation_gain: float = 8.0
+    regularisation: float = 1e-4
+    position_lookahead: bool = True
+    preprocess: bool = True
+    qp_eps_abs: float = 1e-9
+    qp_max_iter: int = 200
+    verify_tolerance: float = 1e-6
+
+    def __post_init__(self) -> None:
+        positive = ("dt", "regularisation", "qp_eps_abs", "verify_tolerance")
+        nonneg = ("weight_velocity", "weight_position", "weight_orientation", "position_gain", "orientation_gain")
+        for name in positive:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigurationError(f"ControllerParameters.{name} must be finite and > 0, got {v!r}")
+        for name in nonneg:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigurationError(f"ControllerParameters.{name} must be finite and >= 0, got {v!r}")
+        if not (isinstance(self.qp_max_iter, int) and self.qp_max_iter >= 1):
+            raise ConfigurationError(f"ControllerParameters.qp_max_iter must be an int >= 1, got {self.qp_max_iter!r}")
+
+
+@dataclass
+class TickDiagnostics:
+    """What one tick did: path taken, sizes, timings (ms) and the brake reason if any."""
+
+    status: str = SOLVED
+    brake: bool = False
+    retried: bool = False
+    reason: str = ""
+    qp_status: str = ""
+    qp_iterations: int = 0
+    rows_before: int = 0
+    rows_after: int = 0
+    active_safety_rows: int = 0
+    pairs_total: int = 0
+    pairs_skipped: int = 0
+    distance_queries: int = 0
+    min_distance: float = float("inf")
+    max_violation: float = 0.0
+    stages_ms: dict[str, float] = field(default_factory=dict)
+    total_ms: float = 0.0
+
+
+@dataclass
+class StepResult:
+    """Command of one tick: u (rad/s²) and the references of eqs. (68)-(69) for the axis controller."""
+
+    u: np.ndarray
+    q_next: np.ndarray
+    qdot_next: np.ndarray
+    diagnostics: TickDiagnostics
+
+
+class SafeTrajectoryController:
+    """The QP of eq. (66) with the brake of eq. (67); create once, call :meth:`step` every Δt."""
+
+    def __init__(self, model: RobotModel, params: ControllerParameters | None = None) -> None:
+        self.model = model
+        self.params = params or ControllerParameters()
+        n = model.nq
+        self.builder = SafetyConstraintBuilder(model, self.params.safety)
+        self.data = model.create_data()
+        self._ws = self.builder.create_workspace()
+        self._links = self.builder.link_shapes()
+        self._qp = DenseQP(n, capacity=128, eps_abs=self.params.qp_eps_abs, max_iter=self.params.qp_max_iter)
+        self._lo = np.empty(n)
+        self._hi = np.empty(n)
+        self._H = np.empty((n, n))
+        self._g = np.empty(n)
+        self._tcpC = np.empty((6, n))
+        self._tcpl = np.empty(6)
+        self._tcpu = np.empty(6)
+        self._u = np.zeros(n)
+        self._last_q: np.ndarray | None = None
+        self._last_v: np.ndarray | None = None
+        #: the last tick's safety rows (for tests, shields and metrics)
+        self.last_rows: SafetyRows | None = None
+
+    # ------------------------------------------------------------------ public API
+    def reset(self) -> None:
+        """Forget the warm start and the last commanded state."""
+        self._qp = DenseQP(self.model.nq, capacity=self._qp.capacity, eps_abs=self.params.qp_eps_abs,
+                           max_iter=self.params.qp_max_iter)
+        self._last_q = self._last_v = None
+
+    def step(self, q: np.ndarray, qdot: np.ndarray, volumes: Sequence[SweptVolume],
+             reference: TaskReference) -> StepResult:
+        """One control tick. Never raises; on any problem it brakes and says why."""
+        t0 = time.perf_counter()
+        diag = TickDiagnostics()
+        try:
+            result = self._step(q, qdot, volumes, reference, diag)
+        except Exception as exc:  # noqa: BLE001 - the tick must never raise
+            result = self._brake(q, qdot, diag, BRAKE_EXCEPTION, f"{type(exc).__name__}: {exc}")
+        diag.total_ms = (time.perf_counter() - t0) * 1e3
+        return result
+
+    # ------------------------------------------------------------------ internals
+    def _step(self, q, qdot, volumes, reference: TaskReference, diag: TickDiagnostics) -> StepResult:
+        p = self.params
+        model = self.model
+        dt = p.dt
+        q = np.asarray(q, dtype=float) if isinstance(q, np.ndarray) or q is not None else q
+        qdot = np.asarray(qdot, dtype=float)
+        problem = model.check_state(q, qdot)
+        if problem is None:
+            problem = reference.problem() if isinstance(reference, TaskReference) else "reference is not a TaskReference"
+        if problem is None:
+            problem = _volumes_problem(volumes)
+        if problem is not None:
+            return self._brake(q, qdot, diag, BRAKE_INVALID_INPUT, problem)
+
+        # 1. kinematics
+        t = time.perf_counter()
+        d = self.data
+        model.forward(d, q, qdot)
+        t_kin = time.perf_counter()
+
+        # 2. joint box (66d-f) and the next-velocity range it implies
+        lo, hi = joint_box(model.limits, q, qdot, dt, p.position_lookahead, out=(self._lo, self._hi))
+        if np.any(lo > hi):
+            i = int(np.flatnonzero(lo > hi)[0])
+            diag.stages_ms["kinematics"] = (t_kin - t) * 1e3
+            return self._brake(q, qdot, diag, BRAKE_INFEASIBLE,
+                               f"joint limits infeasible on {model.limits.names[i]}: u in [{lo[i]:.4g}, {hi[i]:.4g}]")
+        w_lo = qdot + dt * lo
+        w_hi = qdot + dt * hi
+
+        # 3. distances + safety rows (timed inside as one stage; distances dominate)
+        rows = self.builder.build(self._ws, self._links, d, volumes, w_lo, w_hi, preprocess=p.preprocess)
+        self.last_rows = rows
+        t_rows = time.perf_counter()
+        diag.rows_before = rows.rows_before
+        diag.rows_after = rows.n_rows
+        diag.pairs_total, diag.pairs_skipped = rows.pairs_total, rows.pairs_skipped
+        diag.distance_queries = rows.distance_queries
+        diag.min_distance = rows.min_distance
+
+        # 4. QP assembly
+        self._assemble_cost(reference)
+        J = d.tcp_jacobian
+        tcp_rows(J[:3], d.tcp_drift[:3], d.tcp_velocity[:3], dt, p.cartesian, self._tcpC, self._tcpl, self._tcpu)
+        m = rows.n_rows
+        C = np.empty((6 + m, model.nq))
+        C[:6] = self._tcpC
+        C[6:] = dt * rows.C  # rows act on w = qdot + dt u
+        ub = np.empty(6 + m)
+        lb = np.empty(6 + m)
+        ub[:6] = self._tcpu
+        lb[:6] = self._tcpl
+        ub[6:] = rows.f - rows.C @ qdot
+        lb[6:] = -1e20
+        # Unit-norm rows: the safety rows are ~1e-4 in size and ProxQP 0.8 reports false primal
+        # infeasibility on such badly scaled rows (DAQP/quadprog solve them); normalising is exact.
+        norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+        norms[norms == 0.0] = 1.0
+        C /= norms[:, None]
+        ub /= norms
+        lb[:6] /= norms[:6]
+        t_asm = time.perf_counter()
+        outcome = self._qp.solve(self._H, self._g, C, lb, ub, lo, hi)
+        t_solve = time.perf_counter()
+        diag.stages_ms.update(kinematics=(t_kin - t) * 1e3, constraints=(t_rows - t_kin) * 1e3,
+                              assembly=(t_asm - t_rows) * 1e3, solve=(t_solve - t_asm) * 1e3)
+        diag.retried = outcome.retried
+        diag.qp_status = outcome.status
+        diag.qp_iterations = outcome.iterations
+        if not outcome.solved:
+            kind = BRAKE_INFEASIBLE if "INFEASIBLE" in outcome.status else BRAKE_SOLVER_FAILURE
+            return self._brake(q, qdot, diag, kind, f"QP {outcome.status} after {'cold retry' if outcome.retried else 'first solve'}")
+        u = self._u
+        u[:] = self._qp.x
+        if not np.all(np.isfinite(u)):
+            return self._brake(q, qdot, diag, BRAKE_NONFINITE, "QP returned a non-finite command")
+        # 5. verification against every constraint the QP was given (the box is enforced exactly)
+        np.clip(u, lo, hi, out=u)
+        Cu = C @ u
+        viol = float(max(np.max(Cu - ub, initial=0.0), np.max(lb - Cu, initial=0.0)))
+        diag.max_violation = viol
+        if viol > p.verify_tolerance:
+            return self._brake(q, qdot, diag, BRAKE_VERIFICATION, f"solution violates a constraint by {viol:.3g}")
+        slack = ub[6:] - Cu[6:]
+        diag.active_safety_rows = int(np.count_nonzero(slack <= 1e-7 * np.maximum(1.0, np.abs(ub[6:]))))
+        return self._finish(q, qdot, u.copy(), diag)
+
+    def _assemble_cost(self, ref: TaskReference) -> None:
+        """H, g of ½uᵀHu + gᵀu for the tracking cost (module docstring), in acceleration units."""
+        p, d, dt = self.params, self.data, self.params.dt
+        J = d.tcp_jacobian
+        Jl, Ja = J[:3], J[3:]
+        c_l, c_a = d.tcp_drift[:3], d.tcp_drift[3:]
+        v_l, v_a = d.tcp_velocity[:3], d.tcp_velocity[3:]
+        x = d.tcp_position
+        x_pred = x + dt * v_l + 0.5 * dt * dt * c_l  # x_{k+1} without the u term
+        kp, ko = p.position_gain, p.orientation_gain
+        # linear velocity toward ẋ_ref + K_p (x_ref - x_{k+1})
+        A_v = (1.0 + 0.5 * kp * dt) * Jl
+        b_v = -(v_l + dt * c_l - ref.velocity - kp * (ref.position - x_pred)) / dt
+        # paper's position term Q_p ‖x_{k+1} - x_ref‖² (divided by Δt²)
+        A_p = 0.5 * dt * Jl
+        b_p = -(x_pred - ref.position) / dt
+        # orientation: angular velocity toward ω_ref + K_o log(R_ref Rᵀ)
+        e_R = pin.log3(ref.rotation @ d.tcp_rotation.T)
+        A_o = Ja
+        b_o = -(v_a + dt * c_a - ref.angular_velocity - ko * e_R) / dt
+        wv, wp, wo = p.weight_velocity, p.weight_position, p.weight_orientation
+        H = self._H
+        np.matmul(wv * A_v.T, A_v, out=H)
+        H += wp * (A_p.T @ A_p) + wo * (A_o.T @ A_o)
+        H.flat[:: H.shape[0] + 1] += p.regularisation
+        self._g[:] = -(wv * A_v.T @ b_v + wp * A_p.T @ b_p + wo * A_o.T @ b_o)
+
+    def _finish(self, q: np.ndarray, qdot: np.ndarray, u: np.ndarray, diag: TickDiagnostics) -> StepResult:
+        dt = self.params.dt
+        # eqs. (68)-(69): references for the axis controller (ideal tracking: the next state)
+        qdot_next = qdot + dt * u
+        q_next = q + dt * qdot + 0.5 * dt * dt * u
+        self._last_q, self._last_v = q_next, qdot_next
+        return StepResult(u, q_next, qdot_next, diag)
+
+    def _brake(self, q, qdot, diag: TickDiagnostics, status: str, reason: str) -> StepResult:
+        """Eq. (67) from the measured state, or from the last commanded state if it is unusable."""
+        diag.status, diag.brake, diag.reason = status, True, reason
+        n = self.model.nq
+        amax = self.model.limits.accel_max
+        qa = _as_vector(q, n)
+        va = _as_vector(qdot, n)
+        if qa is None or va is None:
+            # the measured state is unusable: brake from what we commanded last (ideal tracking)
+            if self._last_q is not None and self._last_v is not None:
+                qa, va = self._last_q, self._last_v
+                diag.reason += "; braking from the last commanded state"
+            else:
+                z = np.zeros(n)
+                diag.reason += "; no valid state known: zero velocity reference"
+                res = StepResult(z.copy(), qa if qa is not None else z.copy(), z.copy(), diag)
+                return res
+        u = brake_command(va, amax, self.params.dt)
+        return self._finish(qa, va, u, diag)
+
+
+def _as_vector(x, n: int) -> np.ndarray | None:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        return None
+    return a
+
+
+def _volumes_problem(volumes) -> str | None:
+    try:
+        for i, v in enumerate(volumes):
+            if not isinstance(v, SweptVolume):
+                return f"obstacle {i} is a {type(v).__name__}, not a SweptVolume"
+            if not (np.all(np.isfinite(v.vertices)) and np.isfinite(v.radius)):
+                return f"obstacle {i} ({v.label}) is not finite"
+    except TypeError:
+        return "obstacles are not a sequence of SweptVolume"
+    return None
