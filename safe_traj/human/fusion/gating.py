@@ -1,0 +1,143 @@
+"""Outlier gate on the skeleton points, derived from the filter's innovation covariance.
+
+Ragaglia et al. section 4.1.2: "evident outliers can be identified by comparing the acquired
+skeletal points with the output of the human forward kinematics applied to the KF state
+estimate". We make that a chi-square test. For a frame captured at t_c, the prediction of the
+state at t_c (a Taylor step of the track's state, the same h(a) as the filter) gives the
+predicted joint values p_c with marginal variances v_c = h P h^T per DOF, and the predicted
+points y_c = FK(p_c). The residual of point j, r_j = y_meas_j - y_c_j (3,), has, to first
+order, the covariance
+
+    Sigma_j = J_j diag(v_c) J_j^T + (sigma_pt^2 + e_model^2 + sum(var(pi))) I_3
+
+with J_j the (3, 12) point Jacobian (the covariance is block-diagonal across DOFs, see
+:mod:`safe_traj.human.fusion.kalman`), sigma_pt the sensor's point noise, e_model the
+model-error allowance and the last term a conservative bound of the segment-length
+uncertainty (each length moves a point at most one-for-one). A point is an outlier when
+r_j^T Sigma_j^{-1} r_j exceeds the chi-square quantile with 3 degrees of freedom at
+``FusionParams.gate_probability`` (0.9999 -> 21.1, i.e. ~4.6 sigma). With a real tracker's
+single-frame glitch (a hand jumping by 10-30 cm within 10 ms) the distance is far outside the
+gate, so the point never enters the estimate; its channels are invalid for that frame.
+
+The gate is *per point*: a gated point invalidates only the channels whose inverse kinematics
+reads it (``FusionModel.dependency``, computed here by :func:`ik_dependency`).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy.stats import chi2
+
+from safe_traj.human.model import N_DOF, N_POINTS, HumanModel
+
+try:  # the contract allows a module-level function or a method
+    from safe_traj.human.model import inverse_kinematics as _module_ik
+except ImportError:  # pragma: no cover - depends on the human-model implementation
+    _module_ik = None
+
+
+def run_ik(model: HumanModel, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form IK of the human model: (p (12,), lengths (6,)). May raise on degenerate input."""
+    if _module_ik is not None:
+        p, dims = _module_ik(points)
+    else:  # pragma: no cover
+        p, dims = model.inverse_kinematics(points)
+    return np.asarray(p, dtype=float), np.asarray(dims.as_vector(), dtype=float)
+
+
+def _probe_configurations(model: HumanModel) -> list[np.ndarray]:
+    """A few generic admissible configurations (arms bent, away from shoulder singularities)."""
+    base = np.zeros(N_DOF)
+    base[2] = 0.3  # theta
+    base[3] = 0.2  # rho
+    confs = []
+    for a in ((0.6, 0.5, 0.4, 1.2), (1.0, 0.3, -0.2, 0.9), (0.4, 0.8, 0.2, 1.6)):
+        p = base.copy()
+        p[4:8] = a
+        p[8:12] = a[0] * 0.8, a[1] * 1.1, a[2] * 0.5, a[3] * 0.9
+        confs.append(p)
+    return confs
+
+
+def ik_dependency(model: HumanModel, eps: float = 1e-4) -> np.ndarray:
+    """(18, 9) bool: channel c (12 DOFs then 6 lengths) of the IK reads skeleton point j.
+
+    Found by perturbing every coordinate of every point by eps (m) at a few generic
+    configurations and recording which outputs move; the union over configurations is kept
+    (a superset of the true dependency is the conservative side: more channels invalidated).
+    """
+    dep = np.zeros((N_DOF + 6, N_POINTS), dtype=bool)
+    for p in _probe_configurations(model):
+        pts = np.asarray(model.points(p), dtype=float)
+        q0, d0 = run_ik(model, pts)
+        out0 = np.concatenate([q0, d0])
+        for j in range(N_POINTS):
+            for a in range(3):
+                pp = pts.copy()
+                pp[j, a] += eps
+                q1, d1 = run_ik(model, pp)
+                diff = np.concatenate([q1, d1]) - out0
+                diff[2:N_DOF] = (diff[2:N_DOF] + np.pi) % (2 * np.pi) - np.pi
+                dep[:, j] |= np.abs(diff) > 1e-9
+    return dep
+
+
+@lru_cache(maxsize=16)
+def gate_threshold(probability: float, dof: int = 3) -> float:
+    """Chi-square quantile used as the squared-Mahalanobis gate."""
+    return float(chi2.ppf(probability, dof))
+
+
+def taylor_row(dt: float) -> np.ndarray:
+    """[1, dt, dt^2/2, dt^3/6]: position after dt from (p, p', p'', p''')."""
+    return np.array([1.0, dt, 0.5 * dt * dt, dt**3 / 6.0])
+
+
+def point_mahalanobis(
+    measured: np.ndarray,
+    predicted: np.ndarray,
+    jacobians: np.ndarray,
+    joint_var: np.ndarray,
+    isotropic_var: float,
+) -> np.ndarray:
+    """(9,) squared Mahalanobis distances of measured vs predicted points.
+
+    Args:
+        measured, predicted: (9, 3) m.
+        jacobians: (9, 3, 12) point Jacobians at the prediction.
+        joint_var: (12,) marginal variances of the predicted joint values.
+        isotropic_var: m^2 added on the diagonal (sensor noise + model error + lengths).
+    """
+    r = np.asarray(measured, dtype=float) - np.asarray(predicted, dtype=float)
+    J = np.asarray(jacobians, dtype=float)
+    sig = np.einsum("kaj,j,kbj->kab", J, joint_var, J)
+    sig[:, [0, 1, 2], [0, 1, 2]] += isotropic_var
+    sol = np.linalg.solve(sig, r[:, :, None])[:, :, 0]
+    d2 = np.einsum("ka,ka->k", r, sol)
+    return d2
+
+
+def isotropic_gate_variance(point_noise_m: float, model_error_m: float, length_var_sum: float) -> float:
+    """sigma_pt^2 + e_model^2 + sum(var(pi)) (m^2), the isotropic part of Sigma_j."""
+    return point_noise_m**2 + model_error_m**2 + max(0.0, length_var_sum)
+
+
+def gate_points(d2: np.ndarray, probability: float) -> np.ndarray:
+    """(9,) bool: points inside the gate (NaN distances are outside)."""
+    thr = gate_threshold(float(probability))
+    d2 = np.asarray(d2, dtype=float)
+    return np.isfinite(d2) & (d2 <= thr)
+
+
+__all__ = [
+    "gate_points",
+    "gate_threshold",
+    "ik_dependency",
+    "isotropic_gate_variance",
+    "point_mahalanobis",
+    "run_ik",
+    "taylor_row",
+]
+

@@ -1,0 +1,318 @@
+"""Multi-sensor, multi-human tracker: Ragaglia et al. Algorithm 3 per person, at the control rate.
+
+Usage per control tick::
+
+    tracker = HumanTracker(FusionModel(HumanModel(dims), HumanLimits.ragaglia2018(), n_sensors=2))
+    for frame in frames_arrived_since_last_tick:   # SkeletonFrame, any sensor, any order of sensors
+        tracker.push(frame)
+    estimates = tracker.step(t)                     # list[HumanEstimate], one per tracked person
+
+``push`` converts a frame into a joint-space measurement of one track: per-sensor timestamp
+check, association, frozen-frame check, validity from confidences (:mod:`.validity`), outlier
+gate against the prediction (:mod:`.gating`), closed-form IK with untrusted points replaced by the
+prediction, and stores it in the track's slot for that sensor (the slot is *held* and re-used at
+every tick, section 4.1.1). ``step`` runs, for each track, the a-priori step, the update with all
+held frames (:mod:`.kalman`), the saturation fed back into the filter (:mod:`.saturation`) and
+builds the output with error bounds (:mod:`.bounds`).
+
+Several people: one filter per tracked person. **Association is by nearest track**: a frame goes
+to the track whose predicted skeleton (at the frame's capture time) is nearest in mean distance
+over the frame's trusted points, if that distance is below ``association_radius_m``; otherwise a
+new track is started (when room is left and all nine points are trusted). With
+``max_tracks == 1`` every frame goes to the single track. This is adequate when people stay more
+than ~one association radius apart; it is not a multi-hypothesis tracker (crossing people can
+swap identities).
+
+Behaviour on bad input: see :mod:`.measurement`. A frame whose timestamp is older than the
+previous frame of the same sensor is ignored and counted (``diagnostics.out_of_order``); equal
+timestamps are accepted (one sensor frame may contain several people). A sensor id outside
+``range(n_sensors)`` raises :class:`~safe_traj.errors.InputError`; so does a ``step`` time older
+than the previous one. Nothing else raises in the loop.
+
+Recovery: if the gate has rejected every confident measurement of a channel for longer than
+``FusionParams.reacquire_after_s`` (the person really moved where the filter does not believe),
+that channel is re-initialised from the latest confident measurement (``diagnostics.reinitialisations``).
+A track with no accepted measurement for ``track_timeout_s`` is dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.human.fusion.bounds import ModelCache, make_estimate, squared_jacobian
+from safe_traj.human.fusion.gating import (
+    gate_points,
+    isotropic_gate_variance,
+    point_mahalanobis,
+    run_ik,
+    taylor_row,
+)
+from safe_traj.human.fusion.kalman import (
+    N_CHANNELS,
+    N_DOF,
+    FusionModel,
+    TrackData,
+    initialise,
+    predict,
+    update,
+)
+from safe_traj.human.fusion.measurement import SkeletonFrame
+from safe_traj.human.fusion.saturation import SaturationBounds, saturate, saturate_positions
+from safe_traj.human.fusion.validity import channel_validity, trusted_points
+from safe_traj.human.model import N_POINTS
+from safe_traj.human.state import HumanEstimate
+
+
+@dataclass
+class TrackerDiagnostics:
+    """Counters over the tracker's life (all frames, all tracks)."""
+
+    frames_received: int = 0
+    frames_used: int = 0  # frames stored as a measurement (some channels may still be invalid)
+    out_of_order: int = 0  # timestamp older than the sensor's previous frame: ignored
+    frozen_frames: int = 0  # bit-identical to the sensor's previous frame: ignored
+    stale_frames: int = 0  # older than max_measurement_age_s at arrival: ignored
+    gated_points: int = 0  # confident points rejected by the outlier gate
+    glitch_frames: int = 0  # frames with at least one gated point
+    ik_failures: int = 0  # IK raised or returned non-finite values
+    nonfinite_points: int = 0  # NaN/inf coordinates in received frames
+    reinitialisations: int = 0  # channels re-initialised after a long lock-out
+    tracks_created: int = 0
+    tracks_dropped: int = 0
+    unassociated_frames: int = 0
+    saturated_values: int = 0  # state entries changed by the saturation step
+    per_sensor_gated: dict[int, int] = field(default_factory=dict)
+
+
+class Track:
+    """One tracked person: filter data, model cache, per-sensor bookkeeping."""
+
+    def __init__(self, model: FusionModel, human_id: int) -> None:
+        self.human_id = human_id
+        self.data = TrackData(model)
+        self.models = ModelCache(model.human_model)
+        self.last_raw: list[tuple[np.ndarray, np.ndarray] | None] = [None] * model.n_sensors
+        self.last_accept = np.full(N_CHANNELS, -math.inf)  # per channel, capture time
+        self.estimate: HumanEstimate | None = None
+        self.points_ref: np.ndarray | None = None  # (9, 3) for association
+        self.J2: np.ndarray | None = None  # (9, 12) squared Jacobian at the latest gate
+
+
+class HumanTracker:
+    """Kalman fusion of several depth sensors for up to ``max_tracks`` people (module docstring)."""
+
+    def __init__(
+        self,
+        model: FusionModel,
+        max_tracks: int = 1,
+        association_radius_m: float = 0.8,
+        track_timeout_s: float = 2.0,
+    ) -> None:
+        if not isinstance(max_tracks, int) or max_tracks < 1:
+            raise ConfigurationError(f"max_tracks must be a positive int, got {max_tracks!r}")
+        if not (association_radius_m > 0 and math.isfinite(association_radius_m)):
+            raise ConfigurationError(f"association_radius_m must be positive, got {association_radius_m!r}")
+        if not (track_timeout_s > 0):
+            raise ConfigurationError(f"track_timeout_s must be positive, got {track_timeout_s!r}")
+        self.model = model
+        self.max_tracks = max_tracks
+        self.association_radius_m = float(association_radius_m)
+        self.track_timeout_s = float(track_timeout_s)
+        self.bounds = SaturationBounds.from_limits(model.limits, model.default_dimensions)
+        self.tracks: list[Track] = []
+        self.diagnostics = TrackerDiagnostics()
+        self._last_stamp = np.full(model.n_sensors, -math.inf)
+        self._next_id = 0
+        self._t = -math.inf
+        self._iso_base = model.params.point_noise_m**2 + model.params.model_error_m**2
+
+    # ------------------------------------------------------------------ frames
+    def push(self, frame: SkeletonFrame) -> None:
+        """Feed one sensor frame (any time between ticks). See the module docstring."""
+        if not isinstance(frame, SkeletonFrame):
+            raise InputError(f"push() expects a SkeletonFrame, got {type(frame).__name__}")
+        sid = frame.sensor_id
+        if sid >= self.model.n_sensors:
+            raise InputError(f"sensor_id {sid} out of range: the FusionModel has {self.model.n_sensors} sensors")
+        dg = self.diagnostics
+        dg.frames_received += 1
+        dg.nonfinite_points += frame.n_nonfinite
+        if frame.timestamp < self._last_stamp[sid]:
+            dg.out_of_order += 1
+            return
+        self._last_stamp[sid] = frame.timestamp
+        if math.isfinite(self._t) and self._t - frame.timestamp > self.model.params.max_measurement_age_s:
+            dg.stale_frames += 1
+            return
+        vp = self.model.params.validity
+        trusted = trusted_points(frame.confidences, vp)
+        track = self._associate(frame, trusted)
+        if track is None:
+            return
+        self._ingest(track, frame, trusted)
+
+    def _associate(self, frame: SkeletonFrame, trusted: np.ndarray) -> Track | None:
+        dg = self.diagnostics
+        if self.max_tracks == 1 and self.tracks:
+            return self.tracks[0]
+        best, best_d = None, math.inf
+        if trusted.any():
+            for tr in self.tracks:
+                if tr.points_ref is None:
+                    continue
+                d = float(np.linalg.norm(frame.points[trusted] - tr.points_ref[trusted], axis=1).mean())
+                if d < best_d:
+                    best, best_d = tr, d
+        if best is not None and best_d <= self.association_radius_m:
+            return best
+        if len(self.tracks) < self.max_tracks and trusted.all():
+            tr = Track(self.model, self._next_id)
+            self._next_id += 1
+            self.tracks.append(tr)
+            dg.tracks_created += 1
+            return tr
+        dg.unassociated_frames += 1
+        return None
+
+    def _ingest(self, track: Track, frame: SkeletonFrame, trusted: np.ndarray) -> None:
+        model, dg, data = self.model, self.diagnostics, track.data
+        prm = model.params
+        sid, tc = frame.sensor_id, frame.timestamp
+        last = track.last_raw[sid]
+        if last is not None and np.array_equal(last[0], frame.points) and np.array_equal(last[1], frame.confidences):
+            dg.frozen_frames += 1
+            return
+        track.last_raw[sid] = (frame.points, frame.confidences)
+        if not data.initialised:
+            if not trusted.all():
+                return
+            try:
+                q, lengths = run_ik(model.human_model, frame.points)
+            except Exception:
+                dg.ik_failures += 1
+                return
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(lengths))):
+                dg.ik_failures += 1
+                return
+            t0 = tc if not math.isfinite(self._t) else max(self._t, tc)
+            initialise(model, data, q, lengths, t0)
+            saturate(self.bounds, data.S, prm.dt)
+            track.points_ref = np.array(frame.points)
+            track.last_accept[:] = tc
+            self._store(data, sid, np.concatenate([data.S[:N_DOF, 0], data.S[N_DOF:, 0]]), np.ones(N_CHANNELS, bool), tc)
+            dg.frames_used += 1
+            return
+        # prediction at the capture time (the same Taylor row as the filter)
+        row = taylor_row(tc - data.t)
+        p_c = data.S[:N_DOF] @ row
+        var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
+        hm = track.models.get(data.S[N_DOF:, 0])
+        p_sat = p_c.copy()
+        saturate_positions(self.bounds, p_sat)  # FK of an admissible configuration
+        pred = np.asarray(hm.points(p_sat))
+        J = np.asarray(hm.point_jacobians(p_sat))
+        track.J2 = squared_jacobian(J)
+        iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())
+        d2 = point_mahalanobis(frame.points, pred, J, var_c, iso)
+        inside = gate_points(d2, prm.gate_probability)
+        gated = trusted & ~inside
+        n_gated = int(gated.sum())
+        if n_gated:
+            dg.gated_points += n_gated
+            dg.glitch_frames += 1
+            dg.per_sensor_gated[sid] = dg.per_sensor_gated.get(sid, 0) + n_gated
+        ok_pts = trusted & inside
+        # untrusted points replaced by the prediction so the IK stays finite; their channels are invalid anyway
+        pts = np.where(ok_pts[:, None], frame.points, pred)
+        valid = channel_validity(frame.confidences, model.dependency, model.params.validity, ok_pts)
+        z = np.zeros(N_CHANNELS)
+        if valid.any():
+            try:
+                q, lengths = run_ik(hm, pts)
+                z[:N_DOF] = q
+                z[N_DOF:] = lengths
+            except Exception:
+                dg.ik_failures += 1
+                valid[:] = False
+            finite = np.isfinite(z)
+            if not finite.all():
+                dg.ik_failures += 1
+                valid &= finite
+                z[~finite] = 0.0
+        self._store(data, sid, z, valid, tc)
+        dg.frames_used += 1
+        track.last_accept[valid] = np.maximum(track.last_accept[valid], tc)
+        # lock-out recovery: channels confidently measured but gated for too long
+        confident = channel_validity(frame.confidences, model.dependency, model.params.validity, trusted)
+        locked = confident & ~valid & (tc - track.last_accept > prm.reacquire_after_s)
+        if locked.any():
+            try:
+                q_raw, l_raw = run_ik(hm, np.where(trusted[:, None], frame.points, pred))
+            except Exception:
+                return
+            z_raw = np.concatenate([q_raw, l_raw])
+            locked &= np.isfinite(z_raw)
+            if locked.any():
+                idx = np.flatnonzero(locked)
+                data.S[idx] = 0.0
+                data.S[idx, 0] = z_raw[idx]
+                data.P[idx] = model.P0[idx]
+                track.last_accept[idx] = tc
+                dg.reinitialisations += int(idx.size)
+                data.z[sid, idx] = z_raw[idx]
+                data.z_valid[sid, idx] = True
+
+    @staticmethod
+    def _store(data: TrackData, sid: int, z: np.ndarray, valid: np.ndarray, tc: float) -> None:
+        data.z[sid] = z
+        data.z_valid[sid] = valid
+        data.z_t[sid] = tc
+        data.z_reuse[sid] = 0
+
+    # ------------------------------------------------------------------ ticks
+    def step(self, t: float) -> list[HumanEstimate]:
+        """One control tick at time t (s): Algorithm 3 for every track; returns their estimates."""
+        t = float(t)
+        if not math.isfinite(t):
+            raise InputError(f"step() time must be finite, got {t}")
+        if t < self._t:
+            raise InputError(f"step() time went backwards: {t} < {self._t}")
+        self._t = t
+        out: list[HumanEstimate] = []
+        keep: list[Track] = []
+        prm = self.model.params
+        for tr in self.tracks:
+            data = tr.data
+            if not data.initialised:
+                keep.append(tr)
+                continue
+            if t - float(tr.last_accept.max()) > self.track_timeout_s:
+                self.diagnostics.tracks_dropped += 1
+                continue
+            if t > data.t:
+                predict(self.model, data, t)
+            update(self.model, data, max(t, data.t))
+            if prm.saturate:
+                self.diagnostics.saturated_values += saturate(self.bounds, data.S, prm.dt)
+            hm = tr.models.get(data.S[N_DOF:, 0])
+            est = make_estimate(self.model, data, hm, t, tr.human_id, tr.J2)
+            tr.estimate = est
+            tr.points_ref = est.points
+            out.append(est)
+            keep.append(tr)
+        self.tracks = keep
+        return out
+
+    def estimate(self, human_id: int = 0) -> HumanEstimate | None:
+        """The latest estimate of one person (None before the first step with a track)."""
+        for tr in self.tracks:
+            if tr.human_id == human_id:
+                return tr.estimate
+        return None
+
+
+__all__ = ["HumanTracker", "Track", "TrackerDiagnostics", "N_POINTS"]
