@@ -77,44 +77,61 @@ class VolumeShape:
             self.geometry = coal.Capsule(volume.radius, length)
             self.transform = tf
         else:
-            pts = coal.StdVec_Vec3s()
-            for p in v - self.centre:  # local coordinates around the centre: better GJK numerics
-                pts.append(p)
-            if k <= BRUTE_FORCE_SUPPORT_MAX_POINTS:
-                geom = coal.Convex(pts, coal.StdVec_Triangle())
-            else:
-                geom = _hull_geometry(pts, v - self.centre)
+            geom = _convex_geometry(v - self.centre)  # local coordinates: better GJK numerics
             geom.setSweptSphereRadius(volume.radius)
             self.geometry = geom
             self.transform = coal.Transform3s(np.eye(3), self.centre.copy())
 
 
-def _hull_geometry(pts: coal.StdVec_Vec3s, local: np.ndarray) -> coal.ConvexBase:
-    try:
-        return coal.ConvexBase.convexHull(pts, False, "")
-    except Exception:
-        # Flat or collinear point set: qhull cannot build a 3-D hull. Keep only the extreme points
-        # of the flat set (<= 32 of them by a 2-D hull or the two segment ends) so the
-        # brute-force support applies and the distance stays exact.
-        ext = _extreme_points(local)
-        sub = coal.StdVec_Vec3s()
-        for p in ext:
-            sub.append(p)
-        return coal.Convex(sub, coal.StdVec_Triangle())
+#: outward thickening (m) of flat point sets so qhull can build a 3-D hull; it only enlarges
+#: the obstacle (conservative) and is far below any clearance.
+FLAT_THICKENING_M = 1e-7
 
 
-def _extreme_points(v: np.ndarray) -> np.ndarray:
-    c = v.mean(axis=0)
-    _, s, vt = np.linalg.svd(v - c, full_matrices=False)
-    if s[1] <= 1e-12 * max(s[0], 1e-300):
-        t = (v - c) @ vt[0]
-        return v[[int(np.argmin(t)), int(np.argmax(t))]]
-    uv = (v - c) @ vt[:2].T
+def _convex_geometry(local: np.ndarray):
+    """coal convex set equal to conv(local) (or a superset larger by FLAT_THICKENING_M).
+
+    coal's own ``ConvexBase.convexHull`` crashes (segfault) on flat or collinear input, so the
+    hull comes from scipy, which raises instead; flat sets are thickened outward.
+    """
+    k = local.shape[0]
+    if k <= BRUTE_FORCE_SUPPORT_MAX_POINTS:
+        return coal.Convex(_vec3s(local), coal.StdVec_Triangle())
     try:
-        idx = ConvexHull(uv).vertices
+        hull = ConvexHull(local)
+        pts = local
     except QhullError:
-        idx = np.arange(len(v))
-    return v[idx]
+        pts = _thicken(local)
+        hull = ConvexHull(pts)
+    idx = hull.vertices
+    if idx.size <= BRUTE_FORCE_SUPPORT_MAX_POINTS:
+        return coal.Convex(_vec3s(pts[idx]), coal.StdVec_Triangle())
+    remap = np.full(pts.shape[0], -1, dtype=int)
+    remap[idx] = np.arange(idx.size)
+    tris = coal.StdVec_Triangle()
+    for a, b, c in remap[hull.simplices]:
+        tris.append(coal.Triangle(int(a), int(b), int(c)))
+    return coal.Convex(_vec3s(pts[idx]), tris)  # faces give coal the neighbours it needs
+
+
+def _vec3s(points: np.ndarray) -> coal.StdVec_Vec3s:
+    out = coal.StdVec_Vec3s()
+    for p in points:
+        out.append(p)
+    return out
+
+
+def _thicken(v: np.ndarray) -> np.ndarray:
+    """Copies of a flat set shifted by ±FLAT_THICKENING_M along every degenerate direction."""
+    c = v.mean(axis=0)
+    _, s, vt = np.linalg.svd(v - c, full_matrices=True)
+    scale = max(float(s[0]) if s.size else 0.0, 1e-300)
+    out = v
+    for i in range(3):
+        if i >= s.size or s[i] <= 1e-9 * scale:
+            n = vt[i] * FLAT_THICKENING_M
+            out = np.vstack([out + n, out - n])
+    return out
 
 
 class VolumeCollisionCache:
@@ -202,14 +219,16 @@ def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2:
     b = np.sum(d1 * d2, axis=-1)
     denom = a * e - b * b
     eps = 1e-15
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(denom > eps, np.clip((b * f - c * e) / np.where(denom > eps, denom, 1.0), 0.0, 1.0), 0.0)
-        t = np.where(e > eps, (b * s + f) / np.where(e > eps, e, 1.0), 0.0)
-        # clamp t and recompute s
-        t_c = np.clip(t, 0.0, 1.0)
-        s = np.where(t < 0.0, np.where(a > eps, np.clip(-c / np.where(a > eps, a, 1.0), 0.0, 1.0), 0.0), s)
-        s = np.where(t > 1.0, np.where(a > eps, np.clip((b - c) / np.where(a > eps, a, 1.0), 0.0, 1.0), 0.0), s)
-        t = t_c
+    safe = lambda x: np.where(np.abs(x) > eps, x, 1.0)  # noqa: E731 - guarded division
+    # general case (both segments non-degenerate)
+    s = np.where(denom > eps, np.clip((b * f - c * e) / safe(denom), 0.0, 1.0), 0.0)
+    t = (b * s + f) / safe(e)
+    s = np.where(t < 0.0, np.clip(-c / safe(a), 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / safe(a), 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    # degenerate segments (points)
+    a0, e0 = a <= eps, e <= eps
+    s = np.where(a0, 0.0, np.where(e0, np.clip(-c / safe(a), 0.0, 1.0), s))
+    t = np.where(e0, 0.0, np.where(a0, np.clip(f / safe(e), 0.0, 1.0), t))
     c1 = p1 + s[..., None] * d1
     c2 = p2 + t[..., None] * d2
     return np.linalg.norm(c1 - c2, axis=-1)

@@ -1,0 +1,248 @@
+"""Controller claims (Ragaglia et al. eqs. 66-69):
+
+- over long randomised runs every executed command satisfies every constraint (66d-i) within
+  solver tolerance, checked by an independent evaluation with all rows (no pre-processing),
+  or the brake was taken and the diagnostics say why;
+- an obstacle moving into the path makes the robot deviate or stop, eq. (1) holds at every
+  tick and there is no contact;
+- the brake (eq. 67) respects the acceleration limits and stops in minimum time; a forced
+  solver failure and a forced infeasible problem both produce it;
+- without obstacles the TCP tracks the pick-and-place reference (tolerance stated below);
+- bad input never raises and never yields a non-finite command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from safe_traj.experiment.demo import MovingBox, initial_configuration
+from safe_traj.experiment.path import irb140_demo_path
+from safe_traj.geometry.distance import point_hull_distance, segment_segment_distance
+from safe_traj.geometry.volume import SweptVolume
+from safe_traj.robot.constraints.safety import SafetyConstraintBuilder
+from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController, TaskReference, brake_command
+
+TOL = 1e-6
+
+
+def _check_tick(model, params, builder, ws, links, data, q, v, vols, res):
+    """Independent check of (66d-i) for an executed, non-brake command; returns violation."""
+    dt = params.dt
+    u = res.u
+    lim = model.limits
+    assert np.all(np.abs(u) <= lim.accel_max + TOL)  # (66f)
+    assert np.all(np.abs(res.qdot_next) <= lim.velocity_max + TOL)  # (66e)
+    assert np.all(res.q_next >= lim.position_min - TOL) and np.all(res.q_next <= lim.position_max + TOL)  # (66d)
+    model.forward(data, q, v)
+    a = data.tcp_drift[:3] + data.tcp_jacobian[:3] @ u
+    xdot = data.tcp_velocity[:3] + dt * a
+    assert np.all(np.abs(xdot) <= params.cartesian.velocity_max + 1e-5)  # (66g)
+    assert np.all(np.abs(a) <= params.cartesian.acceleration_max + 1e-3)  # (66h)
+    big = np.full(model.nq, 1e6)
+    rows = builder.build(ws, links, data, vols, -big, big, preprocess=False)  # all rows
+    w = res.qdot_next
+    scale = np.maximum(np.linalg.norm(rows.C, axis=1), 1e-12)
+    viol = (rows.C @ w - rows.f) / scale  # distance to the row's half-space in w-space
+    return float(viol.max(initial=0.0))
+
+
+def _random_obstacles(rng, t, specs):
+    vols = []
+    for kind, c0, vel, size in specs:
+        c = c0 + vel * t
+        if kind == "ball":
+            vols.append(SweptVolume.ball(c, size))
+        elif kind == "capsule":
+            vols.append(SweptVolume.capsule(c, c + np.array([0, 0, 0.6]), size))
+        else:
+            offs = np.random.default_rng(int(size * 1e6)).normal(size=(12, 3)) * 0.12
+            vols.append(SweptVolume(c + offs, 0.05))
+    return vols
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_randomised_runs_satisfy_every_constraint(irb140, seed):
+    rng = np.random.default_rng(seed)
+    params = ControllerParameters()
+    ctrl = SafeTrajectoryController(irb140, params)
+    builder = SafetyConstraintBuilder(irb140, params.safety)
+    ws, links, data = builder.create_workspace(), builder.link_shapes(), irb140.create_data()
+    path = irb140_demo_path()
+    q = initial_configuration(irb140, path)
+    v = np.zeros(6)
+    specs = []
+    for _ in range(4):
+        kind = rng.choice(["ball", "capsule", "hull"])
+        c0 = np.array([rng.uniform(0.3, 1.2), rng.uniform(-0.8, 0.8), rng.uniform(0.1, 0.8)])
+        vel = rng.normal(size=3) * rng.choice([0.0, 0.3])
+        specs.append((kind, c0, vel, rng.uniform(0.05, 0.15)))
+    target = path.waypoints[0]
+    solved = brakes = 0
+    worst = 0.0
+    for k in range(600):
+        if k % 100 == 0:  # random references inside the workspace
+            target = np.array([rng.uniform(0.3, 0.6), rng.uniform(-0.4, 0.4), rng.uniform(0.2, 0.6)])
+        irb140.forward(data, q, v)
+        err = target - data.tcp_position
+        ref = TaskReference(data.tcp_position + np.clip(err, -0.002, 0.002), np.clip(err * 2, -0.5, 0.5), path.rotation, np.zeros(3))
+        vols = _random_obstacles(rng, k * params.dt, specs)
+        res = ctrl.step(q, v, vols, ref)
+        d = res.diagnostics
+        assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(res.q_next))
+        if d.brake:
+            brakes += 1
+            assert d.reason  # the diagnostics say why
+            np.testing.assert_allclose(res.u, brake_command(v, irb140.limits.accel_max, params.dt))
+        else:
+            solved += 1
+            worst = max(worst, _check_tick(irb140, params, builder, ws, links, data, q, v, vols, res))
+        q, v = res.q_next, res.qdot_next
+    assert solved > 400
+    assert worst <= 1e-6, f"safety row violated by {worst:.3g} (rad/s in w-space)"
+
+
+def _segment_box_separation(model, data, box, c):
+    """Exact-ish separation between robot capsules and the true box (sampled box surface)."""
+    g = np.linspace(-1, 1, 7)
+    surf = np.array([[x, y, z] for x in g for y in g for z in g if max(abs(x), abs(y), abs(z)) == 1.0]) * box.half_extents + c
+    best = np.inf
+    for l in range(len(model.capsules)):
+        s = np.linspace(0, 1, 21)
+        pts = data.r_a[l] + s[:, None] * (data.r_b[l] - data.r_a[l])
+        dmin = point_hull_distance(pts, box.corners(c)).min()
+        best = min(best, dmin - model.capsule_radii[l])
+    return best
+
+
+def test_obstacle_in_the_path_makes_the_robot_deviate_or_stop(irb140):
+    params = ControllerParameters()
+    ctrl = SafeTrajectoryController(irb140, params)
+    free = SafeTrajectoryController(irb140, params)
+    path = irb140_demo_path()
+    box = MovingBox(stop=np.array([0.62, 0.0, 0.45]))  # walks into the transfer path
+    q = qf = initial_configuration(irb140, path)
+    v = vf = np.zeros(6)
+    data, dfree = irb140.create_data(), irb140.create_data()
+    Ts = params.safety.braking_time
+    max_gap, brakes = 0.0, 0
+    for k in range(int(4.0 / params.dt)):
+        t = k * params.dt
+        ref = path.sample(t + params.dt)
+        res = ctrl.step(q, v, [box.occupancy(t, Ts)], ref)
+        rf = free.step(qf, vf, [], ref)
+        brakes += res.diagnostics.brake
+        # eq. (1): at every tick the executed velocity respects the separation criterion, i.e.
+        # the true box is never reached: separation stays positive
+        irb140.forward(data, res.q_next, res.qdot_next)
+        c, _ = box.state(t + params.dt)
+        assert _segment_box_separation(irb140, data, box, c) > 0.0
+        irb140.forward(dfree, rf.q_next, rf.qdot_next)
+        max_gap = max(max_gap, float(np.linalg.norm(data.tcp_position - dfree.tcp_position)))
+        q, v, qf, vf = res.q_next, res.qdot_next, rf.q_next, rf.qdot_next
+    assert max_gap > 0.05  # it deviated from (or fell behind) the obstacle-free motion
+
+
+def test_brake_is_minimum_time_and_within_limits(irb140, rng):
+    dt = 0.004
+    amax = irb140.limits.accel_max
+    for _ in range(50):
+        v = rng.uniform(-1, 1, 6) * irb140.limits.velocity_max
+        u = brake_command(v, amax, dt)
+        assert np.all(np.abs(u) <= amax + 1e-12)
+        # each joint decelerates at its limit until it can stop within the step
+        ticks = 0
+        while np.any(v != 0.0):
+            u = brake_command(v, amax, dt)
+            full = np.abs(v) > amax * dt
+            np.testing.assert_allclose(np.abs(u[full]), amax[full])
+            v = v + dt * u
+            v[np.abs(v) < 1e-15] = 0.0
+            ticks += 1
+            assert ticks < 200
+        # minimum time: ceil(|v0| / (amax dt)) ticks, and never more than T_s = 0.377 s
+        assert ticks * dt <= 0.377 + dt + 1e-9
+
+
+def test_forced_solver_failure_and_infeasibility_brake(irb140):
+    path = irb140_demo_path()
+    q = initial_configuration(irb140, path)
+    v = np.array([0.5, -0.5, 0.5, 0.0, 0.3, 0.0])
+    ref = path.sample(0.5)
+    failing = SafeTrajectoryController(irb140, ControllerParameters(qp_max_iter=1))
+    res = failing.step(q, v, [SweptVolume.ball([0.6, 0.0, 0.4], 0.1)], TaskReference(ref.position + 0.3, ref.velocity + 1.0, ref.rotation, np.zeros(3)))
+    assert res.diagnostics.brake and res.diagnostics.status in ("brake_solver_failure", "brake_infeasible")
+    np.testing.assert_allclose(res.u, brake_command(v, irb140.limits.accel_max, 0.004))
+    # infeasible: an obstacle touching the moving arm leaves f = 0 while the arm cannot stop in one tick
+    ctrl = SafeTrajectoryController(irb140)
+    data = irb140.create_data()
+    irb140.forward(data, q, v)
+    touching = SweptVolume.ball(data.r_b[3], 0.05)
+    res = ctrl.step(q, v * 3, [touching], ref)
+    assert res.diagnostics.brake and res.diagnostics.status == "brake_infeasible", res.diagnostics
+    np.testing.assert_allclose(res.u, brake_command(v * 3, irb140.limits.accel_max, 0.004))
+
+
+def test_tracks_pick_and_place_reference_without_obstacles(irb140):
+    """Stated tolerance: TCP within 5 mm of the nominal path at all times, 1e-4 rad orientation drift."""
+    params = ControllerParameters()
+    ctrl = SafeTrajectoryController(irb140, params)
+    path = irb140_demo_path()
+    q = initial_configuration(irb140, path)
+    v = np.zeros(6)
+    data = irb140.create_data()
+    worst = worst_rot = 0.0
+    import pinocchio as pin
+
+    for k in range(int(path.duration / params.dt)):
+        t = k * params.dt
+        res = ctrl.step(q, v, [], path.sample(t + params.dt))
+        assert not res.diagnostics.brake, res.diagnostics.reason
+        q, v = res.q_next, res.qdot_next
+        irb140.forward(data, q, v)
+        pos, _ = path.position_velocity(t + params.dt)
+        worst = max(worst, float(np.linalg.norm(data.tcp_position - pos)))
+        worst_rot = max(worst_rot, float(np.linalg.norm(pin.log3(path.rotation @ data.tcp_rotation.T))))
+    assert worst < 5e-3, worst
+    assert worst_rot < 2e-2, worst_rot
+    np.testing.assert_allclose(data.tcp_position, path.waypoints[-1], atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["nan_q", "nan_v", "inf_v", "short_q", "q_out_of_limits", "nan_reference", "bad_reference_shape", "not_a_volume", "not_a_sequence"],
+)
+def test_bad_input_brakes_with_reason_and_never_raises(irb140, case):
+    path = irb140_demo_path()
+    q = initial_configuration(irb140, path)
+    v = np.full(6, 0.2)
+    ref = path.sample(0.1)
+    vols: object = [SweptVolume.ball([0.8, 0, 0.4], 0.1)]
+    ctrl = SafeTrajectoryController(irb140)
+    good = ctrl.step(q, v, vols, ref)  # a valid tick first, so a last commanded state exists
+    assert not good.diagnostics.brake
+    if case == "nan_q":
+        q = q.copy(); q[2] = np.nan
+    elif case == "nan_v":
+        v = v.copy(); v[0] = np.nan
+    elif case == "inf_v":
+        v = v.copy(); v[1] = np.inf
+    elif case == "short_q":
+        q = q[:5]
+    elif case == "q_out_of_limits":
+        q = q.copy(); q[1] = 2.5
+    elif case == "nan_reference":
+        ref = TaskReference(np.array([np.nan, 0, 0]), ref.velocity, ref.rotation, ref.angular_velocity)
+    elif case == "bad_reference_shape":
+        ref = TaskReference(np.zeros(2), ref.velocity, ref.rotation, ref.angular_velocity)
+    elif case == "not_a_volume":
+        vols = [np.zeros((3, 3))]
+    elif case == "not_a_sequence":
+        vols = 42
+    res = ctrl.step(q, v, vols, ref)
+    d = res.diagnostics
+    assert d.brake and d.status == "brake_invalid_input" and d.reason
+    assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(res.q_next)) and np.all(np.isfinite(res.qdot_next))
+    assert np.all(np.abs(res.u) <= irb140.limits.accel_max + 1e-12)

@@ -1,0 +1,163 @@
+"""Safety-row claims (Ragaglia et al. eqs. 1-16):
+
+- each row equals T_s times the approach-velocity expression of eqs. (2)-(5) evaluated
+  directly from the end-point velocities (independent computation);
+- rows satisfied => the minimum-separation criterion (eq. 1 / eq. 2) holds for every point of
+  the link axis and every point of the obstacle (sampled), i.e. the rows are sufficient;
+- pre-processing is exact: dropped rows cannot be active over the QP's box, and the QP
+  solution with and without pre-processing is the same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from safe_traj.geometry.distance import point_hull_distance, segment_point_distance
+from safe_traj.geometry.volume import SweptVolume
+from safe_traj.robot.constraints.joint_limits import joint_box
+from safe_traj.robot.constraints.safety import SafetyConstraintBuilder, SafetyParameters, direct_row_values
+from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController, TaskReference
+
+PARAMS = SafetyParameters(braking_time=0.377, safety_margin=0.02)
+
+
+def _setup(model, rng):
+    lo = np.maximum(model.limits.position_min, -2.5)
+    hi = np.minimum(model.limits.position_max, 2.5)
+    q = rng.uniform(lo, hi)
+    v = rng.uniform(-1, 1, model.nq) * model.limits.velocity_max * 0.5
+    d = model.create_data()
+    model.forward(d, q, v)
+    return q, v, d
+
+
+def _random_volume(rng, near: np.ndarray, k: int | None = None) -> SweptVolume:
+    k = int(rng.integers(1, 12)) if k is None else k
+    c = near + rng.normal(size=3) * 0.5
+    return SweptVolume(c + rng.normal(size=(k, 3)) * 0.15, float(rng.uniform(0.0, 0.15)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_rows_equal_direct_approach_velocity(irb140, seed):
+    rng = np.random.default_rng(seed)
+    q, v, d = _setup(irb140, rng)
+    builder = SafetyConstraintBuilder(irb140, PARAMS)
+    ws, links = builder.create_workspace(), builder.link_shapes()
+    vol = _random_volume(rng, d.tcp_position)
+    big = np.full(irb140.nq, 1e3)
+    rows = builder.build(ws, links, d, [vol], -big, big, preprocess=False)
+    k = vol.n_vertices
+    for i, l in enumerate(irb140.moving_capsules):
+        block = rows.C[i * 2 * k : (i + 1) * 2 * k]
+        assert np.all(rows.link[i * 2 * k : (i + 1) * 2 * k] == l)
+        for j, r in enumerate(vol.vertices):
+            s0, s1 = direct_row_values(irb140, d, int(l), r, v, PARAMS.braking_time)
+            assert block[j] @ v == pytest.approx(s0, rel=1e-9, abs=1e-12)
+            assert block[k + j] @ v == pytest.approx(s1, rel=1e-9, abs=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_rows_imply_minimum_separation_everywhere(irb140, seed):
+    """Scale a random velocity until every row holds; then eq. (2) holds at sampled points."""
+    rng = np.random.default_rng(seed)
+    q, v, d = _setup(irb140, rng)
+    builder = SafetyConstraintBuilder(irb140, PARAMS)
+    ws, links = builder.create_workspace(), builder.link_shapes()
+    vol = _random_volume(rng, d.tcp_position)
+    big = np.full(irb140.nq, 1e3)
+    rows = builder.build(ws, links, d, [vol], -big, big, preprocess=False)
+    lhs = rows.C @ v
+    pos = lhs > 0
+    alpha = min(1.0, float(np.min(rows.f[pos] / lhs[pos]))) if pos.any() else 1.0
+    w = alpha * v
+    assert np.all(rows.C @ w <= rows.f + 1e-12)
+    Ts = PARAMS.braking_time
+    lam = rng.dirichlet(np.ones(vol.n_vertices), size=64)
+    obst = np.vstack([vol.vertices, lam @ vol.vertices])  # points of the core polytope
+    for l in irb140.moving_capsules:
+        ra, rb = d.r_a[l], d.r_b[l]
+        va, vb = d.J_a[l] @ w, d.J_b[l] @ w
+        delta = irb140.capsule_radii[l] + vol.radius + PARAMS.safety_margin
+        for s in np.linspace(0, 1, 11):
+            rs = ra + s * (rb - ra)
+            vs = va + s * (vb - va)
+            diff = obst - rs
+            dist = np.linalg.norm(diff, axis=1)
+            approach = (diff @ vs) / np.maximum(dist, 1e-12)
+            assert np.all(approach * Ts <= np.maximum(0.0, dist - delta) + 1e-9)
+
+
+def _controller_pair(model):
+    base = ControllerParameters()
+    from dataclasses import replace
+
+    return (SafeTrajectoryController(model, base), SafeTrajectoryController(model, replace(base, preprocess=False)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_preprocessing_drops_only_inactive_rows(irb140, seed):
+    rng = np.random.default_rng(seed)
+    q, v, d = _setup(irb140, rng)
+    builder = SafetyConstraintBuilder(irb140, PARAMS)
+    ws, links = builder.create_workspace(), builder.link_shapes()
+    vols = [_random_volume(rng, d.tcp_position + rng.normal(size=3)) for _ in range(4)]
+    lo, hi = joint_box(irb140.limits, q, v, 0.004)
+    if np.any(lo > hi):
+        return
+    w_lo, w_hi = v + 0.004 * lo, v + 0.004 * hi
+    full = builder.build(ws, links, d, vols, w_lo, w_hi, preprocess=False)
+    C, f, link, vol = full.C.copy(), full.f.copy(), full.link.copy(), full.volume.copy()
+    kept = builder.build(builder.create_workspace(), links, d, vols, w_lo, w_hi, preprocess=True)
+    assert kept.rows_before == full.n_rows
+    # every full row not kept is provably inactive over the box
+    worst = np.maximum(C * w_lo, C * w_hi).sum(axis=1)
+    kept_set = {tuple(np.round(r, 12)) + (fi,) for r, fi in zip(kept.C, kept.f)}
+    for r, fi, wv in zip(C, f, worst):
+        if tuple(np.round(r, 12)) + (fi,) not in kept_set:
+            assert wv <= fi + 1e-12
+    # the distance bookkeeping is exact
+    assert kept.min_distance == pytest.approx(full.min_distance, abs=1e-9)
+
+
+def test_preprocessing_never_changes_the_solution(irb140):
+    """Randomised QPs (states, references, 5 obstacles near the TCP): identical solutions."""
+    compared = 0
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        q, v, d = _setup(irb140, rng)
+        v *= 0.3
+        vols = [_random_volume(rng, d.tcp_position + rng.normal(size=3) * 0.6) for _ in range(5)]
+        ref = TaskReference(d.tcp_position + rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.2, d.tcp_rotation, np.zeros(3))
+        a, b = _controller_pair(irb140)
+        ra = a.step(q, v, vols, ref)
+        rb = b.step(q, v, vols, ref)
+        assert ra.diagnostics.status == rb.diagnostics.status
+        if not ra.diagnostics.brake:
+            compared += 1
+            assert ra.diagnostics.rows_after <= rb.diagnostics.rows_after
+            np.testing.assert_allclose(ra.u, rb.u, atol=1e-5 * (1 + np.abs(rb.u).max()))
+    assert compared >= 20  # the comparison really ran on many solved problems
+
+
+def test_alternatives_use_one_member_and_stay_sound(irb140, rng):
+    """Two models of one body part: rows come from one member only, and satisfying them keeps
+    the criterion for the *smaller* true occupancy inside both."""
+    q, v, d = _setup(irb140, rng)
+    builder = SafetyConstraintBuilder(irb140, PARAMS)
+    ws, links = builder.create_workspace(), builder.link_shapes()
+    c = d.tcp_position + np.array([0.4, 0.0, 0.0])
+    big = SweptVolume.ball(c, 0.3, part="hand", model="vel", group="h0/hand")
+    small = SweptVolume.ball(c + [0.05, 0, 0], 0.1, part="hand", model="acc", group="h0/hand")
+    inf = np.full(irb140.nq, 1e3)
+    rows = builder.build(ws, links, d, [big, small], -inf, inf, preprocess=False)
+    per_link = {}
+    for l, j in zip(rows.link, rows.volume):
+        per_link.setdefault(int(l), set()).add(int(j))
+    assert all(len(s) == 1 for s in per_link.values())
+    # the farther (less restrictive) member is chosen for every link here
+    assert all(s == {1} for s in per_link.values())
