@@ -190,6 +190,8 @@ def _walk_clip(vx: float, vy: float, theta: float, lim: tuple[float, float, floa
     c, s = math.cos(theta), math.sin(theta)
     v = c * vx + s * vy
     vp = -s * vx + c * vy
+    if lim[0] <= v <= lim[1] and lim[2] <= vp <= lim[3]:
+        return vx, vy  # inside: untouched (no rounding from the rotation round trip)
     v = min(max(v, lim[0]), lim[1])
     vp = min(max(vp, lim[2]), lim[3])
     return c * v - s * vp, s * v + c * vp
