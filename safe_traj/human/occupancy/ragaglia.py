@@ -1,0 +1,171 @@
+"""Ragaglia et al. swept-volume occupancy (section 3.3, Algorithms 1-2, eq. 41, Table 2).
+
+Predictors:
+
+- ``"ragaglia"`` (:class:`RagagliaPredictor`): joint intervals by Algorithm 1 from the estimated
+  joint positions *and velocities* (acceleration bounds, velocity saturation, clipped to
+  eqs. 34-35, eq. 40), the walking base by the sound displacement polygon of
+  :mod:`safe_traj.human.reachability.walking`, then Algorithm 2 for the six limbs HD, THX, URA,
+  LRA, ULA, LLA (parts ``head, thorax, r_upper_arm, r_forearm, l_upper_arm, l_forearm``);
+- ``"ragaglia_pos"``: the positions-only variant of their ref. [26] (joint intervals from the
+  maximum velocities only; Fig. 17 comparison): ``RagagliaPredictor(RagagliaParams(velocity_only=True))``.
+
+Limb chains (innermost DOF first; the base last)::
+
+    head   (neck, head)                     : rho, theta, base
+    thorax (hip, neck, both shoulders)      : rho, theta, base
+    upper arm (shoulder, elbow)             : alpha2, alpha1, rho, theta, base
+    forearm (elbow, wrist)                  : alpha4, alpha3, alpha2, alpha1, rho, theta, base
+
+(alpha3 rotates about the upper-arm axis, which contains both upper-arm endpoints: its sweep is
+the identity there and is skipped.) Each volume is ``conv(vertices) (+) B(r)`` with ``r`` = the
+Table 2 radius + the sweep slack + the estimate's Cartesian position error bound of the part's
+points.
+
+Conservative if (each assumption is the caller's to guarantee): every DOF's velocity and
+acceleration stay within its own bounds independently (Alg. 1), the walking speeds/rates within
+the body-frame ``x``/``y`` bounds (no backward walking with the Table 1 preset), the estimated
+joint state is exact (only a Cartesian position error bound is added; joint-velocity errors
+are not covered), and the human's body lies within the Table 2 radii of its skeleton segments.
+Arc triangles are exact-or-larger because every sub-arc is < pi (``max_arc``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from safe_traj.errors import ConfigurationError
+from safe_traj.geometry.volume import SweptVolume
+from safe_traj.human.limits import HumanLimits
+from safe_traj.human.model import (
+    BODY_PARTS, L1, L2, L3, L4, PART_POINTS, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel,
+)
+from safe_traj.human.occupancy.base import check_interval, group_name
+from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, SweptSet
+from safe_traj.human.reachability.joint import acceleration_bounded_intervals, velocity_bounded_intervals
+from safe_traj.human.reachability.walking import base_displacement_polygon
+from safe_traj.human.state import HumanEstimate
+
+#: DOFs swept for each limb, innermost first (the base translation follows).
+LIMB_CHAINS: dict[str, tuple[int, ...]] = {
+    "head": (RHO, THETA),
+    "thorax": (RHO, THETA),
+    "r_upper_arm": (R2, R1, RHO, THETA),
+    "r_forearm": (R4, R3, R2, R1, RHO, THETA),
+    "l_upper_arm": (L2, L1, RHO, THETA),
+    "l_forearm": (L4, L3, L2, L1, RHO, THETA),
+}
+
+
+@dataclass(frozen=True)
+class RagagliaParams:
+    """Parameters of the Ragaglia predictors (validated).
+
+    ``limits``: joint bounds (default Table 1); ``head_radius, thorax_radius, upper_arm_radius,
+    forearm_radius`` (m): Table 2; ``max_arc`` (rad, < pi): largest arc per enclosing triangle;
+    ``velocity_only``: positions-only variant of ref. [26]; ``hull_threshold``: recompute the
+    hull after a sweep only when more vertices than this (speed/vertex-count trade-off; the
+    final volume is always hulled); ``sagitta_tol`` (m): an arc may be enclosed by chords plus a
+    ball of its sagitta up to this size instead of tangent triangles (fewer vertices; 0 = the
+    paper's triangles only); ``base_capsule_tol`` (m): the base displacement polygon is replaced
+    by an enclosing segment + ball when that ball is at most this (0 = exact polygon).
+    """
+
+    limits: HumanLimits = field(default_factory=HumanLimits.ragaglia2018)
+    head_radius: float = 0.12
+    thorax_radius: float = 0.15
+    upper_arm_radius: float = 0.07
+    forearm_radius: float = 0.07
+    max_arc: float = DEFAULT_MAX_ARC
+    velocity_only: bool = False
+    hull_threshold: int = 40
+    sagitta_tol: float = 0.001
+    base_capsule_tol: float = 0.02
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.limits, HumanLimits):
+            raise ConfigurationError("RagagliaParams.limits must be HumanLimits")
+        for n in ("head_radius", "thorax_radius", "upper_arm_radius", "forearm_radius"):
+            v = float(getattr(self, n))
+            if not np.isfinite(v) or v < 0:
+                raise ConfigurationError(f"RagagliaParams.{n} must be >= 0 m, got {getattr(self, n)!r}")
+            object.__setattr__(self, n, v)
+        if not 0.0 < float(self.max_arc) < np.pi:
+            raise ConfigurationError(f"RagagliaParams.max_arc must be in (0, pi) rad, got {self.max_arc!r}")
+        for n in ("sagitta_tol", "base_capsule_tol"):
+            v = float(getattr(self, n))
+            if not np.isfinite(v) or v < 0 or v > 0.1:
+                raise ConfigurationError(f"RagagliaParams.{n} must be within 0..0.1 m, got {getattr(self, n)!r}")
+        if int(self.hull_threshold) < 4:
+            raise ConfigurationError(f"RagagliaParams.hull_threshold must be >= 4, got {self.hull_threshold!r}")
+
+    @classmethod
+    def ragaglia2018(cls, velocity_only: bool = False) -> "RagagliaParams":
+        """Table 1 limits and Table 2 radii."""
+        return cls(limits=HumanLimits.ragaglia2018(), velocity_only=velocity_only)
+
+    def radius(self, part: str) -> float:
+        if part == "head":
+            return self.head_radius
+        if part == "thorax":
+            return self.thorax_radius
+        return self.upper_arm_radius if part.endswith("upper_arm") else self.forearm_radius
+
+
+@lru_cache(maxsize=64)
+def _model_for(dims: HumanDimensions) -> HumanModel:
+    return HumanModel(dims)
+
+
+class RagagliaPredictor:
+    """Ragaglia et al. Algorithm 2 swept volumes over ``[t_a, t_b]`` (see the module docstring).
+
+    ``predict`` returns six :class:`SweptVolume` (one per body part), ``model = name``.
+    """
+
+    def __init__(self, params: RagagliaParams | None = None) -> None:
+        self.params = params if params is not None else RagagliaParams.ragaglia2018()
+        self.name = "ragaglia_pos" if self.params.velocity_only else "ragaglia"
+
+    def joint_intervals(self, estimate: HumanEstimate, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
+        """Algorithm 1 (+ eq. 40) or the ref. [26] intervals, ``(lo, hi)`` of shape ``(12,)``."""
+        lim = self.params.limits
+        if self.params.velocity_only:
+            return velocity_bounded_intervals(estimate.p, lim, t_a, t_b)
+        return acceleration_bounded_intervals(estimate.p, estimate.pdot, lim, t_a, t_b)
+
+    def base_polygon(self, estimate: HumanEstimate, t_a: float, t_b: float) -> np.ndarray:
+        """Vertices of the base displacement polygon (m, z = 0)."""
+        p, pd = estimate.p, estimate.pdot
+        return base_displacement_polygon(p[THETA], pd[X], pd[Y], pd[THETA], self.params.limits, t_a, t_b,
+                                         self.params.max_arc, velocity_only=self.params.velocity_only)
+
+    def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
+        t_a, t_b = check_interval(t_a, t_b)
+        prm = self.params
+        p = estimate.p
+        lo, hi = self.joint_intervals(estimate, t_a, t_b)
+        dlo, dhi = lo - p, hi - p
+        base = self.base_polygon(estimate, t_a, t_b)
+        fr = _model_for(estimate.dimensions).frames(p)
+        pts, axes, origins = fr.points[0], fr.axes[0], fr.origins[0]
+        err = estimate.position_error()
+        out = []
+        for part in BODY_PARTS:
+            idx = list(PART_POINTS[part])
+            s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
+            for j in LIMB_CHAINS[part]:
+                s.rot(axes[j], origins[j], dlo[j], dhi[j], prm.max_arc, prm.sagitta_tol)
+            s.translate_enclosed(base, prm.base_capsule_tol)
+            v, slack = s.finish()
+            r = prm.radius(part) + slack + float(err[idx].max())
+            out.append(SweptVolume(v, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))
+        return out
+
+
+def ragaglia_predictor(velocity_only: bool = False) -> RagagliaPredictor:
+    """``"ragaglia"`` (default) or ``"ragaglia_pos"`` with the ``ragaglia2018`` preset."""
+    return RagagliaPredictor(RagagliaParams.ragaglia2018(velocity_only=velocity_only))

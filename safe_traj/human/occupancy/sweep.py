@@ -1,0 +1,276 @@
+"""Swept volumes of point sets: ``sweepLin`` / ``sweepRot`` of Ragaglia et al. Algorithm 2.
+
+A convex object is represented by a vertex set ``V`` (its convex hull) plus an optional
+slack radius. Every sweep returns a vertex set whose convex hull *contains* the exact swept
+volume of ``conv(V)``:
+
+- :func:`sweep_lin` (prismatic DOF, Ragaglia Fig. 7): ``conv(V) (+) [lo, hi] d`` is exactly the
+  hull of ``V + lo d`` and ``V + hi d``; :func:`sweep_translate` generalises this to a convex
+  polygon of translations (Minkowski sum with its vertices, exact).
+- :func:`sweep_rot` (revolute DOF, Ragaglia Fig. 8 with the triangle of their ref. [16],
+  Fig. 3c): every point's arc ``{R(phi) v : phi in [lo, hi]}`` is split into ``n`` sub-arcs of
+  angle ``2h <= max_arc < pi``; each sub-arc lies in the triangle formed by its two endpoints and
+  the intersection of the end tangents, ``o + par + R(phi_mid) perp / cos(h)``. The triangle
+  encloses the arc only because ``2h < pi`` (at ``pi`` the apex goes to infinity; beyond, the
+  tangents meet on the wrong side), hence the split. Since ``R(phi) conv(V) = conv(R(phi) V)``,
+  the hull of all triangles contains the rotational swept volume of ``conv(V)``.
+- :func:`hull_vertices` keeps the vertex count small after each sweep (scipy/Qhull), and handles
+  flat (coplanar / collinear / repeated) point sets by projecting onto their affine hull; the
+  discarded out-of-plane deviation is returned as a slack radius to add, so the result stays
+  an enclosure.
+
+Sweeping order (Alg. 2, product of exponentials): with every joint axis taken in the world
+frame at the *current* configuration ``q0``, FK is ``x(q) = e^{xi_1 d_1} ... e^{xi_n d_n} x(q0)``
+with ``d_i = q_i - q0_i``. Sweeping the innermost joint (closest to the limb) first and the
+base last with ``d_i in [lo_i - q0_i, hi_i - q0_i]`` therefore encloses every configuration in
+the joint box, without the frame transforms ``A_{i-1}^i`` of Alg. 2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from safe_traj.errors import InputError
+
+#: largest sub-arc (rad) enclosed by one triangle; the apex overshoots the arc radius by
+#: ``1/cos(max_arc/2) - 1`` = 8.2 % at pi/4. Must be < pi.
+DEFAULT_MAX_ARC = np.pi / 4
+#: point sets thinner than this (m) in some direction are treated as flat.
+FLAT_TOLERANCE_M = 1e-9
+#: Qhull merges facets within its floating-point precision, so a point can end up ~1e-12 m
+#: outside the returned hull of nearly flat sets; this slack (m) covers it.
+QHULL_SLACK_M = 1e-10
+
+
+def arc_subdivision(span: float, max_arc: float = DEFAULT_MAX_ARC) -> int:
+    """Number of sub-arcs (>= 1) so that each is at most ``max_arc`` (rad, 0 < max_arc < pi)."""
+    if not 0.0 < max_arc < np.pi:
+        raise InputError(f"max_arc must be in (0, pi) rad for the triangle enclosure, got {max_arc!r}")
+    return max(1, int(np.ceil(abs(span) / max_arc - 1e-12)))
+
+
+def sweep_lin(points: np.ndarray, direction: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``sweepLin``: vertices of ``conv(points) (+) {s d : s in [lo, hi]}`` (exact), before hull."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(direction, dtype=np.float64).reshape(3)
+    if hi - lo <= 0.0:
+        return P + lo * d
+    return np.concatenate([P + lo * d, P + hi * d])
+
+
+def sweep_translate(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Vertices of ``conv(points) (+) conv(offsets)`` (exact Minkowski sum), before hull."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    D = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)
+    return (P[:, None, :] + D[None, :, :]).reshape(-1, 3)
+
+
+def sweep_rot(
+    points: np.ndarray,
+    axis: np.ndarray,
+    origin: np.ndarray,
+    lo: float,
+    hi: float,
+    max_arc: float = DEFAULT_MAX_ARC,
+) -> np.ndarray:
+    """``sweepRot``: vertices whose hull contains ``{R(axis, phi) v : v in conv(points), phi in [lo, hi]}``.
+
+    ``axis`` (unit, any sign convention: positive angles rotate right-handed about it) passes
+    through ``origin``; ``lo <= hi`` in rad, any span (split into sub-arcs <= ``max_arc``).
+    Conservative because each sub-arc of angle < pi lies in its tangent triangle (module doc).
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    u = np.asarray(axis, dtype=np.float64).reshape(3)
+    o = np.asarray(origin, dtype=np.float64).reshape(3)
+    span = float(hi) - float(lo)
+    if span < 0.0:
+        raise InputError(f"sweep_rot needs lo <= hi, got [{lo}, {hi}]")
+    r = P - o
+    par = np.outer(r @ u, u)
+    perp = r - par
+    cr = np.cross(u, perp)
+    if span == 0.0:
+        return o + par + np.cos(lo) * perp + np.sin(lo) * cr
+    n = arc_subdivision(span, max_arc)
+    h = 0.5 * span / n
+    phi = lo + 2.0 * h * np.arange(n + 1)
+    mid = lo + 2.0 * h * (np.arange(n) + 0.5)
+    scale = np.concatenate([np.ones(n + 1), np.full(n, 1.0 / np.cos(h))])
+    ang = np.concatenate([phi, mid])
+    c = (np.cos(ang) * scale)[None, :, None]
+    s = (np.sin(ang) * scale)[None, :, None]
+    out = (o + par)[:, None, :] + c * perp[:, None, :] + s * cr[:, None, :]
+    return out.reshape(-1, 3)
+
+
+def sweep_rot_enclosure(
+    points: np.ndarray,
+    axis: np.ndarray,
+    origin: np.ndarray,
+    lo: float,
+    hi: float,
+    max_arc: float = DEFAULT_MAX_ARC,
+    sagitta_tol: float = 0.0,
+) -> tuple[np.ndarray, float]:
+    """Rotational sweep as ``(vertices, extra_radius)``: ``conv(vertices) (+) B(extra_radius)``
+    contains the swept volume of ``conv(points)``.
+
+    Uses whichever of two enclosures of each point's arc needs fewer vertices:
+
+    - the tangent triangles of ref. [16] (:func:`sweep_rot`, ``2n + 1`` points per arc, no
+      extra radius; exact-or-larger because each sub-arc is < pi);
+    - ``m`` chords (``m + 1`` points per arc) plus a ball of the largest sagitta
+      ``r_perp (1 - cos(h))``, ``h`` the half angle of a sub-arc: every arc point is within the
+      sagitta of its chord. Chosen only when that ball is ``<= sagitta_tol`` (m) with at most as
+      many points as the triangles. ``sagitta_tol = 0`` reproduces the paper (triangles only).
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    span = float(hi) - float(lo)
+    if span < 0.0:
+        raise InputError(f"sweep_rot needs lo <= hi, got [{lo}, {hi}]")
+    if span == 0.0 or sagitta_tol <= 0.0:
+        return sweep_rot(P, axis, origin, lo, hi, max_arc), 0.0
+    u = np.asarray(axis, dtype=np.float64).reshape(3)
+    o = np.asarray(origin, dtype=np.float64).reshape(3)
+    r = P - o
+    par = np.outer(r @ u, u)
+    perp = r - par
+    rmax = float(np.sqrt((perp**2).sum(axis=1)).max())
+    n_tri = arc_subdivision(span, max_arc)
+    if rmax <= sagitta_tol:
+        m = 1
+    else:
+        h_max = float(np.arccos(1.0 - sagitta_tol / rmax))
+        m = max(1, int(np.ceil(0.5 * span / h_max - 1e-12)))
+    if m > 2 * n_tri:
+        return sweep_rot(P, axis, origin, lo, hi, max_arc), 0.0
+    h = 0.5 * span / m
+    phi = lo + 2.0 * h * np.arange(m + 1)
+    cr = np.cross(u, perp)
+    out = (o + par)[:, None, :] + np.cos(phi)[None, :, None] * perp[:, None, :] + np.sin(phi)[None, :, None] * cr[:, None, :]
+    return out.reshape(-1, 3), rmax * (1.0 - np.cos(h))
+
+
+def segment_enclosure(points2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """A segment ``(a, b)`` and radius ``r`` with ``conv(points) ⊂ [a, b] (+) B(r)`` (points ``(k, 3)``).
+
+    The segment runs along the principal direction of the points between their extreme
+    projections; ``r`` is the largest distance from that line (exact bound, no approximation).
+    """
+    P = np.asarray(points2d, dtype=np.float64).reshape(-1, 3)
+    c = P.mean(axis=0)
+    X = P - c
+    if len(P) == 1 or not np.any(X):
+        return c, c, 0.0
+    _, _, Vt = np.linalg.svd(X, full_matrices=False)
+    e = Vt[0]
+    t = X @ e
+    perp = X - np.outer(t, e)
+    r = float(np.sqrt((perp**2).sum(axis=1)).max())
+    return c + t.min() * e, c + t.max() * e, r
+
+
+def hull_vertices(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Vertices of ``conv(points)`` and a slack radius (m) such that
+    ``conv(points) ⊂ conv(vertices) (+) B(slack)``.
+
+    Full-dimensional sets go through Qhull (slack ``QHULL_SLACK_M``, its precision); flat sets (Qhull's "initial simplex is
+    flat") are projected onto their affine hull found by SVD, hulled there, and the slack is
+    twice the largest discarded singular value (a bound on every point's distance to the plane).
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(P) <= 4:
+        return _unique_rows(P), 0.0
+    try:
+        hull = ConvexHull(P)
+        return P[hull.vertices], QHULL_SLACK_M
+    except QhullError:
+        pass
+    c = P.mean(axis=0)
+    X = P - c
+    _, sv, Vt = np.linalg.svd(X, full_matrices=False)
+    scale = max(float(sv[0]), 1.0)
+    rank = int(np.sum(sv > FLAT_TOLERANCE_M * scale))
+    if rank >= 3:  # thin but 3-D and Qhull refused it: joggle; vertices are original points
+        hull = ConvexHull(P, qhull_options="QJ")
+        return P[hull.vertices], 1e-9 * (1.0 + float(np.abs(X).max()))
+    slack = 2.0 * float(sv[rank:].max()) if rank < 3 else 0.0
+    if rank == 0:
+        return P[:1], float(np.sqrt((X**2).sum(axis=1)).max())
+    if rank == 1:
+        t = X @ Vt[0]
+        return P[[int(np.argmin(t)), int(np.argmax(t))]], slack
+    Y = X @ Vt[:2].T
+    try:
+        h2 = ConvexHull(Y)
+        return P[h2.vertices], slack
+    except QhullError:  # pragma: no cover - rank test makes this unreachable in practice
+        return P, slack
+
+
+def _unique_rows(P: np.ndarray) -> np.ndarray:
+    if len(P) <= 1:
+        return P
+    d2 = ((P[:, None, :] - P[None, :, :]) ** 2).sum(axis=2)
+    keep = np.ones(len(P), dtype=bool)
+    for i in range(1, len(P)):
+        if np.any(d2[i, :i][keep[:i]] <= 1e-24):
+            keep[i] = False
+    return P[keep]
+
+
+class SweptSet:
+    """A convex set under construction: ``conv(vertices) (+) B(slack)`` (m).
+
+    ``hull_threshold``: the hull is recomputed only when the vertex count exceeds it (hull
+    calls dominate the cost; interior points are harmless, they only cost rows).
+    """
+
+    __slots__ = ("vertices", "slack", "hull_threshold")
+
+    def __init__(self, vertices: np.ndarray, slack: float = 0.0, hull_threshold: int = 24) -> None:
+        self.vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+        self.slack = float(slack)
+        self.hull_threshold = int(hull_threshold)
+
+    def _reduce(self, force: bool = False) -> "SweptSet":
+        if force or len(self.vertices) > self.hull_threshold:
+            v, s = hull_vertices(self.vertices)
+            self.vertices = v
+            self.slack += s
+        return self
+
+    def rot(self, axis: np.ndarray, origin: np.ndarray, lo: float, hi: float, max_arc: float = DEFAULT_MAX_ARC,
+            sagitta_tol: float = 0.0) -> "SweptSet":
+        """In-place ``sweepRot`` by ``[lo, hi]`` rad (the slack ball is rotation invariant, so the
+        sweep of ``conv(V) (+) B(s)`` is inside ``sweep(conv V) (+) B(s)``)."""
+        if hi > lo or lo != 0.0:
+            self.vertices, extra = sweep_rot_enclosure(self.vertices, axis, origin, lo, hi, max_arc, sagitta_tol)
+            self.slack += extra
+        return self._reduce()
+
+    def lin(self, direction: np.ndarray, lo: float, hi: float) -> "SweptSet":
+        self.vertices = sweep_lin(self.vertices, direction, lo, hi)
+        return self._reduce()
+
+    def translate(self, offsets: np.ndarray) -> "SweptSet":
+        """Minkowski sum with ``conv(offsets)`` (exact)."""
+        self.vertices = sweep_translate(self.vertices, offsets)
+        return self._reduce()
+
+    def translate_enclosed(self, offsets: np.ndarray, max_radius: float) -> "SweptSet":
+        """Minkowski sum with ``conv(offsets)``, replaced by its enclosing segment + ball
+        (:func:`segment_enclosure`) when that ball is ``<= max_radius`` (m): 2x the vertices
+        instead of ``len(offsets)`` x."""
+        a, b, r = segment_enclosure(offsets)
+        if r <= max_radius:
+            self.vertices = sweep_translate(self.vertices, np.stack([a, b]))
+            self.slack += r
+            return self._reduce()
+        return self.translate(offsets)
+
+    def finish(self) -> tuple[np.ndarray, float]:
+        """Final hull: ``(vertices, slack)``."""
+        self._reduce(force=True)
+        return self.vertices, self.slack

@@ -1,0 +1,101 @@
+"""Sweep machinery: sweepLin / sweepRot enclosures, degenerate hulls, segment enclosure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from safe_traj.errors import InputError
+from safe_traj.geometry.distance import point_hull_distance
+from safe_traj.human.occupancy.sweep import (
+    SweptSet, arc_subdivision, hull_vertices, segment_enclosure, sweep_lin, sweep_rot, sweep_rot_enclosure,
+)
+
+
+def _rot(axis: np.ndarray, phi: float) -> np.ndarray:
+    k = axis / np.linalg.norm(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(phi) * K + (1 - np.cos(phi)) * K @ K
+
+
+def _random_convex_samples(rng, P, n):
+    w = rng.dirichlet(np.ones(len(P)), size=n)
+    return np.vstack([P, w @ P])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 2 * np.pi), st.floats(-np.pi, np.pi),
+       st.sampled_from([np.pi / 8, np.pi / 4, np.pi / 2, 3.0]), st.sampled_from([0.0, 1e-3, 1e-2]))
+def test_sweep_rot_encloses_rotated_convex_set(seed: int, span: float, lo: float, max_arc: float, sag: float) -> None:
+    rng = np.random.default_rng(seed)
+    P = rng.normal(size=(int(rng.integers(1, 6)), 3))
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    origin = rng.normal(size=3)
+    V, extra = sweep_rot_enclosure(P, axis, origin, lo, lo + span, max_arc, sag)
+    assert extra <= sag + 1e-15
+    samples = _random_convex_samples(rng, P, 30)
+    for phi in np.linspace(lo, lo + span, 41):
+        Q = origin + (samples - origin) @ _rot(axis, phi).T
+        assert np.all(point_hull_distance(Q, V) <= extra + 1e-9)
+
+
+def test_triangle_is_the_tangent_construction() -> None:
+    # one unit-radius point about z by [0, pi/2]: arc end points and apex at (1, 1) (tangent intersection)
+    V = sweep_rot(np.array([[1.0, 0, 0]]), np.array([0, 0, 1.0]), np.zeros(3), 0.0, np.pi / 2, max_arc=3.0)
+    assert np.allclose(sorted(map(tuple, np.round(V, 12))), sorted([(1, 0, 0), (0, 1, 0), (1, 1, 0)]))
+    assert arc_subdivision(np.pi, np.pi / 4) == 4
+    assert arc_subdivision(0.0) == 1
+    with pytest.raises(InputError):
+        arc_subdivision(1.0, np.pi)  # the triangle of an arc >= pi does not enclose it
+    with pytest.raises(InputError):
+        sweep_rot(np.zeros((1, 3)), np.array([0, 0, 1.0]), np.zeros(3), 1.0, 0.0)
+
+
+def test_sweep_lin_exact() -> None:
+    P = np.array([[0.0, 0, 0], [1, 0, 0]])
+    V = sweep_lin(P, np.array([0, 1.0, 0]), -1.0, 2.0)
+    assert np.allclose(point_hull_distance(np.array([[0.5, 2.0, 0], [0.5, -1.0, 0], [0.5, 0.5, 0]]), V), 0)
+    assert point_hull_distance(np.array([[0.5, 2.1, 0]]), V)[0] == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("kind", ["point", "repeated", "collinear", "coplanar", "thin", "full"])
+def test_hull_vertices_degenerate_sets(kind: str) -> None:
+    rng = np.random.default_rng(1)
+    if kind == "point":
+        P = np.tile([[1.0, 2, 3]], (7, 1))
+    elif kind == "repeated":
+        P = np.repeat(rng.normal(size=(3, 3)), 4, axis=0)
+    elif kind == "collinear":
+        P = np.outer(rng.uniform(-1, 1, 20), [1.0, 2, 3])
+    elif kind == "coplanar":
+        P = np.column_stack([rng.normal(size=(30, 2)), np.zeros(30)]) @ _rot(np.array([1.0, 1, 0]), 0.7).T
+    elif kind == "thin":
+        P = np.column_stack([rng.normal(size=(30, 2)), 1e-12 * rng.normal(size=30)])
+    else:
+        P = rng.normal(size=(40, 3))
+    V, slack = hull_vertices(P)
+    assert len(V) <= len(P) and slack < 1e-9
+    assert np.all(point_hull_distance(P, V) <= slack + 1e-12)
+    # vertices are input points
+    assert all(np.any(np.all(np.isclose(P, v), axis=1)) for v in V)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_segment_enclosure(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    P = np.column_stack([rng.normal(size=(12, 2)) * [1.0, 0.1], np.zeros(12)])
+    a, b, r = segment_enclosure(P)
+    assert np.all(point_hull_distance(P, np.stack([a, b])) <= r + 1e-12)
+
+
+def test_swept_set_accumulates_slack_and_hulls() -> None:
+    s = SweptSet(np.array([[1.0, 0, 0], [2.0, 0, 0.5]]), hull_threshold=8)
+    s.rot(np.array([0, 0, 1.0]), np.zeros(3), 0.0, 0.01, sagitta_tol=1e-3)
+    assert 0 < s.slack <= 1e-3
+    s.translate_enclosed(np.array([[0, 0, 0], [0.1, 0.001, 0], [0.2, 0, 0]]), max_radius=0.01)
+    V, slack = s.finish()
+    assert slack == pytest.approx(s.slack) and len(V) <= 8
