@@ -116,8 +116,7 @@ def _convex_geometry(local: np.ndarray):
 
 def _vec3s(points: np.ndarray) -> coal.StdVec_Vec3s:
     out = coal.StdVec_Vec3s()
-    for p in points:
-        out.append(p)
+    out.extend(list(points))
     return out
 
 
@@ -207,7 +206,10 @@ def segments_points_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.
 def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
     """Exact distances (m) between segments p1-q1 and p2-q2, broadcast over leading axes.
 
-    Ericson, *Real-Time Collision Detection*, sec. 5.1.9, vectorised; used for ground truth.
+    Ericson, *Real-Time Collision Detection*, sec. 5.1.9, in its branch-free form: the
+    unconstrained s, then t optimal for the clamped s, then s optimal for the clamped t (for
+    this convex problem the last step reproduces Ericson's case analysis, including
+    degenerate segments). Points are segments of zero length.
     """
     d1 = q1 - p1
     d2 = q2 - p2
@@ -217,21 +219,13 @@ def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2:
     f = np.sum(d2 * r, axis=-1)
     c = np.sum(d1 * r, axis=-1)
     b = np.sum(d1 * d2, axis=-1)
-    denom = a * e - b * b
     eps = 1e-15
-    safe = lambda x: np.where(np.abs(x) > eps, x, 1.0)  # noqa: E731 - guarded division
-    # general case (both segments non-degenerate)
-    s = np.where(denom > eps, np.clip((b * f - c * e) / safe(denom), 0.0, 1.0), 0.0)
-    t = (b * s + f) / safe(e)
-    s = np.where(t < 0.0, np.clip(-c / safe(a), 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / safe(a), 0.0, 1.0), s))
-    t = np.clip(t, 0.0, 1.0)
-    # degenerate segments (points)
-    a0, e0 = a <= eps, e <= eps
-    s = np.where(a0, 0.0, np.where(e0, np.clip(-c / safe(a), 0.0, 1.0), s))
-    t = np.where(e0, 0.0, np.where(a0, np.clip(f / safe(e), 0.0, 1.0), t))
-    c1 = p1 + s[..., None] * d1
-    c2 = p2 + t[..., None] * d2
-    return np.linalg.norm(c1 - c2, axis=-1)
+    denom = a * e - b * b
+    s = np.clip((b * f - c * e) / np.where(denom > eps, denom, np.inf), 0.0, 1.0)  # 0 if parallel
+    t = np.clip((b * s + f) / np.where(e > eps, e, np.inf), 0.0, 1.0)
+    s = np.clip((b * t - c) / np.where(a > eps, a, np.inf), 0.0, 1.0)
+    diff = r + s[..., None] * d1 - t[..., None] * d2
+    return np.sqrt(np.sum(diff * diff, axis=-1))
 
 
 def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:

@@ -108,6 +108,9 @@ class RobotData:
     tcp_velocity: np.ndarray  # (6,) m/s, rad/s
     tcp_drift: np.ndarray  # (6,) Jdot*qdot, m/s^2, rad/s^2
     _zero: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    _R: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3, 3)))
+    _t: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
+    _p3: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3, 1)))
 
     @property
     def n_capsules(self) -> int:
@@ -190,6 +193,7 @@ class RobotModel:
         self._point_parent = np.array(parents, dtype=int)
         self._point_local = np.array(local, dtype=float)
         self._unique_parents = np.unique(self._point_parent)
+        self._unique_parents_list = [int(j) for j in self._unique_parents]
         self._parent_slot = np.searchsorted(self._unique_parents, self._point_parent)
         # support[k, i] = joint velocity i moves point k (joint i is an ancestor of its parent).
         support = np.zeros((len(parents), self.nq), dtype=bool)
@@ -277,6 +281,8 @@ class RobotModel:
             points=np.zeros((p, 3)), point_jacobians=np.zeros((p, 3, n)),
             tcp_position=np.zeros(3), tcp_rotation=np.eye(3), tcp_jacobian=np.zeros((6, n)),
             tcp_velocity=np.zeros(6), tcp_drift=np.zeros(6), _zero=np.zeros(n),
+            _R=np.zeros((len(self._unique_parents), 3, 3)), _t=np.zeros((len(self._unique_parents), 3)),
+            _p3=np.zeros((p, 3, 1)),
         )
 
     def forward(self, data: RobotData, q: np.ndarray, v: np.ndarray) -> None:
@@ -291,15 +297,14 @@ class RobotModel:
         pin.forwardKinematics(m, d, data.q, data.v, data._zero)
         pin.computeJointJacobians(m, d)  # uses d.oMi from the pass above
         # Capsule end points: p = R_parent * local + t_parent, vectorised over points.
-        R = np.empty((len(self._unique_parents), 3, 3))
-        t = np.empty((len(self._unique_parents), 3))
-        for s, j in enumerate(self._unique_parents):
-            M = d.oMi[int(j)]
+        R, t = data._R, data._t
+        for s, j in enumerate(self._unique_parents_list):
+            M = d.oMi[j]
             R[s] = M.rotation
             t[s] = M.translation
         slot = self._parent_slot
-        np.einsum("kij,kj->ki", R[slot], self._point_local, out=data.points)
-        data.points += t[slot]
+        np.matmul(R[slot], self._point_local[:, :, None], out=data._p3)
+        np.add(data._p3[:, :, 0], t[slot], out=data.points)
         Jw = d.J  # (6, n) world-frame joint Jacobian columns (linear part at world origin)
         # J_p[:, c] = J_lin[:, c] + J_ang[:, c] x p, for supporting joints c only.
         # explicit components: np.cross on small arrays costs ~50 µs of Python overhead

@@ -50,13 +50,17 @@ def test_rows_equal_direct_approach_velocity(irb140, seed):
     big = np.full(irb140.nq, 1e3)
     rows = builder.build(ws, links, d, [vol], -big, big, preprocess=False)
     k = vol.n_vertices
+    L = len(irb140.moving_capsules)
+    assert rows.n_rows == 2 * L * k
     for i, l in enumerate(irb140.moving_capsules):
-        block = rows.C[i * 2 * k : (i + 1) * 2 * k]
-        assert np.all(rows.link[i * 2 * k : (i + 1) * 2 * k] == l)
+        # ordering (documented in SafetyRows): all s=0 rows by (link, vertex), then all s=1 rows
+        s0_rows = rows.C[i * k : (i + 1) * k]
+        s1_rows = rows.C[L * k + i * k : L * k + (i + 1) * k]
+        assert np.all(rows.link[i * k : (i + 1) * k] == l) and np.all(rows.link[L * k + i * k : L * k + (i + 1) * k] == l)
         for j, r in enumerate(vol.vertices):
             s0, s1 = direct_row_values(irb140, d, int(l), r, v, PARAMS.braking_time)
-            assert block[j] @ v == pytest.approx(s0, rel=1e-9, abs=1e-12)
-            assert block[k + j] @ v == pytest.approx(s1, rel=1e-9, abs=1e-12)
+            assert s0_rows[j] @ v == pytest.approx(s0, rel=1e-9, abs=1e-12)
+            assert s1_rows[j] @ v == pytest.approx(s1, rel=1e-9, abs=1e-12)
 
 
 @settings(max_examples=40, deadline=None)

@@ -50,6 +50,7 @@ from safe_traj.geometry.distance import (
     VolumeCollisionCache,
     VolumeShape,
     capsule_volume_distance,
+    segment_segment_distance,
     segment_transform,
 )
 from safe_traj.geometry.volume import SweptVolume
@@ -58,12 +59,16 @@ from safe_traj.robot.model import RobotData, RobotModel
 
 @dataclass(frozen=True)
 class SafetyParameters:
-    """``braking_time`` T_s (s, eq. 70) and ``safety_margin`` (m) added to the clearance Δ."""
+    """``braking_time`` T_s (s, eq. 70), ``safety_margin`` (m) added to the clearance Δ."""
 
     braking_time: float = 0.377
     safety_margin: float = 0.02
+    #: "auto": closed-form distances for balls/capsules, coal for hulls; "coal": coal for all.
+    distance_backend: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.distance_backend not in ("auto", "coal"):
+            raise ConfigurationError(f"SafetyParameters.distance_backend must be 'auto' or 'coal', got {self.distance_backend!r}")
         if not (np.isfinite(self.braking_time) and self.braking_time > 0):
             raise ConfigurationError(f"SafetyParameters.braking_time must be > 0 s, got {self.braking_time!r}")
         if not (np.isfinite(self.safety_margin) and self.safety_margin >= 0):
@@ -72,7 +77,11 @@ class SafetyParameters:
 
 @dataclass
 class SafetyRows:
-    """Rows ``C w <= f`` (w = qdot + Δt u) of one tick: views into the builder's buffers."""
+    """Rows ``C w <= f`` (w = qdot + Δt u) of one tick.
+
+    Ordering: first every kept s = 0 row (eq. 11, first line) by (link, vertex), then every
+    kept s = 1 row (second line) in the same order; ``link`` and ``volume`` name each row's pair.
+    """
 
     C: np.ndarray  # (N, n), m² per (rad/s)
     f: np.ndarray  # (N,), m²
@@ -150,129 +159,159 @@ class SafetyConstraintBuilder:
         ``w_lo, w_hi`` (rad/s) bound the next joint velocity implied by the QP's box; they are
         only used by the (exact) pre-processing. With ``preprocess=False`` every row of every
         pair is returned (the reference for the exactness tests).
+
+        Vectorised over all (link, vertex) pairs at once: a handful of numpy calls per tick,
+        plus one coal query per (link, hull) pair that pre-processing could not decide.
         """
         Ts = self.params.braking_time
         margin = self.params.safety_margin
-        buf = ws.buffers
-        buf.count = 0
         ws.cache.begin_tick()
-        out = SafetyRows(buf.C[:0], buf.f[:0], buf.link[:0], buf.volume[:0])
-        nvol = len(volumes)
         links_idx = self._moving
+        nvol = len(volumes)
+        empty = SafetyRows(ws.buffers.C[:0], ws.buffers.f[:0], ws.buffers.link[:0], ws.buffers.volume[:0])
         if nvol == 0 or links_idx.size == 0:
-            return out
-
-        ra, rb = data.r_a, data.r_b
-        Ja, Jb = data.J_a, data.J_b
-        shapes = [ws.cache.get(v) for v in volumes]
-        centres = np.array([s.centre for s in shapes])
-        core_r = np.array([s.core_radius for s in shapes])
-        vol_r = np.array([v.radius for v in volumes])
-        nverts = np.array([v.n_vertices for v in volumes])
-
-        # ---- pair-level bounds, vectorised over (links x volumes) --------------------------
-        A = ra[links_idx]  # (L, 3)
-        B = rb[links_idx]
+            return empty
+        n = data.q.shape[0]
+        L = links_idx.size
+        A = data.r_a[links_idx]  # (L, 3)
+        B = data.r_b[links_idx]
+        Ja = data.J_a[links_idx]  # (L, 3, n)
+        Jb = data.J_b[links_idx]
         AB = B - A
         L2 = np.einsum("ij,ij->i", AB, AB)
-        AC = centres[None, :, :] - A[:, None, :]  # (L, V, 3)
-        t = np.clip(np.einsum("lvj,lj->lv", AC, AB) / np.where(L2 > 0, L2, 1.0)[:, None], 0.0, 1.0)
-        dseg = np.linalg.norm(AC - t[:, :, None] * AB[:, None, :], axis=2)
-        sep_lb = np.maximum(dseg - core_r[None, :], 0.0) - self._radii[links_idx][:, None] - vol_r[None, :]
-        f_lb = np.maximum(sep_lb - margin, 0.0) ** 2
-        wabs = np.maximum(np.abs(w_lo), np.abs(w_hi))
-        sa = np.linalg.norm(Ja[links_idx], axis=1) @ wabs  # (L,) bound on ‖J_a w‖
-        sb = np.linalg.norm(Jb[links_idx], axis=1) @ wabs
-        rho = np.linalg.norm(AC, axis=2) + core_r[None, :]  # bound on ‖r - r_a‖
-        lhs_ub = Ts * np.maximum(rho * sa[:, None], rho * sb[:, None] + np.sqrt(L2)[:, None] * sa[:, None])
-        skip = (lhs_ub <= f_lb) if preprocess else np.zeros_like(f_lb, dtype=bool)
+        r_link = self._radii[links_idx]
 
-        # ---- which volumes are alternatives of which group ---------------------------------
+        # ---- per-volume data (vertices concatenated: K = total vertex count) ----------------
+        nverts = np.fromiter((v.n_vertices for v in volumes), dtype=np.int64, count=nvol)
+        vid = np.repeat(np.arange(nvol), nverts)  # volume of each vertex
+        Vall = np.concatenate([v.vertices for v in volumes]) if nvol > 1 else volumes[0].vertices
+        vol_r = np.fromiter((v.radius for v in volumes), dtype=float, count=nvol)
+        starts = np.zeros(nvol, dtype=np.int64)
+        np.cumsum(nverts[:-1], out=starts[1:])
+        lo_v = np.minimum.reduceat(Vall, starts, axis=0)
+        hi_v = np.maximum.reduceat(Vall, starts, axis=0)
+        centres = 0.5 * (lo_v + hi_v)
+        core_r = np.sqrt(np.maximum.reduceat(((Vall - centres[vid]) ** 2).sum(axis=1), starts))
+
+        # ---- all rows, (L, K, n): eq. (12) evaluated at every vertex for every link -----------
+        D = Vall[None, :, :] - A[:, None, :]  # (L, K, 3)
+        R1 = D @ Ja  # (L, K, n): (r - r_a)^T J_a
+        R2 = D @ Jb
+        R2 -= AB[:, None, :] @ Ja  # - (r_b - r_a)^T J_a
+        R1 *= Ts
+        R2 *= Ts
+        w_mid = 0.5 * (w_lo + w_hi)
+        w_rad = 0.5 * (w_hi - w_lo)
+        worst1 = R1 @ w_mid + np.abs(R1) @ w_rad  # (L, K): max of the row over the w box
+        worst2 = R2 @ w_mid + np.abs(R2) @ w_rad
+
+        # ---- lower bound on each pair's separation (bounding spheres) ------------------------
+        AC = centres[None, :, :] - A[:, None, :]  # (L, V, 3)
+        t = np.clip((AC @ AB[:, :, None])[:, :, 0] / np.where(L2 > 0, L2, 1.0)[:, None], 0.0, 1.0)
+        dseg = np.linalg.norm(AC - t[:, :, None] * AB[:, None, :], axis=2)
+        sep_lb = np.maximum(dseg - core_r[None, :], 0.0) - r_link[:, None] - vol_r[None, :]
+        f_lb = np.maximum(sep_lb - margin, 0.0) ** 2
+        # pair provably inactive if even its worst row is below the *lower bound* of f
+        worst_pair = np.maximum.reduceat(np.maximum(worst1, worst2), starts, axis=1)
+        inactive = (worst_pair <= f_lb) if preprocess else np.zeros((L, nvol), dtype=bool)
+
+        # ---- exact separations where needed -----------------------------------------------
+        sep = np.full((L, nvol), np.inf)
+        need = ~inactive
+        queries = self._separations(ws, links, data, volumes, links_idx, A, B, r_link, vol_r, nverts, need, sep)
+
+        # ---- alternatives: per link and group keep the least restrictive member -------------
+        chosen = np.ones((L, nvol), dtype=bool)
+        rows_before = 0
         groups: dict[str, list[int]] = {}
-        mandatory: list[int] = []
         for j, v in enumerate(volumes):
             if v.group:
                 groups.setdefault(v.group, []).append(j)
-            else:
-                mandatory.append(j)
+        mandatory = np.ones(nvol, dtype=bool)
+        for members in groups.values():
+            mandatory[members] = False
+            m = np.array(members)
+            score = np.where(inactive[:, m], np.inf, sep[:, m])  # inactive member: no active row
+            # ties: fewer vertices
+            best = np.lexsort((np.broadcast_to(nverts[m], score.shape), -score), axis=1)[:, 0] if m.size > 1 else np.zeros(L, dtype=int)
+            chosen[:, m] = False
+            chosen[np.arange(L), m[best]] = True
+            rows_before += int(2 * nverts[m[best]].sum())
+        rows_before += int(2 * L * nverts[mandatory].sum())
 
-        w_mid = 0.5 * (w_lo + w_hi)
-        w_rad = 0.5 * (w_hi - w_lo)
-        min_d, min_l, min_v = np.inf, -1, -1
-        queries = 0
-        rows_before = 0
-        tfs = {}
-
-        def separation(li: int, l: int, j: int) -> float:
-            nonlocal queries
-            tf = tfs.get(l)
-            if tf is None:
-                tf = segment_transform(ra[l], rb[l])[0]
-                tfs[l] = tf
-            queries += 1
-            return capsule_volume_distance(links, l, tf, shapes[j])
-
-        for li, l in enumerate(links_idx):
-            chosen: list[tuple[int, float]] = []
-            for j in mandatory:
-                rows_before += 2 * int(nverts[j])
-                if skip[li, j]:
-                    continue
-                chosen.append((j, separation(li, l, j)))
-            for members in groups.values():
-                best_j, best_d = -1, -np.inf
-                for j in members:
-                    if skip[li, j]:
-                        best_j, best_d = j, np.inf
-                        break
-                    dj = separation(li, l, j)
-                    if dj > best_d or (dj == best_d and nverts[j] < nverts[best_j]):
-                        best_j, best_d = j, dj
-                rows_before += 2 * int(nverts[best_j])
-                if np.isfinite(best_d):
-                    chosen.append((best_j, best_d))
-            for j, dsep in chosen:
-                if dsep < min_d:
-                    min_d, min_l, min_v = dsep, int(l), j
-                f = max(dsep - margin, 0.0) ** 2
-                V = volumes[j].vertices
-                D = V - ra[l]  # (k, 3)
-                k = V.shape[0]
-                buf.ensure(2 * k)
-                c0 = buf.count
-                rows = buf.C[c0 : c0 + 2 * k]
-                np.matmul(D, Ja[l], out=rows[:k])  # (r - r_a)^T J_a
-                np.matmul(D, Jb[l], out=rows[k:])  # (r - r_a)^T J_b
-                rows[k:] -= AB[li] @ Ja[l]  # - (r_b - r_a)^T J_a
-                rows *= Ts
-                if preprocess:
-                    keep = rows @ w_mid + np.abs(rows) @ w_rad > f  # row-level exact test
-                    nk = int(keep.sum())
-                    if nk < 2 * k:
-                        rows[:nk] = rows[keep]
-                else:
-                    nk = 2 * k
-                buf.f[c0 : c0 + nk] = f
-                buf.link[c0 : c0 + nk] = l
-                buf.volume[c0 : c0 + nk] = j
-                buf.count += nk
-
-        # exact min distance: query skipped pairs that could still be closer than the minimum
+        # ---- exact f and the row-level test ------------------------------------------------
+        active = chosen & ~inactive
+        f_pair = np.where(np.isfinite(sep), np.maximum(sep - margin, 0.0) ** 2, 0.0)  # (L, V)
+        f_row = f_pair[:, vid]  # (L, K)
+        act_row = active[:, vid]
         if preprocess:
-            cand = np.argwhere(skip & (sep_lb < min_d))
-            for li, j in cand:
-                if sep_lb[li, j] >= min_d:
-                    continue
-                l = int(links_idx[li])
-                dj = separation(int(li), l, int(j))
-                if dj < min_d:
-                    min_d, min_l, min_v = dj, l, int(j)
+            keep1 = act_row & (worst1 > f_row)
+            keep2 = act_row & (worst2 > f_row)
+        else:
+            keep1 = keep2 = act_row
+        C = np.concatenate([R1[keep1], R2[keep2]])
+        f = np.concatenate([f_row[keep1], f_row[keep2]])
+        li1, ki1 = np.nonzero(keep1)
+        li2, ki2 = np.nonzero(keep2)
+        link = links_idx[np.concatenate([li1, li2])]
+        volume = vid[np.concatenate([ki1, ki2])]
 
-        n = buf.count
-        out = SafetyRows(buf.C[:n], buf.f[:n], buf.link[:n], buf.volume[:n], rows_before=rows_before,
-                         pairs_total=int(skip.size), pairs_skipped=int(skip.sum()), distance_queries=queries,
-                         min_distance=float(min_d), min_distance_link=min_l, min_distance_volume=min_v)
-        return out
+        # ---- smallest separation (exact: query undecided pairs that could be closer) -------
+        masked = np.where(chosen | ~inactive, sep, np.inf)
+        flat = int(np.argmin(masked))
+        min_d = float(masked.flat[flat])
+        cand = np.argwhere(~np.isfinite(sep) & (sep_lb < min_d))
+        if cand.size:
+            extra = np.zeros((L, nvol), dtype=bool)
+            extra[cand[:, 0], cand[:, 1]] = True
+            queries += self._separations(ws, links, data, volumes, links_idx, A, B, r_link, vol_r, nverts, extra, sep)
+            masked = np.where(np.isfinite(sep), sep, np.inf)
+            flat = int(np.argmin(masked))
+            min_d = float(masked.flat[flat])
+        li_min, vi_min = divmod(flat, nvol)
+        return SafetyRows(C, f, link, volume, rows_before=rows_before, pairs_total=L * nvol,
+                          pairs_skipped=int(inactive.sum()), distance_queries=queries, min_distance=min_d,
+                          min_distance_link=int(links_idx[li_min]) if np.isfinite(min_d) else -1,
+                          min_distance_volume=int(vi_min) if np.isfinite(min_d) else -1)
+
+    def _separations(self, ws: SafetyWorkspace, links: LinkShapes, data: RobotData, volumes: Sequence[SweptVolume],
+                     links_idx: np.ndarray, A: np.ndarray, B: np.ndarray, r_link: np.ndarray, vol_r: np.ndarray,
+                     nverts: np.ndarray, need: np.ndarray, sep: np.ndarray) -> int:
+        """Fill ``sep[l, j]`` (m, radii included) for pairs where ``need``; returns coal queries.
+
+        Balls and capsules (k <= 2) use the closed-form point/segment-segment distance,
+        vectorised (identical to coal's Sphere/Capsule results, tested; with
+        ``distance_backend="coal"`` coal is used for them too); hulls ask coal (GJK).
+        """
+        use_coal_for_all = self.params.distance_backend == "coal"
+        queries = 0
+        if not use_coal_for_all:
+            for k in (1, 2):
+                cols = np.flatnonzero((nverts == k) & need.any(axis=0))
+                if cols.size == 0:
+                    continue
+                P = np.array([volumes[j].vertices for j in cols])  # (c, k, 3)
+                if k == 1:
+                    d = segment_segment_distance(A[:, None, :], B[:, None, :], P[None, :, 0, :], P[None, :, 0, :])
+                else:
+                    d = segment_segment_distance(A[:, None, :], B[:, None, :], P[None, :, 0, :], P[None, :, 1, :])
+                vals = d - r_link[:, None] - vol_r[cols][None, :]
+                sub = need[:, cols]
+                sep[:, cols] = np.where(sub, vals, sep[:, cols])
+        hull_cols = np.flatnonzero(need.any(axis=0) & ((nverts >= 3) | use_coal_for_all))
+        if hull_cols.size == 0:
+            return 0
+        tfs: dict[int, object] = {}
+        for j in hull_cols:
+            shape = ws.cache.get(volumes[j])
+            for li in np.flatnonzero(need[:, j]):
+                l = int(links_idx[li])
+                tf = tfs.get(l)
+                if tf is None:
+                    tf = tfs[l] = segment_transform(data.r_a[l], data.r_b[l])[0]
+                sep[li, j] = capsule_volume_distance(links, l, tf, shape)
+                queries += 1
+        return queries
 
 
 def direct_row_values(model: RobotModel, data: RobotData, link: int, point: np.ndarray, qdot: np.ndarray,

@@ -159,10 +159,17 @@ class SafeTrajectoryController:
         self._tcpl = np.empty(6)
         self._tcpu = np.empty(6)
         self._u = np.zeros(n)
+        self._A_ls = np.empty((9, n))
+        self._b_ls = np.empty(9)
+        self._sqrt_w = tuple(float(np.sqrt(w)) for w in (self.params.weight_velocity, self.params.weight_position,
+                                                          self.params.weight_orientation))
         self._last_q: np.ndarray | None = None
         self._last_v: np.ndarray | None = None
         #: the last tick's safety rows (for tests, shields and metrics)
         self.last_rows: SafetyRows | None = None
+        #: set True to keep a copy of each tick's QP (H, g, C, l, u, lo, hi) in ``last_qp``
+        self.record_qp = False
+        self.last_qp: tuple[np.ndarray, ...] | None = None
 
     # ------------------------------------------------------------------ public API
     def reset(self) -> None:
@@ -246,6 +253,8 @@ class SafeTrajectoryController:
         ub /= norms
         lb[:6] /= norms[:6]
         t_asm = time.perf_counter()
+        if self.record_qp:
+            self.last_qp = (self._H.copy(), self._g.copy(), C.copy(), lb.copy(), ub.copy(), lo.copy(), hi.copy())
         outcome = self._qp.solve(self._H, self._g, C, lb, ub, lo, hi)
         t_solve = time.perf_counter()
         diag.stages_ms.update(kinematics=(t_kin - t) * 1e3, constraints=(t_rows - t_kin) * 1e3,
@@ -291,12 +300,19 @@ class SafeTrajectoryController:
         e_R = pin.log3(ref.rotation @ d.tcp_rotation.T)
         A_o = Ja
         b_o = -(v_a + dt * c_a - ref.angular_velocity - ko * e_R) / dt
-        wv, wp, wo = p.weight_velocity, p.weight_position, p.weight_orientation
-        H = self._H
-        np.matmul(wv * A_v.T, A_v, out=H)
-        H += wp * (A_p.T @ A_p) + wo * (A_o.T @ A_o)
-        H.flat[:: H.shape[0] + 1] += p.regularisation
-        self._g[:] = -(wv * A_v.T @ b_v + wp * A_p.T @ b_p + wo * A_o.T @ b_o)
+        # one stacked least-squares system: H = AᵀA + λI, g = -Aᵀb
+        Aall, ball = self._A_ls, self._b_ls
+        sv, sp, so = self._sqrt_w
+        np.multiply(A_v, sv, out=Aall[0:3])
+        np.multiply(A_p, sp, out=Aall[3:6])
+        np.multiply(A_o, so, out=Aall[6:9])
+        np.multiply(b_v, sv, out=ball[0:3])
+        np.multiply(b_p, sp, out=ball[3:6])
+        np.multiply(b_o, so, out=ball[6:9])
+        np.matmul(Aall.T, Aall, out=self._H)
+        self._H.flat[:: self._H.shape[0] + 1] += p.regularisation
+        np.matmul(Aall.T, ball, out=self._g)
+        self._g *= -1.0
 
     def _finish(self, q: np.ndarray, qdot: np.ndarray, u: np.ndarray, diag: TickDiagnostics) -> StepResult:
         dt = self.params.dt
@@ -338,12 +354,12 @@ def _as_vector(x, n: int) -> np.ndarray | None:
 
 
 def _volumes_problem(volumes) -> str | None:
+    """Reason the obstacle list is unusable, else None. A SweptVolume is finite by construction
+    (validated, read-only vertices), so only the types need checking here."""
     try:
         for i, v in enumerate(volumes):
             if not isinstance(v, SweptVolume):
                 return f"obstacle {i} is a {type(v).__name__}, not a SweptVolume"
-            if not (np.all(np.isfinite(v.vertices)) and np.isfinite(v.radius)):
-                return f"obstacle {i} ({v.label}) is not finite"
     except TypeError:
         return "obstacles are not a sequence of SweptVolume"
     return None
