@@ -1,0 +1,218 @@
+"""Pereira & Althoff section III-C joint-space occupancy ``Γ_JS`` (predictor ``"js"``).
+
+1. Joint intervals of each arm's four DOFs (this model's ``alpha1..alpha4``, see
+   :mod:`safe_traj.human.model`) over the ABSOLUTE interval ``[t_a, t_b]``: position, velocity
+   and acceleration interval models intersected (III-C.3,
+   :func:`~safe_traj.human.reachability.joint.pereira_intervals`), with the measurement
+   uncertainties ``δq, δq̇`` in the initial sets.
+2. Conversion to task space (III-C.4) with the sweep machinery of Ragaglia's Algorithm 2
+   (:mod:`.sweep`): the arm segment is swept through ``alpha4, alpha3, alpha2, alpha1`` about
+   their current world axes. This takes the place of the method of Pereira's ref. [22].
+3. Moving shoulder frame (III-C.5): the result is put at the end of a revolute joint about the
+   torso's angular-velocity axis ``b_S`` through the shoulder, range ``[|ω| t_a, |ω| t_b]``, and
+   a prismatic joint along the shoulder velocity ``ẋ_S``, range ``[|ẋ_S| t_a, |ẋ_S| t_b]``.
+4. Error ball (III-C.5): ``(a_S,max + u_max r_max) t_b² / 2`` for the non-constant frame
+   velocities, plus (our addition, same argument) the shoulder position/velocity uncertainty
+   ``δy + δẏ t_b``, the torso angle/rate uncertainty ``r_max (δφ + δω t_b)``.
+
+Parts: ``r_upper_arm, r_forearm, l_upper_arm, l_forearm`` (radius ``arm_radius``, Pereira
+III-A: 0.1 m), ``r_hand, l_hand`` (the swept wrist with ``hand_radius`` 0.205 m), and ``head``,
+``thorax``. Pereira predicts head/torso with the Cartesian acceleration model; here they are the
+torso segments (neck frame, no joints) carried by the same moving-frame extension and error ball
+with ``r_max`` = their largest distance from the neck, which is sound under the same bounds and
+keeps ``js`` self-contained (combine with ``acc`` to reproduce the paper).
+
+Conservative if: each arm joint independently respects its position, velocity and acceleration
+bounds; the true initial joint state is within ``δq, δq̇`` of the estimate; the shoulder (neck)
+point accelerates at most ``shoulder_acc_max``; the torso frame's angular acceleration is at
+most ``frame_angular_acc_max``; the estimated shoulder position/velocity and torso angles/rates
+are within their stated uncertainties; the body lies within the radii of its segments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from safe_traj.errors import ConfigurationError
+from safe_traj.geometry.volume import SweptVolume
+from safe_traj.human.limits import DofBounds, HumanLimits
+from safe_traj.human.model import (
+    L1, L2, L3, L4, R1, R2, R3, R4, RHO, THETA, HumanDimensions, HumanModel, PointIndex,
+)
+from safe_traj.human.occupancy.base import check_interval, group_name
+from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, SweptSet
+from safe_traj.human.reachability.joint import pereira_intervals
+from safe_traj.human.state import HumanEstimate
+
+
+def _default_joint(i: int) -> DofBounds:
+    lim = HumanLimits.ragaglia2018()
+    b = lim[R1 + i]
+    vel, acc = ((10.0, 200.0), (10.0, 200.0), (10.0, 200.0), (15.0, 300.0))[i]
+    return DofBounds(b.pos_min, b.pos_max, -vel, vel, -acc, acc)
+
+
+@dataclass(frozen=True)
+class JointSpaceParams:
+    """Parameters of the ``js`` predictor (SI units, validated).
+
+    Joint bounds ``alpha1..alpha4`` (:class:`DofBounds`, rad, rad/s, rad/s^2; the same for both
+    arms). Uncertainties (Pereira IV: 0.01 rad, 0.1 rad/s, 0.002 m, 0.02 m/s):
+    ``joint_position_uncertainty`` (rad), ``joint_velocity_uncertainty`` (rad/s),
+    ``shoulder_position_uncertainty`` (m), ``shoulder_velocity_uncertainty`` (m/s),
+    ``frame_angle_uncertainty`` (rad), ``frame_rate_uncertainty`` (rad/s).
+    Frame motion bounds: ``shoulder_acc_max`` ``a_S,max`` (m/s^2), ``frame_angular_acc_max``
+    ``u_max`` (rad/s^2). Radii (m): ``arm_radius`` 0.1, ``hand_radius`` 0.205 (0 = no hand part),
+    ``head_radius`` 0.12, ``thorax_radius`` 0.15. Sweep: ``max_arc`` (rad), ``sagitta_tol`` (m),
+    ``hull_threshold``.
+
+    Default (:meth:`default`): positions of eq. (34) (Table 1); velocity/acceleration bounds are
+    literature-scale magnitudes of fast reflex-like arm motion (shoulder 10 rad/s, 200 rad/s^2;
+    elbow 15 rad/s, 300 rad/s^2; peak elbow speeds of throwing exceed 30 rad/s, so these are not
+    worst cases for sport); ``a_S,max = 15 m/s^2``, ``u_max = 50 rad/s^2``. Pereira & Althoff fit
+    these from extreme-motion data and do not print them: use a fitted preset where available.
+    """
+
+    alpha1: DofBounds = field(default_factory=lambda: _default_joint(0))
+    alpha2: DofBounds = field(default_factory=lambda: _default_joint(1))
+    alpha3: DofBounds = field(default_factory=lambda: _default_joint(2))
+    alpha4: DofBounds = field(default_factory=lambda: _default_joint(3))
+    joint_position_uncertainty: float = 0.01
+    joint_velocity_uncertainty: float = 0.1
+    shoulder_position_uncertainty: float = 0.002
+    shoulder_velocity_uncertainty: float = 0.02
+    frame_angle_uncertainty: float = 0.01
+    frame_rate_uncertainty: float = 0.1
+    shoulder_acc_max: float = 15.0
+    frame_angular_acc_max: float = 50.0
+    arm_radius: float = 0.1
+    hand_radius: float = 0.205
+    head_radius: float = 0.12
+    thorax_radius: float = 0.15
+    max_arc: float = DEFAULT_MAX_ARC
+    sagitta_tol: float = 0.001
+    hull_threshold: int = 40
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name.startswith("alpha"):
+                if not isinstance(v, DofBounds):
+                    raise ConfigurationError(f"JointSpaceParams.{f.name} must be DofBounds")
+                continue
+            if f.name == "hull_threshold":
+                if int(v) < 4:
+                    raise ConfigurationError(f"JointSpaceParams.hull_threshold must be >= 4, got {v!r}")
+                continue
+            fv = float(v)
+            if not np.isfinite(fv) or fv < 0.0:
+                raise ConfigurationError(f"JointSpaceParams.{f.name} must be finite and >= 0, got {v!r}")
+            object.__setattr__(self, f.name, fv)
+        if not 0.0 < self.max_arc < np.pi:
+            raise ConfigurationError(f"JointSpaceParams.max_arc must be in (0, pi), got {self.max_arc!r}")
+
+    @classmethod
+    def default(cls) -> "JointSpaceParams":
+        return cls()
+
+    def joint_arrays(self) -> dict[str, np.ndarray]:
+        js = (self.alpha1, self.alpha2, self.alpha3, self.alpha4)
+        return {k: np.array([getattr(b, k) for b in js]) for k in
+                ("pos_min", "pos_max", "vel_min", "vel_max", "acc_min", "acc_max")}
+
+
+_ARMS = (
+    ("r", (R1, R2, R3, R4), PointIndex.R_SHOULDER, PointIndex.R_ELBOW, PointIndex.R_WRIST),
+    ("l", (L1, L2, L3, L4), PointIndex.L_SHOULDER, PointIndex.L_ELBOW, PointIndex.L_WRIST),
+)
+
+
+class JointSpacePredictor:
+    """``Γ_JS`` of Pereira & Althoff III-C over ``[t_a, t_b]`` (module docstring)."""
+
+    name = "js"
+
+    def __init__(self, params: JointSpaceParams | None = None) -> None:
+        self.params = params if params is not None else JointSpaceParams.default()
+        self._models: dict[HumanDimensions, HumanModel] = {}
+
+    def _model(self, dims: HumanDimensions) -> HumanModel:
+        m = self._models.get(dims)
+        if m is None:
+            m = self._models[dims] = HumanModel(dims)
+        return m
+
+    def arm_intervals(self, estimate: HumanEstimate, t_a: float, t_b: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per arm (``"r"``, ``"l"``) the intersected intervals ``(lo, hi)`` of ``alpha1..alpha4``."""
+        a = self.params.joint_arrays()
+        out = {}
+        for side, dofs, *_ in _ARMS:
+            lo, hi, _ = pereira_intervals(
+                estimate.p[list(dofs)], estimate.pdot[list(dofs)], a["pos_min"], a["pos_max"], a["vel_min"],
+                a["vel_max"], a["acc_min"], a["acc_max"], t_a, t_b,
+                self.params.joint_position_uncertainty, self.params.joint_velocity_uncertainty)
+            out[side] = (lo, hi)
+        return out
+
+    def _frame_motion(self, s: SweptSet, origin: np.ndarray, w: np.ndarray, v: np.ndarray, t_a: float, t_b: float) -> None:
+        prm = self.params
+        wn = float(np.linalg.norm(w))
+        if wn > 0.0:
+            s.rot(w / wn, origin, wn * t_a, wn * t_b, prm.max_arc, prm.sagitta_tol)
+        vn = float(np.linalg.norm(v))
+        if vn > 0.0:
+            s.lin(v / vn, vn * t_a, vn * t_b)
+
+    def _error_radius(self, r_max: float, t_b: float) -> float:
+        prm = self.params
+        return (prm.shoulder_position_uncertainty + prm.shoulder_velocity_uncertainty * t_b
+                + (prm.shoulder_acc_max + prm.frame_angular_acc_max * r_max) * t_b * t_b / 2.0
+                + r_max * (prm.frame_angle_uncertainty + prm.frame_rate_uncertainty * t_b))
+
+    def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
+        t_a, t_b = check_interval(t_a, t_b)
+        prm = self.params
+        p, pd = estimate.p, estimate.pdot
+        model = self._model(estimate.dimensions)
+        dims = estimate.dimensions
+        fr = model.frames(p)
+        pts, axes, origins = fr.points[0], fr.axes[0], fr.origins[0]
+        vel = estimate.point_velocities
+        # torso-frame angular velocity: theta_dot z + rho_dot y_B
+        w = pd[THETA] * axes[THETA] + pd[RHO] * axes[RHO]
+        err = estimate.position_error()
+        ivals = self.arm_intervals(estimate, t_a, t_b)
+        out: list[SweptVolume] = []
+        hid = estimate.human_id
+
+        def emit(part: str, s: SweptSet, radius: float) -> None:
+            v, slack = s.finish()
+            out.append(SweptVolume(v, radius + slack, part=part, model=self.name, group=group_name(hid, part)))
+
+        # head and thorax: rigid in the torso frame at the neck
+        neck = pts[PointIndex.NECK]
+        for part, idx, rad in (("head", [PointIndex.NECK, PointIndex.HEAD], prm.head_radius),
+                               ("thorax", [PointIndex.HIP, PointIndex.NECK, PointIndex.R_SHOULDER, PointIndex.L_SHOULDER],
+                                prm.thorax_radius)):
+            s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
+            r_max = float(np.sqrt(((pts[idx] - neck) ** 2).sum(axis=1)).max())
+            self._frame_motion(s, neck, w, vel[PointIndex.NECK], t_a, t_b)
+            emit(part, s, rad + self._error_radius(r_max, t_b) + float(err[idx].max()))
+        for side, dofs, ish, iel, iwr in _ARMS:
+            lo, hi = ivals[side]
+            d_lo, d_hi = lo - p[list(dofs)], hi - p[list(dofs)]
+            sh = pts[ish]
+            specs = [(f"{side}_upper_arm", [ish, iel], (1, 0), dims.upper_arm_length, prm.arm_radius),
+                     (f"{side}_forearm", [iel, iwr], (3, 2, 1, 0), dims.arm_length, prm.arm_radius)]
+            if prm.hand_radius > 0.0:
+                specs.append((f"{side}_hand", [iwr], (3, 2, 1, 0), dims.arm_length, prm.hand_radius))
+            for part, idx, chain, r_max, rad in specs:
+                s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
+                for k in chain:
+                    j = dofs[k]
+                    s.rot(axes[j], origins[j], d_lo[k], d_hi[k], prm.max_arc, prm.sagitta_tol)
+                self._frame_motion(s, sh, w, vel[ish], t_a, t_b)
+                emit(part, s, rad + self._error_radius(r_max, t_b) + float(err[idx].max()))
+        return out
