@@ -146,3 +146,17 @@ def test_tracker_output_always_within_limits(jumps, conf, gaps):
                 _assert_estimate_admissible(tracker, est)
         pts = hm.points(motion.state(t)[0]) + jumps[i]
         tracker.push(SkeletonFrame(0, t, pts, conf[i]))
+
+
+@settings(max_examples=100, deadline=None)
+@given(a1=st.floats(-0.5, 3.0), a2=st.floats(-1.5, 3.0))
+def test_inline_eq34_coefficients_match_limits_module(a1, a2):
+    from safe_traj.human.fusion import saturation as sat
+    from safe_traj.human.limits import alpha2_range, alpha3_range
+
+    l2, h2 = alpha2_range(a1)
+    l3, h3 = alpha3_range(a1, a2)
+    assert math.isclose(sat._A2_LO0 + a1 / 3.0, float(l2), abs_tol=1e-12)
+    assert math.isclose(sat._A2_HI0 - a1 / 6.0, float(h2), abs_tol=1e-12)
+    assert math.isclose(sat._A3_LO0 + 7 * a1 / 9 - a2 / 9 + sat._A3_LO_K * a1 * a2, float(l3), abs_tol=1e-12)
+    assert math.isclose(sat._A3_HI0 + 4 * a1 / 9 - 5 * a2 / 9 + sat._A3_HI_K * a1 * a2, float(h3), abs_tol=1e-12)

@@ -233,6 +233,10 @@ class FusionModel:
         object.__setattr__(self, "G4_linear", _readonly(process_noise_diag(prm.process_sigma_linear, prm.dt)))
         object.__setattr__(self, "G4_angular", _readonly(process_noise_diag(prm.process_sigma_angular, prm.dt)))
         object.__setattr__(self, "dependency", _readonly(dep))
+        object.__setattr__(self, "FT4", _readonly(self.F4.T.copy()))
+        object.__setattr__(self, "FFT", _readonly(np.kron(self.F4, self.F4).T.copy()))
+        object.__setattr__(self, "G_flat", _readonly(self._g_flat(prm.dt)))
+        object.__setattr__(self, "angular_f", _readonly(angular.astype(float)))
         object.__setattr__(self, "default_dimensions", _readonly(dvec))
 
     # typed attributes set in __post_init__ (declared for type checkers)
@@ -244,6 +248,18 @@ class FusionModel:
     G4_angular: np.ndarray = field(init=False, repr=False)
     dependency: np.ndarray = field(init=False, repr=False)
     default_dimensions: np.ndarray = field(init=False, repr=False)
+    FT4: np.ndarray = field(init=False, repr=False)
+    FFT: np.ndarray = field(init=False, repr=False)
+    G_flat: np.ndarray = field(init=False, repr=False)
+    angular_f: np.ndarray = field(init=False, repr=False)
+
+    def _g_flat(self, dt: float) -> np.ndarray:
+        """(18, 16) G of eq. (44) as flattened 4x4 diagonal blocks per channel."""
+        g = self.process_noise(dt)
+        out = np.zeros((N_CHANNELS, N_DERIVATIVES, N_DERIVATIVES))
+        for d in range(N_DERIVATIVES):
+            out[:, d, d] = g[:, d]
+        return out.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)
 
     def process_noise(self, dt: float) -> np.ndarray:
         """(18, 4) diagonal of G (eq. 44) per channel for a step dt (s)."""
@@ -280,10 +296,8 @@ class TrackData:
         self.z_valid = np.zeros((n, N_CHANNELS), dtype=bool)
         self.z_t = np.full(n, -math.inf)
         self.z_reuse = np.zeros(n, dtype=np.int64)
-        self.g = model.process_noise(model.params.dt)
-        self._g_dt = model.params.dt
-        self._F = model.F4.copy()
-        self._FT = model.F4.T.copy()
+        self._P_flat = self.P.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)  # a view
+        self._h = np.ones(N_DERIVATIVES)
         # counters (diagnostics)
         self.n_ticks = 0
         self.n_measurement_updates = 0
@@ -318,34 +332,30 @@ def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: n
 
 
 def predict(model: FusionModel, data: TrackData, t: float) -> None:
-    """A-priori step to time t (eqs. 48-49): s <- F s, P <- F P F^T + G, per channel block."""
+    """A-priori step to time t (eqs. 48-49): s <- F s, P <- F P F^T + G, per channel block.
+
+    The same 4x4 Taylor F applies to every channel (a length channel has zero derivative
+    entries, which F keeps zero), so the step is one (18, 4) x (4, 4) product for the state and,
+    with vec(F P F^T) = (F kron F) vec(P), one (18, 16) x (16, 16) product for the covariance."""
     dt = float(t) - data.t
     if dt < 0.0:
         raise InputError(f"filter time must not go backwards: {t} < {data.t}")
     if dt == 0.0:
         return
-    if dt != model.params.dt:
-        F = taylor_transition(dt)
-        g = model.process_noise(dt)
+    if abs(dt - model.params.dt) <= 1e-9:  # nominal tick (t = k * dt is not exact in floating point)
+        FT, FFT, G = model.FT4, model.FFT, model.G_flat
     else:
-        F = model.F4
-        if data._g_dt != dt:
-            data.g = model.process_noise(dt)
-            data._g_dt = dt
-        g = data.g
-    S, P = data.S, data.P
-    j = slice(0, N_DOF)
-    S[j] = S[j] @ F.T
-    P[j] = F @ P[j] @ F.T
-    P[:, 0, 0] += g[:, 0]
-    P[j, 1, 1] += g[j, 1]
-    P[j, 2, 2] += g[j, 2]
-    P[j, 3, 3] += g[j, 3]
+        F = taylor_transition(dt)
+        FT, FFT, G = F.T, np.kron(F, F).T, model._g_flat(dt)
+    data.S[...] = data.S @ FT
+    Pf = data._P_flat
+    Pf[...] = Pf @ FFT
+    Pf += G
     data.t = float(t)
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
+_TWO_PI = 2.0 * math.pi
+_INV_TWO_PI = 1.0 / _TWO_PI
 
 
 def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
@@ -358,27 +368,36 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
     t = data.t if t is None else float(t)
     prm = model.params
     S, P = data.S, data.P
+    h = data._h
+    once = prm.reuse == "once"
+    max_age = prm.max_measurement_age_s
     used = 0
     for i in range(model.n_sensors):
-        age = t - data.z_t[i]
-        if not (0.0 <= age <= prm.max_measurement_age_s):
+        age = t - float(data.z_t[i])
+        if not (0.0 <= age <= max_age):
             continue
         reuse = int(data.z_reuse[i])
-        if prm.reuse == "once" and reuse > 0:
+        if once and reuse > 0:
             continue
-        valid = data.z_valid[i]
         data.z_reuse[i] = reuse + 1
-        if not valid.any():
+        valid = data.z_valid[i]
+        nv = int(np.count_nonzero(valid))
+        if nv == 0:
             continue
-        h = np.array([1.0, -age, 0.5 * age * age, -age * age * age / 6.0])
+        h[1] = -age
+        h[2] = 0.5 * age * age
+        h[3] = -age * age * age / 6.0
         y = data.z[i] - S @ h
-        y[model.angular] = _wrap(y[model.angular])
-        PH = P @ h  # (18, 4)
-        s_inn = PH @ h + model.sigma_z2 * (1.0 + reuse)
-        k = PH * (valid / s_inn)[:, None]  # eq. (53), invalid rows removed (eq. 58)
-        S += k * np.where(valid, y, 0.0)[:, None]  # eq. (54)
+        if np.abs(y).max() > math.pi:  # rare: wrap the angle innovations to (-pi, pi]
+            y -= _TWO_PI * np.round(y * _INV_TWO_PI) * model.angular_f
+        PH = P @ h  # (18, 4) = P H^T per channel
+        s_inn = PH @ h
+        s_inn += model.sigma_z2 * (1.0 + reuse)  # saw-tooth R_k (section 4.1.1)
+        w = valid / s_inn  # eq. (53); invalid rows removed (eq. 58)
+        k = PH * w[:, None]
+        S += k * y[:, None]  # eq. (54)
         P -= k[:, :, None] * PH[:, None, :]  # eq. (55): P - K (H P)
-        used += int(valid.sum())
+        used += nv
     if used:
         data.n_measurement_updates += 1
         data.last_update_t = t

@@ -141,48 +141,56 @@ class SaturationBounds:
         return lo, hi
 
 
-def _clip_inside(x: float, lo: float, hi: float) -> float:
-    if lo > hi:  # empty coupled range (should not happen for eq. 34): take the middle
-        return 0.5 * (lo + hi)
-    lo_s = lo + _EPS if math.isfinite(lo) else lo
-    hi_s = hi - _EPS if math.isfinite(hi) else hi
-    if lo_s > hi_s:
-        return 0.5 * (lo + hi)
-    return min(max(x, lo_s), hi_s)
+# eq. (34b, 34c) in radians, the same coefficients as safe_traj.human.limits.alpha2_range /
+# alpha3_range (tests/fusion/test_saturation.py checks the equality)
+_DEG = math.pi / 180.0
+_A2_LO0, _A2_HI0 = -43.0 * _DEG, 153.0 * _DEG
+_A3_LO0, _A3_HI0 = -90.0 * _DEG, 60.0 * _DEG
+_A3_LO_K, _A3_HI_K = 2.0 / (810.0 * _DEG), 5.0 / (810.0 * _DEG)
+
+
+def _boxes(b: SaturationBounds) -> tuple[np.ndarray, ...]:
+    """Cached (12,) boxes: positions shrunk by eps (theta free if periodic), joint velocity and
+    acceleration boxes with x, y free (they are saturated in the body frame instead)."""
+    cached = b.__dict__.get("_boxes_cache")
+    if cached is not None:
+        return cached
+    plo = np.where(np.isfinite(b.pos_min), b.pos_min + _EPS, b.pos_min)
+    phi = np.where(np.isfinite(b.pos_max), b.pos_max - _EPS, b.pos_max)
+    if b.theta_periodic:
+        plo[2], phi[2] = -math.inf, math.inf
+    vlo, vhi = b.vel_min.copy(), b.vel_max.copy()
+    alo, ahi = b.acc_min.copy(), b.acc_max.copy()
+    for arr, val in ((vlo, -math.inf), (vhi, math.inf), (alo, -math.inf), (ahi, math.inf)):
+        arr[:2] = val
+    cached = (plo, phi, vlo, vhi, alo, ahi)
+    object.__setattr__(b, "_boxes_cache", cached)
+    return cached
 
 
 def saturate_positions(b: SaturationBounds, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. (62) in place on p (12,), with coupled shoulders and periodic theta.
-    Returns the (lo, hi) position bounds used (for eqs. 63-64)."""
+    """Eq. (62) in place on p (12,), with coupled shoulders (eq. 34, both arms at once) and
+    periodic theta. Returns the (lo, hi) position bounds used (for eqs. 63-64)."""
+    plo, phi = _boxes(b)[:2]
     if b.theta_periodic:
-        p[2] = (p[2] + math.pi) % (2.0 * math.pi) - math.pi
-    lo = b.pos_min.copy()
-    hi = b.pos_max.copy()
-    if b.theta_periodic:
-        lo[2], hi[2] = -math.inf, math.inf
-    # independent DOFs first (vectorised), then the coupled chain per arm
-    np.clip(p, np.where(np.isfinite(lo), lo + _EPS, lo), np.where(np.isfinite(hi), hi - _EPS, hi), out=p)
+        th = float(p[2])
+        if not (-math.pi <= th < math.pi):
+            p[2] = (th + math.pi) % (2.0 * math.pi) - math.pi
+    np.minimum(np.maximum(p, plo, out=p), phi, out=p)
+    lo, hi = plo.copy(), phi.copy()
     if b.coupled_shoulder:
+        # two arms: plain floats are much faster than numpy on 2-element arrays
         for s in ARM_STARTS:
-            l2, h2 = shoulder_alpha2_range(p[s])
-            lo[s + 1] = max(lo[s + 1], float(l2))
-            hi[s + 1] = min(hi[s + 1], float(h2))
-            p[s + 1] = _clip_inside(p[s + 1], lo[s + 1], hi[s + 1])
-            l3, h3 = shoulder_alpha3_range(p[s], p[s + 1])
-            lo[s + 2] = max(lo[s + 2], float(l3))
-            hi[s + 2] = min(hi[s + 2], float(h3))
-            p[s + 2] = _clip_inside(p[s + 2], lo[s + 2], hi[s + 2])
+            a1 = float(p[s])
+            lo2 = max(float(plo[s + 1]), _A2_LO0 + a1 / 3.0 + _EPS)  # eq. (34b)
+            hi2 = max(min(float(phi[s + 1]), _A2_HI0 - a1 / 6.0 - _EPS), lo2)  # never empty on (34a)
+            a2 = min(max(float(p[s + 1]), lo2), hi2)
+            p[s + 1] = a2
+            lo3 = max(float(plo[s + 2]), _A3_LO0 + 7.0 * a1 / 9.0 - a2 / 9.0 + _A3_LO_K * a1 * a2 + _EPS)  # (34c)
+            hi3 = max(min(float(phi[s + 2]), _A3_HI0 + 4.0 * a1 / 9.0 - 5.0 * a2 / 9.0 + _A3_HI_K * a1 * a2 - _EPS), lo3)
+            p[s + 2] = min(max(float(p[s + 2]), lo3), hi3)
+            lo[s + 1], hi[s + 1], lo[s + 2], hi[s + 2] = lo2, hi2, lo3, hi3
     return lo, hi
-
-
-def _box_step(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, x_lo: np.ndarray, x_hi: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Effective bounds of eqs. (63)-(64): derivative bounds tightened so one step stays in [lo, hi]."""
-    with np.errstate(invalid="ignore"):
-        e_lo = np.maximum(x_lo, (lo - x) / dt)
-        e_hi = np.minimum(x_hi, (hi - x) / dt)
-    # rounding can make them cross by ~1e-16 when x sits on a bound
-    e_hi = np.maximum(e_hi, e_lo)
-    return e_lo, e_hi
 
 
 def _walk_clip(vx: float, vy: float, theta: float, lim: tuple[float, float, float, float]) -> tuple[float, float]:
@@ -200,27 +208,29 @@ def _walk_clip(vx: float, vy: float, theta: float, lim: tuple[float, float, floa
 def saturate(b: SaturationBounds, S: np.ndarray, dt: float) -> int:
     """Algorithm 3 lines 8-10 in place on the filter state ``S`` (18, 4) (columns p, p', p'', p''';
     rows 12 DOFs then 6 lengths). Returns how many values were changed (diagnostics)."""
+    _, _, vlo_box, vhi_box, alo_box, ahi_box = _boxes(b)
     before = S[:, :3].copy()
     p = S[:N_DOF, 0]
     v = S[:N_DOF, 1]
     a = S[:N_DOF, 2]
+    inv_dt = 1.0 / dt
     # 1. positions (eq. 62)
     lo, hi = saturate_positions(b, p)
-    S[N_DOF:, 0] = np.clip(S[N_DOF:, 0], b.lengths_min, b.lengths_max)
+    lengths = S[N_DOF:, 0]
+    np.minimum(np.maximum(lengths, b.lengths_min, out=lengths), b.lengths_max, out=lengths)
+    th = float(p[2])
     # 2. velocities (eqs. 63-65); walking DOFs in the body frame (eq. 33)
-    vx, vy = _walk_clip(float(v[0]), float(v[1]), float(p[2]), b.walk_vel)
-    v[0], v[1] = vx, vy
-    v_lo, v_hi = _box_step(p, lo, hi, b.vel_min, b.vel_max, dt)
-    v_lo[:2], v_hi[:2] = -math.inf, math.inf  # x, y handled above (their position box is +-inf)
-    if b.theta_periodic:
-        v_lo[2], v_hi[2] = b.vel_min[2], b.vel_max[2]
-    np.clip(v, v_lo, v_hi, out=v)
-    # 3. accelerations, same rule one order up
-    ax, ay = _walk_clip(float(a[0]), float(a[1]), float(p[2]), b.walk_acc)
-    a[0], a[1] = ax, ay
-    a_lo, a_hi = _box_step(v, v_lo, v_hi, b.acc_min, b.acc_max, dt)
-    a_lo[:2], a_hi[:2] = -math.inf, math.inf
-    np.clip(a, a_lo, a_hi, out=a)
+    v[0], v[1] = _walk_clip(float(v[0]), float(v[1]), th, b.walk_vel)
+    v_lo = np.maximum(vlo_box, (lo - p) * inv_dt)
+    v_hi = np.minimum(vhi_box, (hi - p) * inv_dt)
+    np.maximum(v_hi, v_lo, out=v_hi)  # rounding when p sits on a bound
+    np.minimum(np.maximum(v, v_lo, out=v), v_hi, out=v)
+    # 3. accelerations, the same rule one order up
+    a[0], a[1] = _walk_clip(float(a[0]), float(a[1]), th, b.walk_acc)
+    a_lo = np.maximum(alo_box, (v_lo - v) * inv_dt)
+    a_hi = np.minimum(ahi_box, (v_hi - v) * inv_dt)
+    np.maximum(a_hi, a_lo, out=a_hi)
+    np.minimum(np.maximum(a, a_lo, out=a), a_hi, out=a)
     return int(np.count_nonzero(S[:, :3] != before))
 
 
