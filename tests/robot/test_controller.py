@@ -181,7 +181,8 @@ def test_forced_solver_failure_and_infeasibility_brake(irb140):
     irb140.forward(data, q, v)
     touching = SweptVolume.ball(data.r_b[3], 0.05)
     res = ctrl.step(q, v * 3, [touching], ref)
-    assert res.diagnostics.brake and res.diagnostics.status == "brake_infeasible", res.diagnostics
+    assert res.diagnostics.brake and res.diagnostics.status in ("brake_infeasible", "brake_solver_failure"), res.diagnostics
+    assert "QP" in res.diagnostics.reason
     np.testing.assert_allclose(res.u, brake_command(v * 3, irb140.limits.accel_max, 0.004))
 
 

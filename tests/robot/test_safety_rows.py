@@ -165,3 +165,22 @@ def test_alternatives_use_one_member_and_stay_sound(irb140, rng):
     assert all(len(s) == 1 for s in per_link.values())
     # the farther (less restrictive) member is chosen for every link here
     assert all(s == {1} for s in per_link.values())
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_closed_form_primitive_distances_equal_coal(irb140, seed):
+    """The 'auto' backend (closed form for balls/capsules) gives coal's rows and distances."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(seed)
+    q, v, d = _setup(irb140, rng)
+    vols = [_random_volume(rng, d.tcp_position, k=int(rng.integers(1, 3))) for _ in range(4)]
+    inf = np.full(irb140.nq, 1e3)
+    out = []
+    for backend in ("auto", "coal"):
+        b = SafetyConstraintBuilder(irb140, replace(PARAMS, distance_backend=backend))
+        rows = b.build(b.create_workspace(), b.link_shapes(), d, vols, -inf, inf, preprocess=False)
+        out.append((rows.f.copy(), rows.min_distance))
+    np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-9)
+    assert out[0][1] == pytest.approx(out[1][1], abs=1e-7)

@@ -5,7 +5,8 @@ variables but a varying number of safety rows. ProxQP's dense solver fixes its d
 construction, so rows are padded to a capacity (zero rows with infinite bounds) that doubles,
 with one reallocation, when a tick needs more: no allocation in the steady state.
 
-Warm start from the previous tick's solution. ProxQP 0.8 has been seen to report false primal
+Warm start from the previous tick's solution (never before the first successful solve: ProxQP
+0.8 segfaults when asked to warm-start without a previous result). ProxQP 0.8 has been seen to report false primal
 infeasibility on warm starts (about 4 in 1,000 ticks of a feasible problem), so on any status
 other than solved the tick retries once from a cold start before declaring failure.
 """
@@ -52,6 +53,11 @@ class DenseQP:
         s.eps_abs = self.eps_abs
         s.eps_rel = 0.0
         s.max_iter = self.max_iter
+        # ProxQP's default primal-infeasibility certificate (1e-4) fires on feasible but
+        # degenerate safety-row sets (many rows through one point when f = 0, robot at rest);
+        # DAQP, quadprog and an LP all find them feasible. A tight threshold removes those false
+        # alarms; a truly infeasible tick then ends at max_iter and brakes all the same.
+        s.eps_primal_inf = 1e-12
         s.verbose = False
         s.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
         self._initialised = False
