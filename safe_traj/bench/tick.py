@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     clock = ProgressClock(path)
     n = args.ticks
     tick = np.empty(n)
-    stages = {k: np.empty(n) for k in ("kinematics", "constraints", "assembly", "solve")}
+    stages = {k: np.empty(n) for k in ("kinematics", "distances", "constraints", "assembly", "solve")}
     rows_b = np.empty(n)
     rows_a = np.empty(n)
     brakes = retries = 0

@@ -122,12 +122,17 @@ class SweptVolume:
 
 
 def _merge_coincident(v: np.ndarray) -> np.ndarray:
-    """Drop vertices within MERGE_TOLERANCE_M of an earlier one (keeps the hull unchanged)."""
-    keep = np.ones(len(v), dtype=bool)
-    # O(k^2) is fine: k is a few dozen and this runs once per volume.
-    d2 = ((v[:, None, :] - v[None, :, :]) ** 2).sum(axis=2)
-    tol2 = MERGE_TOLERANCE_M**2
-    for i in range(1, len(v)):
-        if np.any(d2[i, :i][keep[:i]] <= tol2):
-            keep[i] = False
-    return v[keep]
+    """Drop repeated vertices (equal on a MERGE_TOLERANCE_M grid); keeps the hull unchanged.
+
+    Vectorised (sort + adjacent difference): volumes are built every tick by the predictors.
+    Two points closer than the tolerance but on either side of a grid line stay separate,
+    which only costs a redundant row.
+    """
+    key = np.round(v / MERGE_TOLERANCE_M)
+    order = np.lexsort(key.T[::-1])
+    ks = key[order]
+    first = np.ones(len(v), dtype=bool)
+    first[1:] = np.any(ks[1:] != ks[:-1], axis=1)
+    if first.all():
+        return v
+    return v[np.sort(order[first])]

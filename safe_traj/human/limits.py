@@ -17,6 +17,7 @@ bounds (the reachability code does this). ``theta`` is periodic: its position bo
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import cached_property
 
 import numpy as np
 
@@ -68,12 +69,14 @@ def shoulder_interval_bounds(
     lies inside. Exact for the box (34b is linear, 34c bilinear: extremes at corners);
     conservative (larger) for the admissible region inside it.
     """
-    l2 = alpha2_range(np.stack([np.asarray(a1_lo, float), np.asarray(a1_hi, float)]))
-    a2_min = l2[0].min(axis=0)
-    a2_max = l2[1].max(axis=0)
-    a3_min = _bilinear_range_on_box(lambda a, b: alpha3_range(a, b)[0], a1_lo, a1_hi, a2_lo, a2_hi)[0]
-    a3_max = _bilinear_range_on_box(lambda a, b: alpha3_range(a, b)[1], a1_lo, a1_hi, a2_lo, a2_hi)[1]
-    return (a2_min, a2_max), (a3_min, a3_max)
+    a1_lo, a1_hi = np.asarray(a1_lo, float), np.asarray(a1_hi, float)
+    # (34b): lower bound increasing, upper bound decreasing in alpha1
+    a2_min = -43.0 * _D + np.minimum(a1_lo, a1_hi) / 3.0
+    a2_max = 153.0 * _D - np.minimum(a1_lo, a1_hi) / 6.0
+    A1 = np.stack([a1_lo, a1_lo, a1_hi, a1_hi])
+    A2 = np.stack([np.asarray(a2_lo, float), np.asarray(a2_hi, float)] * 2)
+    lo3, hi3 = alpha3_range(A1, A2)
+    return (a2_min, a2_max), (lo3.min(axis=0), hi3.max(axis=0))
 
 
 def _admissible_polygon_range(f) -> tuple[float, float]:
@@ -164,12 +167,20 @@ class HumanLimits:
         return getattr(self, DOF_NAMES[int(dof)])
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """``pos_min, pos_max, vel_min, vel_max, acc_min, acc_max`` as ``(12,)`` arrays (DOF order)."""
+        """``pos_min, pos_max, vel_min, vel_max, acc_min, acc_max`` as ``(12,)`` read-only arrays
+        (DOF order), plus ``periodic`` (bool). Computed once (the limits are immutable)."""
+        return self._arrays
+
+    @cached_property
+    def _arrays(self) -> dict[str, np.ndarray]:
         out = {}
         for key in ("pos_min", "pos_max", "vel_min", "vel_max", "acc_min", "acc_max"):
             a = np.array([getattr(getattr(self, n), key) for n in DOF_NAMES], dtype=np.float64)
             a.setflags(write=False)
             out[key] = a
+        per = np.array([getattr(self, n).periodic for n in DOF_NAMES])
+        per.setflags(write=False)
+        out["periodic"] = per
         return out
 
     def replace(self, **changes: DofBounds) -> "HumanLimits":
@@ -212,7 +223,7 @@ class HumanLimits:
 
     # ---------------------------------------------------------------- admissibility
     def _box(self) -> tuple[np.ndarray, np.ndarray]:
-        a = self.arrays()
+        a = self._arrays
         lo, hi = a["pos_min"].copy(), a["pos_max"].copy()
         lo[THETA], hi[THETA] = -np.inf, np.inf  # periodic
         return lo, hi

@@ -54,6 +54,7 @@ configuration there (``alpha3 = 0`` at a straight elbow) that reproduces the poi
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields
 from enum import IntEnum
 
@@ -333,6 +334,50 @@ class HumanModel:
             origins[:, i1] = origins[:, i2] = origins[:, i3] = sh
             origins[:, i4] = elbow
         return JointFrames(pts, axes, origins, RT)
+
+    def frames_single(self, p: np.ndarray) -> JointFrames:
+        """:meth:`frames` for one configuration ``(12,)`` (leading axis of size 1), with scalar
+        trigonometry: ~5x faster than the batched path for the per-tick predictors."""
+        q = np.asarray(p, dtype=np.float64).reshape(N_DOF)
+        h, lt, lh, w, lu, lf = self._d
+        ct, st_ = math.cos(q[THETA]), math.sin(q[THETA])
+        cr, sr = math.cos(q[RHO]), math.sin(q[RHO])
+        # R_T = Rz(theta) Ry(rho): columns x_T, y_T, z_T
+        xT = np.array([ct * cr, st_ * cr, -sr])
+        yT = np.array([-st_, ct, 0.0])
+        zT = np.array([ct * sr, st_ * sr, cr])
+        RT = np.column_stack([xT, yT, zT])
+        hip = np.array([q[X], q[Y], h])
+        neck = hip + lt * zT
+        pts = np.empty((N_POINTS, 3))
+        axes = np.zeros((N_DOF, 3))
+        origins = np.empty((N_DOF, 3))
+        pts[PointIndex.HEAD], pts[PointIndex.NECK], pts[PointIndex.HIP] = neck + lh * zT, neck, hip
+        axes[X, 0] = axes[Y, 1] = axes[THETA, 2] = 1.0
+        axes[RHO] = yT
+        origins[:RHO + 1] = hip
+        for s, (i1, i2, i3, i4), (ish, iel, iwr) in (
+            (-1.0, (R1, R2, R3, R4), (PointIndex.R_SHOULDER, PointIndex.R_ELBOW, PointIndex.R_WRIST)),
+            (1.0, (L1, L2, L3, L4), (PointIndex.L_SHOULDER, PointIndex.L_ELBOW, PointIndex.L_WRIST)),
+        ):
+            sh = neck + s * w * yT
+            c1, s1 = math.cos(s * q[i1]), math.sin(s * q[i1])
+            c2, s2 = math.cos(q[i2]), math.sin(q[i2])
+            c3, s3 = math.cos(-s * q[i3]), math.sin(-s * q[i3])
+            R1m = RT @ np.array([[1.0, 0.0, 0.0], [0.0, c1, -s1], [0.0, s1, c1]])
+            R2m = R1m @ np.array([[c2, 0.0, -s2], [0.0, 1.0, 0.0], [s2, 0.0, c2]])  # Ry(-alpha2)
+            RU = R2m @ np.array([[c3, -s3, 0.0], [s3, c3, 0.0], [0.0, 0.0, 1.0]])
+            elbow = sh - lu * RU[:, 2]
+            a4 = q[i4]
+            wrist = elbow + lf * (RU @ np.array([math.sin(a4), 0.0, math.cos(a4)]))
+            pts[ish], pts[iel], pts[iwr] = sh, elbow, wrist
+            axes[i1] = s * xT
+            axes[i2] = -R1m[:, 1]
+            axes[i3] = -s * R2m[:, 2]
+            axes[i4] = RU[:, 1]
+            origins[i1] = origins[i2] = origins[i3] = sh
+            origins[i4] = elbow
+        return JointFrames(pts[None], axes[None], origins[None], RT[None])
 
     def points(self, p: np.ndarray) -> np.ndarray:
         """World positions (m) of the skeleton points, ``(9, 3)`` or ``(N, 9, 3)``."""

@@ -247,3 +247,19 @@ def test_bad_input_brakes_with_reason_and_never_raises(irb140, case):
     assert d.brake and d.status == "brake_invalid_input" and d.reason
     assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(res.q_next)) and np.all(np.isfinite(res.qdot_next))
     assert np.all(np.abs(res.u) <= irb140.limits.accel_max + 1e-12)
+
+
+def test_degenerate_volumes_are_valid_obstacles(irb140):
+    """Coincident vertices, zero radius, flat and collinear hulls: a normal, solved tick."""
+    path = irb140_demo_path()
+    q = initial_configuration(irb140, path)
+    v = np.full(6, 0.1)
+    c = np.array([0.9, 0.1, 0.4])
+    flat = np.c_[np.random.default_rng(0).normal(size=(40, 2)) * 0.1, np.zeros(40)] + c
+    line = np.outer(np.linspace(0, 1, 40), [0.1, 0.2, 0.0]) + c
+    vols = [SweptVolume(np.repeat(c[None], 5, axis=0), 0.1), SweptVolume.ball(c + 0.1, 0.0),
+            SweptVolume(flat, 0.05), SweptVolume(line, 0.0), SweptVolume.capsule(c, c, 0.1)]
+    assert vols[0].n_vertices == 1 and vols[4].n_vertices == 1
+    res = SafeTrajectoryController(irb140).step(q, v, vols, path.sample(0.004))
+    assert not res.diagnostics.brake, res.diagnostics.reason
+    assert np.isfinite(res.diagnostics.min_distance)

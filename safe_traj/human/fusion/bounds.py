@@ -21,8 +21,10 @@ predictors as the measurement-error enlargements of Ragaglia / Pereira & Althoff
 - omega_max * delta_y_j, with omega_max = sum of |estimated angular joint rates|, bounds the
   first-order velocity error caused by a position error delta_y on a rotating chain
   (v = omega x r; the chain's angular velocity has magnitude <= the sum of its joint rates);
-- e_model, e_model_v (``model_error_m``, ``velocity_model_error_mps``) cover the mismatch between
-  the person and the 12-DOF model.
+- e_model, e_model_v (``model_error_m``, ``velocity_model_error_mps``) cover the unmodelled,
+  varying mismatch between the person and the 12-DOF model; the *static* part, learnt per sensor
+  and point by the tracker (see :mod:`safe_traj.human.fusion.gating`), is added to delta_y_j as
+  ``mismatch`` (the output points are the model's forward kinematics).
 
 This is a *bound under assumptions, not a guarantee*: it holds with probability ~ the k-sigma
 level when the filter is consistent (linear-Gaussian model with noise levels not
@@ -78,12 +80,16 @@ def make_estimate(
     t: float,
     human_id: int,
     J2_cached: np.ndarray | None = None,
+    mismatch: np.ndarray | None = None,
 ) -> HumanEstimate:
     """Build the tick's :class:`HumanEstimate` from the track's (saturated) state.
 
     ``J2_cached``: squared Jacobians computed by the outlier gate at the latest frame's
     predicted configuration; used (times ``JACOBIAN_MARGIN2``) instead of a fresh Jacobian to
-    save one forward-kinematics pass per tick. None computes it at the current estimate."""
+    save one forward-kinematics pass per tick. None computes it at the current estimate.
+    ``mismatch`` (9,) m: the learnt static model mismatch per point (the tracker's
+    ``Track.mismatch()``), added to the position bound: the output points are the model's FK,
+    and the person's real points are that far from it."""
     S = data.S
     p = S[:N_DOF, 0].copy()
     v = S[:N_DOF, 1].copy()
@@ -94,6 +100,8 @@ def make_estimate(
     else:
         J2 = J2_cached * JACOBIAN_MARGIN2
     dy, dv = error_bounds(model, data, J2)
+    if mismatch is not None:
+        dy = dy + mismatch
     return HumanEstimate(
         t=float(t),
         human_id=int(human_id),

@@ -19,6 +19,15 @@ r_j^T Sigma_j^{-1} r_j exceeds the chi-square quantile with 3 degrees of freedom
 single-frame glitch (a hand jumping by 10-30 cm within 10 ms) the distance is far outside the
 gate, so the point never enters the estimate; its channels are invalid for that frame.
 
+Static model mismatch. A real person (and a real tracker's joint definitions) is not the
+12-DOF model: FK(IK(points)) misses the measured points by a few cm (shoulders) up to ~20 cm
+(a Vicon head marker vs the model's head on the spine axis). That offset is nearly constant over
+seconds, so the tracker keeps, per sensor, a running estimate b_j of it (initialised with the
+IK-fit residual points - FK(IK(points)) of the sensor's first complete frame, then an exponential
+average of the residuals of accepted points with time constant
+``FusionParams.mismatch_time_constant_s``) and gates r_j - b_j. A single-frame glitch moves b_j
+by at most dt/tau of its size, and never when it is gated.
+
 The gate is *per point*: a gated point invalidates only the channels whose inverse kinematics
 reads it (``FusionModel.dependency``, computed here by :func:`ik_dependency`).
 """

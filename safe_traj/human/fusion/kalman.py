@@ -113,6 +113,8 @@ class FusionParams:
         in the bounds (compensates the saw-tooth double counting).
     reacquire_after_s: a track whose confident measurements have all been gated for this long
         is re-initialised from the latest frame (the gate must not lock the filter out forever).
+    mismatch_time_constant_s: time constant (s) of the running estimate of each sensor's static
+        point mismatch with the model (see :mod:`safe_traj.human.fusion.gating`).
     saturate: apply the bounded-estimate step (eqs. 59-65) and feed it back.
     validity: :class:`ValidityParams`.
     """
@@ -135,6 +137,7 @@ class FusionParams:
     bound_sigma: float = 3.0
     covariance_inflation: float = 1.5
     reacquire_after_s: float = 0.5
+    mismatch_time_constant_s: float = 0.5
     saturate: bool = True
     validity: ValidityParams = field(default_factory=ValidityParams)
 
@@ -172,6 +175,7 @@ class FusionParams:
                 f"FusionParams.covariance_inflation must be >= 1, got {self.covariance_inflation!r}"
             )
         _check_positive("reacquire_after_s", self.reacquire_after_s)
+        _check_positive("mismatch_time_constant_s", self.mismatch_time_constant_s)
         if not isinstance(self.validity, ValidityParams):
             raise ConfigurationError("FusionParams.validity must be a ValidityParams")
 

@@ -63,7 +63,8 @@ from safe_traj.human.fusion.kalman import (
 from safe_traj.human.fusion.measurement import SkeletonFrame
 from safe_traj.human.fusion.saturation import SaturationBounds, saturate, saturate_positions
 from safe_traj.human.fusion.validity import channel_validity, trusted_points
-from safe_traj.human.model import N_POINTS
+from safe_traj.human.fusion.kalman import make_dimensions
+from safe_traj.human.model import N_POINTS, HumanModel
 from safe_traj.human.state import HumanEstimate
 
 
@@ -100,6 +101,17 @@ class Track:
         self.estimate: HumanEstimate | None = None
         self.points_ref: np.ndarray | None = None  # (9, 3) for association
         self.J2: np.ndarray | None = None  # (9, 12) squared Jacobian at the latest gate
+        # per-sensor static model mismatch of each point (measured - FK), see gating docs
+        self.bias = np.zeros((model.n_sensors, N_POINTS, 3))
+        self.bias_ready = [False] * model.n_sensors
+        self.last_frame_t = [-math.inf] * model.n_sensors
+
+    def mismatch(self) -> np.ndarray:
+        """(9,) largest learnt model mismatch |measured - FK| per point over the sensors (m)."""
+        ready = [i for i, r in enumerate(self.bias_ready) if r]
+        if not ready:
+            return np.zeros(N_POINTS)
+        return np.linalg.norm(self.bias[ready], axis=2).max(axis=0)
 
 
 class HumanTracker:
@@ -187,6 +199,10 @@ class HumanTracker:
             dg.frozen_frames += 1
             return
         track.last_raw[sid] = (frame.points, frame.confidences)
+        if not track.bias_ready[sid] and trusted.all():
+            self._init_bias(track, frame)
+        dt_frame = tc - track.last_frame_t[sid]
+        track.last_frame_t[sid] = tc
         if not data.initialised:
             if not trusted.all():
                 return
@@ -217,7 +233,8 @@ class HumanTracker:
         J = np.asarray(hm.point_jacobians(p_sat))
         track.J2 = squared_jacobian(J)
         iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())
-        d2 = point_mahalanobis(frame.points, pred, J, var_c, iso)
+        bias = track.bias[sid]
+        d2 = point_mahalanobis(frame.points - bias, pred, J, var_c, iso)
         inside = gate_points(d2, prm.gate_probability)
         gated = trusted & ~inside
         n_gated = int(gated.sum())
@@ -226,8 +243,11 @@ class HumanTracker:
             dg.glitch_frames += 1
             dg.per_sensor_gated[sid] = dg.per_sensor_gated.get(sid, 0) + n_gated
         ok_pts = trusted & inside
+        if track.bias_ready[sid] and ok_pts.any():  # slow EMA of the static mismatch
+            alpha = min(1.0, max(dt_frame, 0.0) / prm.mismatch_time_constant_s)
+            bias[ok_pts] += alpha * (frame.points[ok_pts] - pred[ok_pts] - bias[ok_pts])
         # untrusted points replaced by the prediction so the IK stays finite; their channels are invalid anyway
-        pts = np.where(ok_pts[:, None], frame.points, pred)
+        pts = np.where(ok_pts[:, None], frame.points, pred + bias)
         valid = channel_validity(frame.confidences, model.dependency, model.params.validity, ok_pts)
         z = np.zeros(N_CHANNELS)
         if valid.any():
@@ -251,7 +271,7 @@ class HumanTracker:
         locked = confident & ~valid & (tc - track.last_accept > prm.reacquire_after_s)
         if locked.any():
             try:
-                q_raw, l_raw = run_ik(hm, np.where(trusted[:, None], frame.points, pred))
+                q_raw, l_raw = run_ik(hm, np.where(trusted[:, None], frame.points, pred + bias))
             except Exception:
                 return
             z_raw = np.concatenate([q_raw, l_raw])
@@ -265,6 +285,20 @@ class HumanTracker:
                 dg.reinitialisations += int(idx.size)
                 data.z[sid, idx] = z_raw[idx]
                 data.z_valid[sid, idx] = True
+
+    @staticmethod
+    def _init_bias(track: Track, frame: SkeletonFrame) -> None:
+        """Static mismatch of this sensor's skeleton vs the model: the IK-fit residual
+        points - FK(IK(points)) of its first complete frame (gating module docstring)."""
+        try:
+            q, lengths = run_ik(track.models.model, frame.points)
+            fk = np.asarray(HumanModel(make_dimensions(lengths)).points(q))
+        except Exception:
+            return
+        r = frame.points - fk
+        if np.all(np.isfinite(r)):
+            track.bias[frame.sensor_id] = r
+            track.bias_ready[frame.sensor_id] = True
 
     @staticmethod
     def _store(data: TrackData, sid: int, z: np.ndarray, valid: np.ndarray, tc: float) -> None:
@@ -299,7 +333,7 @@ class HumanTracker:
             if prm.saturate:
                 self.diagnostics.saturated_values += saturate(self.bounds, data.S, prm.dt)
             hm = tr.models.get(data.S[N_DOF:, 0])
-            est = make_estimate(self.model, data, hm, t, tr.human_id, tr.J2)
+            est = make_estimate(self.model, data, hm, t, tr.human_id, tr.J2, tr.mismatch())
             tr.estimate = est
             tr.points_ref = est.points
             out.append(est)

@@ -41,6 +41,8 @@ FLAT_TOLERANCE_M = 1e-9
 #: Qhull merges facets within its floating-point precision, so a point can end up ~1e-12 m
 #: outside the returned hull of nearly flat sets; this slack (m) covers it.
 QHULL_SLACK_M = 1e-10
+#: squared distance (m^2) below which a point is on a rotation axis (it does not move).
+_ON_AXIS2 = 1e-24
 
 
 def arc_subdivision(span: float, max_arc: float = DEFAULT_MAX_ARC) -> int:
@@ -92,6 +94,10 @@ def sweep_rot(
     cr = np.cross(u, perp)
     if span == 0.0:
         return o + par + np.cos(lo) * perp + np.sin(lo) * cr
+    on_axis = np.einsum("ij,ij->i", perp, perp) <= _ON_AXIS2
+    if np.any(on_axis):  # points on the axis do not move: one copy each
+        rest = sweep_rot(P[~on_axis], u, o, lo, hi, max_arc) if not np.all(on_axis) else np.empty((0, 3))
+        return np.concatenate([P[on_axis], rest])
     n = arc_subdivision(span, max_arc)
     h = 0.5 * span / n
     phi = lo + 2.0 * h * np.arange(n + 1)
@@ -136,7 +142,14 @@ def sweep_rot_enclosure(
     r = P - o
     par = np.outer(r @ u, u)
     perp = r - par
-    rmax = float(np.sqrt((perp**2).sum(axis=1)).max())
+    rr = np.einsum("ij,ij->i", perp, perp)
+    on_axis = rr <= _ON_AXIS2
+    if np.any(on_axis):  # points on the axis do not move: one copy each
+        if np.all(on_axis):
+            return P.copy(), 0.0
+        rest, extra = sweep_rot_enclosure(P[~on_axis], u, o, lo, hi, max_arc, sagitta_tol)
+        return np.concatenate([P[on_axis], rest]), extra
+    rmax = float(np.sqrt(rr.max()))
     n_tri = arc_subdivision(span, max_arc)
     if rmax <= sagitta_tol:
         m = 1

@@ -45,8 +45,8 @@ def extreme_position(q0: np.ndarray, v0: np.ndarray, t: float, acc: np.ndarray, 
     a = np.abs(acc)
     vlim = np.maximum(sign * vel_limit, sign * v0)  # in the direction of motion
     sv0 = sign * v0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tstar = np.where(a > 0.0, (vlim - sv0) / np.where(a > 0.0, a, 1.0), np.inf)
+    pos = a > 0.0
+    tstar = np.where(pos, (vlim - sv0) / np.where(pos, a, 1.0), t)
     tstar = np.clip(tstar, 0.0, t)
     d = sv0 * tstar + 0.5 * a * tstar**2 + vlim * (t - tstar)
     return q0 + sign * d
@@ -60,21 +60,23 @@ def _clip_to_limits(lo: np.ndarray, hi: np.ndarray, pmin: np.ndarray, pmax: np.n
     return np.where(bad, lo, clo), np.where(bad, hi, chi)
 
 
+_I1, _I2, _I3 = np.array([R1, L1]), np.array([R2, L2]), np.array([R3, L3])
+
+
 def _clip_shoulders(lo: np.ndarray, hi: np.ndarray) -> None:
-    """In-place: clip alpha2, alpha3 intervals to the outer eq. (34b/c) range over the alpha1 x alpha2 box."""
-    for i1, i2, i3 in ((R1, R2, R3), (L1, L2, L3)):
-        (m2, M2), _ = shoulder_interval_bounds(lo[i1], hi[i1], lo[i2], hi[i2])
-        l2, h2 = _clip_to_limits(lo[i2:i2 + 1], hi[i2:i2 + 1], np.array([m2]), np.array([M2]))
-        lo[i2], hi[i2] = l2[0], h2[0]
-        _, (m3, M3) = shoulder_interval_bounds(lo[i1], hi[i1], lo[i2], hi[i2])
-        l3, h3 = _clip_to_limits(lo[i3:i3 + 1], hi[i3:i3 + 1], np.array([m3]), np.array([M3]))
-        lo[i3], hi[i3] = l3[0], h3[0]
+    """In-place: clip alpha2, alpha3 intervals (both arms) to the outer eq. (34b/c) range over the
+    alpha1 x alpha2 box (:func:`~safe_traj.human.limits.shoulder_interval_bounds`)."""
+    (m2, M2), _ = shoulder_interval_bounds(lo[_I1], hi[_I1], lo[_I2], hi[_I2])
+    lo[_I2], hi[_I2] = _clip_to_limits(lo[_I2], hi[_I2], m2, M2)
+    _, (m3, M3) = shoulder_interval_bounds(lo[_I1], hi[_I1], lo[_I2], hi[_I2])
+    lo[_I3], hi[_I3] = _clip_to_limits(lo[_I3], hi[_I3], m3, M3)
 
 
 def _finish(q0: np.ndarray, lo: np.ndarray, hi: np.ndarray, limits: HumanLimits | None, t_a: float,
             periodic: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if limits is not None:
         a = limits.arrays()
+        periodic = a["periodic"] if len(q0) == len(a["periodic"]) else periodic
         pmin = np.where(periodic, -np.inf, a["pos_min"])
         pmax = np.where(periodic, np.inf, a["pos_max"])
         lo, hi = _clip_to_limits(lo, hi, pmin, pmax)
@@ -88,9 +90,7 @@ def _finish(q0: np.ndarray, lo: np.ndarray, hi: np.ndarray, limits: HumanLimits 
 def _periodic_mask(limits: HumanLimits | None, n: int) -> np.ndarray:
     if limits is None:
         return np.zeros(n, dtype=bool)
-    from safe_traj.human.model import DOF_NAMES
-
-    return np.array([getattr(limits, nm).periodic for nm in DOF_NAMES])
+    return limits.arrays()["periodic"]
 
 
 def acceleration_bounded_intervals(

@@ -39,6 +39,7 @@ rows of any one member suffice; per link we keep the member with the largest sep
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -96,6 +97,8 @@ class SafetyRows:
     min_distance: float = float("inf")
     min_distance_link: int = -1
     min_distance_volume: int = -1
+    #: wall time (ms) spent in distance queries (coal + closed form) inside the build
+    distance_ms: float = 0.0
 
     @property
     def n_rows(self) -> int:
@@ -218,7 +221,9 @@ class SafetyConstraintBuilder:
         # ---- exact separations where needed -----------------------------------------------
         sep = np.full((L, nvol), np.inf)
         need = ~inactive
+        t_d = time.perf_counter()
         queries = self._separations(ws, links, data, volumes, links_idx, A, B, r_link, vol_r, nverts, need, sep)
+        dist_s = time.perf_counter() - t_d
 
         # ---- alternatives: per link and group keep the least restrictive member -------------
         chosen = np.ones((L, nvol), dtype=bool)
@@ -264,7 +269,9 @@ class SafetyConstraintBuilder:
         if cand.size:
             extra = np.zeros((L, nvol), dtype=bool)
             extra[cand[:, 0], cand[:, 1]] = True
+            t_d = time.perf_counter()
             queries += self._separations(ws, links, data, volumes, links_idx, A, B, r_link, vol_r, nverts, extra, sep)
+            dist_s += time.perf_counter() - t_d
             masked = np.where(np.isfinite(sep), sep, np.inf)
             flat = int(np.argmin(masked))
             min_d = float(masked.flat[flat])
@@ -272,7 +279,8 @@ class SafetyConstraintBuilder:
         return SafetyRows(C, f, link, volume, rows_before=rows_before, pairs_total=L * nvol,
                           pairs_skipped=int(inactive.sum()), distance_queries=queries, min_distance=min_d,
                           min_distance_link=int(links_idx[li_min]) if np.isfinite(min_d) else -1,
-                          min_distance_volume=int(vi_min) if np.isfinite(min_d) else -1)
+                          min_distance_volume=int(vi_min) if np.isfinite(min_d) else -1,
+                          distance_ms=dist_s * 1e3)
 
     def _separations(self, ws: SafetyWorkspace, links: LinkShapes, data: RobotData, volumes: Sequence[SweptVolume],
                      links_idx: np.ndarray, A: np.ndarray, B: np.ndarray, r_link: np.ndarray, vol_r: np.ndarray,

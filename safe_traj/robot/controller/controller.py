@@ -257,7 +257,8 @@ class SafeTrajectoryController:
             self.last_qp = (self._H.copy(), self._g.copy(), C.copy(), lb.copy(), ub.copy(), lo.copy(), hi.copy())
         outcome = self._qp.solve(self._H, self._g, C, lb, ub, lo, hi)
         t_solve = time.perf_counter()
-        diag.stages_ms.update(kinematics=(t_kin - t) * 1e3, constraints=(t_rows - t_kin) * 1e3,
+        diag.stages_ms.update(kinematics=(t_kin - t) * 1e3, distances=rows.distance_ms,
+                              constraints=(t_rows - t_kin) * 1e3 - rows.distance_ms,
                               assembly=(t_asm - t_rows) * 1e3, solve=(t_solve - t_asm) * 1e3)
         diag.retried = outcome.retried
         diag.qp_status = outcome.status
