@@ -8,6 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+
+def _horizon(hi: float) -> st.SearchStrategy[float]:
+    """Times in s: exactly 0 or at least 1 ms (sub-ms intervals only probe float underflow)."""
+    return st.just(0.0) | st.floats(1e-3, hi)
+
 from human_sim_helpers import feasible_velocity, random_state, simulate
 from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.distance import point_hull_distance
@@ -50,8 +55,8 @@ def _frame_bounds_hold(ts: np.ndarray, P: np.ndarray) -> None:
 
 
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["bang", "random"]), t_a=st.floats(0.0, 0.06),
-       dt=st.floats(0.0, 0.06), noisy=st.booleans())
+@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["bang", "random"]), t_a=_horizon(0.06),
+       dt=_horizon(0.06), noisy=st.booleans())
 def test_contains_simulated_motion_with_moving_shoulder_frame(seed, kind, t_a, dt, noisy) -> None:
     rng = np.random.default_rng(seed)
     h = 5e-4

@@ -207,3 +207,12 @@ def test_estimate_from_joint_state() -> None:
         HumanEstimate.from_joint_state(MODEL, p, pd, position_error_bound=-1.0)
     with pytest.raises(InputError):
         HumanEstimate(0.0, 0, np.zeros(11), pd, pdd, D, pos, vel, acc)
+
+
+def test_single_frames_match_batched() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        p = rng.uniform(-3, 3, N_DOF)
+        a, b = MODEL.frames(p), MODEL.frames_single(p)
+        for f in ("points", "axes", "origins", "R_torso"):
+            assert np.allclose(getattr(a, f), getattr(b, f), atol=1e-12), f
