@@ -1,0 +1,210 @@
+"""Recording readers (Vicon Objects CSV, BVH via bvhio), glitch/missing detection, placement."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.human.model import POINTS
+from safe_traj.human.recordings import (
+    VICON_SEGMENTS, GlitchParameters, RigidTransform, detect_glitches, find_recordings, read_bvh,
+    read_recording, read_vicon_csv, segment_ids,
+)
+from tests.human.occupancy_helpers import nominal_points
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "hrc-mocap"
+IDX = {p: i for i, p in enumerate(POINTS)}
+SEG_ORDER = ["collar", "head", "left_elbow", "left_hand", "left_shoulder", "right_elbow", "right_hand",
+             "right_shoulder", "hip"]  # the order of the real exports
+
+
+def smooth_motion(n: int, rate: float, seed: int = 0) -> np.ndarray:
+    """(n, 9, 3) m: a person swaying and waving (accelerations up to ~60 m/s^2)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate
+    pts = np.repeat(nominal_points()[None], n, axis=0)
+    pts += 0.05 * np.sin(2 * np.pi * 0.5 * t)[:, None, None]
+    for i in (IDX["r_wrist"], IDX["l_wrist"], IDX["r_elbow"]):
+        amp, f = rng.uniform(0.1, 0.3), rng.uniform(1.0, 2.0)
+        pts[:, i, 0] += amp * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
+    return pts
+
+
+def write_vicon(path: Path, pts_m: np.ndarray, rate: float = 100.0, extra_value_rows=()) -> None:
+    """Write the Vicon Objects format as the real exports have it (BOM, mm, empty cells)."""
+    names = ",,".join("")  # noqa: F841 - readability
+    line3 = ",," + "".join(f"Global Angle {s}:{s},,,,,," for s in SEG_ORDER)
+    line4 = "Frame,Sub Frame" + ",RX,RY,RZ,TX,TY,TZ" * len(SEG_ORDER)
+    line5 = ",," + ",".join(["rad", "rad", "rad", "mm", "mm", "mm"] * len(SEG_ORDER))
+    rows = []
+    for f, frame in enumerate(pts_m):
+        cells = [str(f + 1), "0"]
+        for s in SEG_ORDER:
+            p = frame[IDX[VICON_SEGMENTS[s]]] * 1000.0
+            rot = ["0.1", "-0.2", "0.3"]
+            if np.isnan(p).any():
+                cells += ["", "", "", "", "", ""]
+            else:
+                cells += rot + [f"{v:.6f}" for v in p]
+        if f in extra_value_rows:
+            cells.append("42")
+        rows.append(",".join(cells))
+    text = "\ufeffObjects\n" + f"{rate:g}\n" + line3 + "\n" + line4 + "\n" + line5 + "\n" + "\n".join(rows)
+    text += "\n\nTrajectories\n100\nsomething,else\n"
+    path.write_text(text, encoding="utf-8")
+
+
+def write_bvh(path: Path, root_pos_cm: np.ndarray, yaw_deg: np.ndarray, rate: float = 120.0) -> None:
+    """A rigid skeleton (joints named as in CMU files) translating and turning, y up, cm."""
+    nom = nominal_points() * 100.0  # cm, z up
+    to_y_up = lambda p: np.array([p[0], p[2], -p[1]])  # noqa: E731 - z-up -> y-up
+    hip = nom[IDX["hip"]]
+    joints = {"Neck": "neck", "Head": "head", "RightArm": "r_shoulder", "RightForeArm": "r_elbow",
+              "RightHand": "r_wrist", "LeftArm": "l_shoulder", "LeftForeArm": "l_elbow", "LeftHand": "l_wrist"}
+    lines = ["HIERARCHY", "ROOT Hips", "{", "  OFFSET 0 0 0",
+             "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
+    for name, point in joints.items():
+        o = to_y_up(nom[IDX[point]] - hip)
+        lines += [f"  JOINT {name}", "  {", f"    OFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}",
+                  "    CHANNELS 3 Zrotation Xrotation Yrotation", "    End Site", "    {", "      OFFSET 0 1 0",
+                  "    }", "  }"]
+    lines += ["}", "MOTION", f"Frames: {len(root_pos_cm)}", f"Frame Time: {1.0 / rate:.8f}"]
+    for p, yaw in zip(root_pos_cm, yaw_deg):
+        q = to_y_up(p)
+        lines.append(" ".join(f"{v:.6f}" for v in [q[0], q[1], q[2], 0.0, 0.0, yaw] + [0.0] * (3 * len(joints))))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_vicon_round_trip_missing_glitch_and_step(tmp_path):
+    rate = 100.0
+    truth = smooth_motion(400, rate)
+    raw = truth.copy()
+    raw[50:58, IDX["l_elbow"]] = np.nan  # occlusion
+    raw[120, IDX["r_wrist"]] += [0.15, 0.0, 0.0]  # single-frame glitch (15 m/s jump)
+    raw[200:203, IDX["head"]] += [0.0, 0.0, 0.25]  # three-frame glitch
+    raw[300:, IDX["r_shoulder"]] += [0.0, 0.06, 0.0]  # re-fit step that stays
+    f = tmp_path / "rec.csv"
+    write_vicon(f, raw, rate, extra_value_rows=(3, 17))
+    rec = read_vicon_csv(f)
+    assert rec.n_frames == 400 and rec.frame_rate == 100.0
+    np.testing.assert_allclose(rec.points[~np.isnan(raw).any(axis=2)], raw[~np.isnan(raw).any(axis=2)], atol=1e-8)
+    rep = rec.report
+    assert rep.missing[50:58, IDX["l_elbow"]].all() and rep.missing.sum() == 8
+    assert rep.glitch[120, IDX["r_wrist"]] and rep.glitch[200:203, IDX["head"]].all()
+    assert (120, "r_wrist") in [(f_, p) for f_, p, _ in rep.glitch_speeds]
+    assert any(p == "r_shoulder" and 299 <= fr <= 301 for fr, p, _ in rep.discontinuities)
+    # nothing else is flagged: the smooth motion itself is clean
+    flagged = rep.glitch.copy()
+    flagged[120, IDX["r_wrist"]] = flagged[200:203, IDX["head"]] = False
+    flagged[299:302, IDX["r_shoulder"]] = False
+    assert not flagged.any()
+    assert not rec.valid[120, IDX["r_wrist"]] and not rec.valid[55, IDX["l_elbow"]]
+    clean = rec.clean_points()
+    assert np.isnan(clean[120, IDX["r_wrist"]]).all()
+    ids = segment_ids(rep)
+    assert ids[119, IDX["r_wrist"]] != ids[121, IDX["r_wrist"]]
+    assert ids[10, IDX["hip"]] == ids[390, IDX["hip"]]
+    assert "glitch" in rep.summary()
+
+
+def test_fast_but_smooth_motion_is_not_a_glitch():
+    rate = 100.0
+    t = np.arange(200) / rate
+    pts = np.repeat(nominal_points()[None], 200, axis=0)
+    # 4 m/s peak hand speed, 200 m/s^2 peak acceleration: a hard punch, not a glitch
+    w = 50.0
+    pts[:, IDX["r_wrist"], 0] += 0.08 * np.sin(w * t)
+    rep = detect_glitches(pts, rate)
+    assert not rep.glitch.any() and not rep.discontinuities
+
+
+def test_bvh_reader_maps_joints_units_and_axes(tmp_path):
+    n, rate = 60, 120.0
+    t = np.arange(n) / rate
+    root = np.stack([100 * t, 20 * np.sin(3 * t), np.full(n, 93.0)], axis=1)  # cm, z up
+    yaw = 30.0 * t
+    root[40] += [0, 0, 30.0]  # a 30 cm single-frame glitch of the whole skeleton
+    f = tmp_path / "clip.bvh"
+    write_bvh(f, root, yaw, rate)
+    rec = read_bvh(f)  # cm -> m, y-up -> z-up
+    assert rec.n_frames == n and np.isclose(rec.frame_rate, rate)
+    np.testing.assert_allclose(rec.points[0, IDX["hip"]], root[0] / 100.0, atol=1e-6)
+    # frame 0 has no rotation: the skeleton is the nominal one translated
+    off = nominal_points() - nominal_points()[IDX["hip"]]
+    np.testing.assert_allclose(rec.points[0] - rec.points[0, IDX["hip"]], off, atol=1e-6)
+    # segment lengths are preserved under the rigid motion
+    L = np.linalg.norm(rec.points[:, IDX["r_elbow"]] - rec.points[:, IDX["r_wrist"]], axis=1)
+    np.testing.assert_allclose(L, L[0], atol=1e-6)
+    assert rec.report.glitch[40].all() and not rec.report.glitch[:40].any()
+    assert "RightHand" in rec.source
+    rec2 = read_recording(f)
+    np.testing.assert_allclose(rec2.points, rec.points)
+
+
+def test_bvh_missing_joint_is_reported(tmp_path):
+    f = tmp_path / "clip.bvh"
+    write_bvh(f, np.zeros((3, 3)), np.zeros(3))
+    with pytest.raises(ConfigurationError, match="r_wrist"):
+        read_bvh(f, joints={p: "Nope" if p == "r_wrist" else n for p, n in
+                            {"head": "Head", "neck": "Neck", "hip": "Hips", "r_shoulder": "RightArm",
+                             "r_elbow": "RightForeArm", "r_wrist": "x", "l_shoulder": "LeftArm",
+                             "l_elbow": "LeftForeArm", "l_wrist": "LeftHand"}.items()})
+
+
+def test_rigid_placement():
+    rec_pts = smooth_motion(20, 100.0)
+    from safe_traj.human.recordings import make_recording
+
+    rec = make_recording(rec_pts, 100.0, "synthetic")
+    T = RigidTransform.from_yaw(np.pi / 2, (1.0, 2.0, 0.0))
+    placed = rec.transformed(T)
+    p = rec.points[5, 0]
+    np.testing.assert_allclose(placed.points[5, 0], [-p[1] + 1.0, p[0] + 2.0, p[2]])
+    d0 = np.linalg.norm(rec.points[:, 3] - rec.points[:, 4], axis=1)
+    d1 = np.linalg.norm(placed.points[:, 3] - placed.points[:, 4], axis=1)
+    np.testing.assert_allclose(d0, d1)
+    with pytest.raises(ConfigurationError):
+        RigidTransform(np.diag([1.0, 1.0, -1.0]))
+
+
+def test_bad_files(tmp_path):
+    bad = tmp_path / "x.csv"
+    bad.write_text("Trajectories\n100\n")
+    with pytest.raises(ConfigurationError, match="Objects"):
+        read_vicon_csv(bad)
+    with pytest.raises(ConfigurationError):
+        read_recording(tmp_path / "missing.csv")
+    with pytest.raises(ConfigurationError):
+        read_recording(tmp_path / "x.c3d")
+    with pytest.raises(ConfigurationError):
+        find_recordings([tmp_path / "nothing"])
+    with pytest.raises(ConfigurationError):
+        GlitchParameters(a_spike=-1.0)
+    with pytest.raises(InputError):
+        from safe_traj.human.recordings import Recording
+
+        Recording(np.zeros(3), np.zeros((3, 9, 3)), np.ones((3, 8), bool), 100.0, "x", detect_glitches(np.zeros((3, 9, 3)), 100.0))
+
+
+@pytest.mark.skipif(not DATA.exists(), reason="../shared/data/hrc-mocap not present")
+def test_real_recordings_are_read_and_their_defects_reported():
+    files = find_recordings([DATA])
+    assert len(files) == 31
+    frames = {}
+    missing_hammering = 0
+    for f in files:
+        rec = read_recording(f)
+        frames[f.parent.name] = frames.get(f.parent.name, 0) + rec.n_frames
+        if f.parent.name == "CollaborativeHammering":
+            missing_hammering += rec.report.n_missing_frames
+        # after glitch rejection no consecutive valid samples imply more than 10 m/s
+        x = rec.clean_points()
+        v = np.linalg.norm(np.diff(x, axis=0), axis=2) * rec.frame_rate
+        assert np.nanmax(v) <= GlitchParameters().max_speed
+    assert 10_000 <= frames["CollaborativeLifting"] <= 11_500
+    assert 13_000 <= frames["HumanRobotHandover"] <= 14_500
+    assert 11_500 <= frames["CollaborativeHammering"] <= 12_500
+    assert 600 <= missing_hammering <= 1_100  # "about 800 of 12,000 frames"
