@@ -1,0 +1,281 @@
+"""Per-run metrics: ground-truth safety, independent constraint checks, summary and atomic files.
+
+A run folder holds (all written atomically: temp file + ``os.replace``):
+
+- ``metrics.json``: the summary (:data:`METRICS_KEYS` at least). Written with ``partial: true``
+  when the run starts and rewritten at the end; a run interrupted by Ctrl-C or a crash
+  rewrites it with ``partial: true`` and whatever was measured so far, and a killed process
+  leaves the initial ``partial: true`` file: never a half-written file that looks complete.
+- ``ticks.csv``: one row per 4 ms tick (:data:`TICK_COLUMNS` + per-human columns), a plain CSV
+  with a header that ``pandas.read_csv`` reads without options.
+- ``volumes.json``: occupancy snapshots for plots and the viewer; ``config.json``: the scenario.
+
+**True safety** is measured against the ground-truth body, not against any prediction: the
+minimum distance between the robot's link capsules and the human's body capsules with the
+Ragaglia et al. Table 2 radii (head 0.12 m, thorax 0.15 m, arms 0.07 m; the parts of
+:data:`safe_traj.human.model.PART_POINTS` built from the true skeleton points), computed with
+exact segment-segment / segment-triangle geometry (:func:`true_separation`). A contact is a tick
+with true separation <= 0.
+
+**Violations** are re-derived independently of the controller's pre-processing and QP
+(:class:`RowChecker`): for every moving link and every volume, the rows of Ragaglia et al.
+eqs. (2)-(5) evaluated from the end-point velocities ``v_a = J_a w``, ``v_b = J_b w`` of the
+executed next velocity ``w``: ``T_s v_aᵀ(r - r_a) <= f`` and
+``T_s [v_bᵀ(r - r_a) - (r_b - r_a)ᵀ v_a] <= f`` with ``f = max(0, d - Δ)²`` (d from coal, Δ = radii
++ margin). A group of alternatives is violated only when every member is (any one suffices).
+A tick counts as a violation when some row is exceeded by more than ``tolerance`` (relative to
+the row's norm) while the controller was not braking.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from safe_traj.geometry.distance import (
+    LinkShapes,
+    VolumeCollisionCache,
+    capsule_volume_distance,
+    point_triangle_distance,
+    segment_segment_distance,
+    segment_transform,
+)
+from safe_traj.geometry.volume import SweptVolume
+
+#: keys every metrics.json has (the issue's list); more keys may follow.
+METRICS_KEYS: tuple[str, ...] = (
+    "controller", "predictor", "behaviour", "seed", "pieces_total", "pieces_placed", "completed", "cycle_time_s",
+    "simulated_s", "ticks", "stopped_fraction", "stopped_within_0p5m_fraction", "path_deviation_max_m",
+    "path_deviation_mean_m", "min_true_distance_m", "min_volume_distance_m", "contacts", "contacts_robot_moving",
+    "violations", "brake_ticks", "qp_retries", "qp_failures", "shield_overrides", "human_out_of_bounds_ticks",
+    "untracked_human_ticks", "tick_ms", "occupancy_ms", "fusion_ms", "sensing", "partial",
+)
+
+#: fixed per-tick columns of ticks.csv (per-human columns h{i}_... follow).
+TICK_COLUMNS: tuple[str, ...] = (
+    "t", "path_time", "q0", "q1", "q2", "q3", "q4", "q5", "qd0", "qd1", "qd2", "qd3", "qd4", "qd5",
+    "tcp_x", "tcp_y", "tcp_z", "tcp_speed", "path_deviation", "stopped", "in_dwell", "done",
+    "min_volume_distance", "min_true_distance", "contact", "brake", "status", "qp_retried", "qp_failure",
+    "violation", "max_row_violation", "shield_override", "scale", "rows_after", "n_volumes", "n_tracks",
+    "out_of_bounds", "tick_ms", "occupancy_ms", "fusion_ms",
+)
+
+#: a robot joint speed below this (rad/s, every joint) counts as stopped.
+STOP_SPEED = 1e-3
+#: the paper's headline distance (m): fraction of time stopped while the occupancy is this close.
+NEAR_DISTANCE = 0.5
+
+
+# ============================================================================ atomic files
+def _atomic_write_text(path: Path, text: str) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+def write_json_atomic(path: str | Path, obj: Any) -> None:
+    """Write ``obj`` as JSON (non-finite floats become null) via a temp file and ``os.replace``."""
+    _atomic_write_text(Path(path), json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n")
+
+
+def write_csv_atomic(path: str | Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
+    """Write a header + rows CSV atomically (floats with repr precision, booleans as 0/1)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            for r in rows:
+                w.writerow([int(v) if isinstance(v, (bool, np.bool_)) else v for v in r])
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def read_metrics(run_dir: str | Path) -> dict[str, Any]:
+    return json.loads((Path(run_dir) / "metrics.json").read_text())
+
+
+# ============================================================================ true safety
+def segment_triangle_distance(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Exact distances (m) between segments p-q ``(m, 3)`` and one triangle a, b, c ``(3,)`` -> ``(m,)``.
+
+    min of: the segment end points to the triangle, the segment to the three edges, and 0 when
+    the segment crosses the triangle's interior.
+    """
+    d = np.minimum(point_triangle_distance(p, a[None], b[None], c[None])[:, 0],
+                   point_triangle_distance(q, a[None], b[None], c[None])[:, 0])
+    for e0, e1 in ((a, b), (b, c), (c, a)):
+        d = np.minimum(d, segment_segment_distance(p, q, e0[None], e1[None]))
+    n = np.cross(b - a, c - a)
+    nn = float(np.linalg.norm(n))
+    if nn > 1e-12:
+        n = n / nn
+        sp, sq = (p - a) @ n, (q - a) @ n
+        cross = (sp * sq) <= 0
+        denom = np.where(np.abs(sp - sq) > 1e-15, sp - sq, 1.0)
+        x = p + (sp / denom)[:, None] * (q - p)
+        # barycentric inside test of the crossing point
+        v0, v1, v2 = b - a, c - a, x - a
+        d00, d01, d11 = v0 @ v0, v0 @ v1, v1 @ v1
+        d20, d21 = v2 @ v0, v2 @ v1
+        den = d00 * d11 - d01 * d01
+        bv = (d11 * d20 - d01 * d21) / den
+        bw = (d00 * d21 - d01 * d20) / den
+        inside = cross & (bv >= 0) & (bw >= 0) & (bv + bw <= 1)
+        d = np.where(inside, 0.0, d)
+    return d
+
+
+def true_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, body: Sequence[SweptVolume]) -> float:
+    """Minimum separation (m) between robot capsules (segments ``ra``-``rb``, radii ``rr``) and body
+    volumes with 1 (ball), 2 (capsule) or 3-4 coplanar (thorax triangle/quad) vertices; <= 0 is contact."""
+    best = math.inf
+    for v in body:
+        V = v.vertices
+        if V.shape[0] <= 2:
+            b0 = V[0]
+            b1 = V[-1]
+            d = segment_segment_distance(ra, rb, b0[None], b1[None])
+        else:
+            d = np.full(ra.shape[0], np.inf)
+            for k in range(1, V.shape[0] - 1):  # fan over the (convex, coplanar) polygon
+                d = np.minimum(d, segment_triangle_distance(ra, rb, V[0], V[k], V[k + 1]))
+            if V.shape[0] == 4:  # the quad's other diagonal (covers any vertex order)
+                d = np.minimum(d, segment_triangle_distance(ra, rb, V[1], V[2], V[3]))
+                d = np.minimum(d, segment_triangle_distance(ra, rb, V[0], V[1], V[3]))
+        best = min(best, float(np.min(d - rr - v.radius)))
+    return best
+
+
+# ============================================================================ independent row check
+class RowChecker:
+    """Independent evaluation of the safety rows for an executed next velocity (module docstring)."""
+
+    def __init__(self, capsule_radii: np.ndarray, capsule_lengths: np.ndarray, moving: np.ndarray,
+                 braking_time: float, safety_margin: float, tolerance: float = 1e-6) -> None:
+        self.radii = np.asarray(capsule_radii, float)
+        self.links = LinkShapes(self.radii, np.asarray(capsule_lengths, float))
+        self.moving = np.asarray(moving, int)
+        self.Ts = float(braking_time)
+        self.margin = float(safety_margin)
+        self.tol = float(tolerance)
+        self.cache = VolumeCollisionCache()
+
+    def max_violation(self, ra: np.ndarray, rb: np.ndarray, Ja: np.ndarray, Jb: np.ndarray,
+                      w: np.ndarray, volumes: Sequence[SweptVolume]) -> float:
+        """Largest normalised row excess (m, i.e. (lhs - f) / ‖row‖) over links and volumes,
+        with alternatives resolved per link (a group counts with its best member); <= 0: all hold."""
+        if not volumes:
+            return -math.inf
+        self.cache.begin_tick()
+        worst = -math.inf
+        groups: dict[str, list[int]] = {}
+        mandatory = []
+        for j, v in enumerate(volumes):
+            (groups.setdefault(v.group, []) if v.group else mandatory).append(j)
+        for l in self.moving:
+            ab = rb[l] - ra[l]
+            tf = None
+            cache: dict[int, float] = {}
+
+            def excess(j: int) -> float:
+                nonlocal tf
+                if j in cache:
+                    return cache[j]
+                V = volumes[j].vertices
+                D = V - ra[l]
+                R = np.vstack([D @ Ja[l], D @ Jb[l] - ab @ Ja[l]]) * self.Ts  # rows in w (eqs. 12-16)
+                lhs = R @ w
+                if float(lhs.max()) <= 0.0:  # f >= 0: every row holds whatever the distance
+                    cache[j] = -math.inf
+                    return cache[j]
+                if tf is None:
+                    tf = segment_transform(ra[l], rb[l])[0]
+                d = capsule_volume_distance(self.links, int(l), tf, self.cache.get(volumes[j]))
+                f = max(d - self.margin, 0.0) ** 2  # d already includes both radii
+                norms = np.maximum(np.linalg.norm(R, axis=1), 1e-12)
+                cache[j] = float(np.max((lhs - f) / norms))
+                return cache[j]
+
+            for j in mandatory:
+                worst = max(worst, excess(j))
+            for members in groups.values():
+                worst = max(worst, min(excess(j) for j in members))
+        return worst
+
+
+# ============================================================================ summary
+def percentile_summary(values: Sequence[float]) -> dict[str, float | None]:
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return {"median": None, "p99": None, "max": None}
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+def summarise(cols: dict[str, np.ndarray], *, dt: float) -> dict[str, Any]:
+    """Aggregate the per-tick columns into the time-based metrics (fractions over ticks)."""
+    n = int(cols["t"].size)
+    out: dict[str, Any] = {"ticks": n, "simulated_s": n * dt}
+    if n == 0:
+        out.update(stopped_fraction=None, stopped_within_0p5m_fraction=None, path_deviation_max_m=None,
+                   path_deviation_mean_m=None, min_true_distance_m=None, min_volume_distance_m=None)
+        return out
+    active = (cols["in_dwell"] == 0) & (cols["done"] == 0)
+    stopped = (cols["stopped"] == 1) & active
+    out["stopped_fraction"] = float(stopped.sum() / max(active.sum(), 1))
+    near = active & (cols["min_volume_distance"] <= NEAR_DISTANCE)
+    out["stopped_within_0p5m_fraction"] = float((stopped & near).sum() / near.sum()) if near.any() else None
+    out["near_ticks"] = int(near.sum())
+    dev = cols["path_deviation"]
+    out["path_deviation_max_m"] = float(dev.max())
+    out["path_deviation_mean_m"] = float(dev.mean())
+    td = cols["min_true_distance"]
+    out["min_true_distance_m"] = float(np.min(td)) if np.isfinite(td).any() else None
+    vd = cols["min_volume_distance"]
+    out["min_volume_distance_m"] = float(np.min(vd)) if np.isfinite(vd).any() else None
+    return out
