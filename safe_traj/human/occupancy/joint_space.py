@@ -177,7 +177,7 @@ class JointSpacePredictor:
         p, pd = estimate.p, estimate.pdot
         model = self._model(estimate.dimensions)
         dims = estimate.dimensions
-        fr = model.frames(p)
+        fr = model.frames_single(p)
         pts, axes, origins = fr.points[0], fr.axes[0], fr.origins[0]
         vel = estimate.point_velocities
         # torso-frame angular velocity: theta_dot z + rho_dot y_B

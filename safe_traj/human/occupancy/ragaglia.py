@@ -44,7 +44,7 @@ from safe_traj.human.model import (
     BODY_PARTS, L1, L2, L3, L4, PART_POINTS, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel,
 )
 from safe_traj.human.occupancy.base import check_interval, group_name
-from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, SweptSet
+from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, SweptSet, segment_enclosure
 from safe_traj.human.reachability.joint import acceleration_bounded_intervals, velocity_bounded_intervals
 from safe_traj.human.reachability.walking import base_displacement_polygon
 from safe_traj.human.state import HumanEstimate
@@ -81,8 +81,8 @@ class RagagliaParams:
     forearm_radius: float = 0.07
     max_arc: float = DEFAULT_MAX_ARC
     velocity_only: bool = False
-    hull_threshold: int = 40
-    sagitta_tol: float = 0.001
+    hull_threshold: int = 400
+    sagitta_tol: float = 0.005
     base_capsule_tol: float = 0.02
 
     def __post_init__(self) -> None:
@@ -150,16 +150,17 @@ class RagagliaPredictor:
         lo, hi = self.joint_intervals(estimate, t_a, t_b)
         dlo, dhi = lo - p, hi - p
         base = self.base_polygon(estimate, t_a, t_b)
-        fr = _model_for(estimate.dimensions).frames(p)
+        fr = _model_for(estimate.dimensions).frames_single(p)
         pts, axes, origins = fr.points[0], fr.axes[0], fr.origins[0]
         err = estimate.position_error()
+        base_enc = segment_enclosure(base)  # shared by all limbs
         out = []
         for part in BODY_PARTS:
             idx = list(PART_POINTS[part])
             s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
             for j in LIMB_CHAINS[part]:
                 s.rot(axes[j], origins[j], dlo[j], dhi[j], prm.max_arc, prm.sagitta_tol)
-            s.translate_enclosed(base, prm.base_capsule_tol)
+            s.translate_enclosed(base, prm.base_capsule_tol, base_enc)
             v, slack = s.finish()
             r = prm.radius(part) + slack + float(err[idx].max())
             out.append(SweptVolume(v, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))

@@ -45,6 +45,12 @@ QHULL_SLACK_M = 1e-10
 _ON_AXIS2 = 1e-24
 
 
+def _cross_axis(u: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``u x v`` for each row ``v`` of ``V`` (one axis; a 3x3 matmul beats np.cross here)."""
+    K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    return V @ K.T
+
+
 def arc_subdivision(span: float, max_arc: float = DEFAULT_MAX_ARC) -> int:
     """Number of sub-arcs (>= 1) so that each is at most ``max_arc`` (rad, 0 < max_arc < pi)."""
     if not 0.0 < max_arc < np.pi:
@@ -91,7 +97,7 @@ def sweep_rot(
     r = P - o
     par = np.outer(r @ u, u)
     perp = r - par
-    cr = np.cross(u, perp)
+    cr = _cross_axis(u, perp)
     if span == 0.0:
         return o + par + np.cos(lo) * perp + np.sin(lo) * cr
     on_axis = np.einsum("ij,ij->i", perp, perp) <= _ON_AXIS2
@@ -144,11 +150,8 @@ def sweep_rot_enclosure(
     perp = r - par
     rr = np.einsum("ij,ij->i", perp, perp)
     on_axis = rr <= _ON_AXIS2
-    if np.any(on_axis):  # points on the axis do not move: one copy each
-        if np.all(on_axis):
-            return P.copy(), 0.0
-        rest, extra = sweep_rot_enclosure(P[~on_axis], u, o, lo, hi, max_arc, sagitta_tol)
-        return np.concatenate([P[on_axis], rest]), extra
+    if np.all(on_axis):
+        return P.copy(), 0.0
     rmax = float(np.sqrt(rr.max()))
     n_tri = arc_subdivision(span, max_arc)
     if rmax <= sagitta_tol:
@@ -160,9 +163,19 @@ def sweep_rot_enclosure(
         return sweep_rot(P, axis, origin, lo, hi, max_arc), 0.0
     h = 0.5 * span / m
     phi = lo + 2.0 * h * np.arange(m + 1)
-    cr = np.cross(u, perp)
-    out = (o + par)[:, None, :] + np.cos(phi)[None, :, None] * perp[:, None, :] + np.sin(phi)[None, :, None] * cr[:, None, :]
-    return out.reshape(-1, 3), rmax * (1.0 - np.cos(h))
+    cr = _cross_axis(u, perp)
+    base, perp, cr = (o + par), perp, cr
+    if np.any(on_axis):  # points on the axis do not move: one copy each
+        moving = ~on_axis
+        fixed = P[on_axis]
+        base, perp, cr = base[moving], perp[moving], cr[moving]
+    else:
+        fixed = None
+    out = base[:, None, :] + np.cos(phi)[None, :, None] * perp[:, None, :] + np.sin(phi)[None, :, None] * cr[:, None, :]
+    out = out.reshape(-1, 3)
+    if fixed is not None:
+        out = np.concatenate([fixed, out])
+    return out, rmax * (1.0 - np.cos(h))
 
 
 def segment_enclosure(points2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -240,18 +253,20 @@ class SweptSet:
     calls dominate the cost; interior points are harmless, they only cost rows).
     """
 
-    __slots__ = ("vertices", "slack", "hull_threshold")
+    __slots__ = ("vertices", "slack", "hull_threshold", "_is_hull")
 
     def __init__(self, vertices: np.ndarray, slack: float = 0.0, hull_threshold: int = 24) -> None:
         self.vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
         self.slack = float(slack)
         self.hull_threshold = int(hull_threshold)
+        self._is_hull = False
 
     def _reduce(self, force: bool = False) -> "SweptSet":
-        if force or len(self.vertices) > self.hull_threshold:
+        if (force and not self._is_hull) or len(self.vertices) > self.hull_threshold:
             v, s = hull_vertices(self.vertices)
             self.vertices = v
             self.slack += s
+            self._is_hull = True
         return self
 
     def rot(self, axis: np.ndarray, origin: np.ndarray, lo: float, hi: float, max_arc: float = DEFAULT_MAX_ARC,
@@ -261,25 +276,30 @@ class SweptSet:
         if hi > lo or lo != 0.0:
             self.vertices, extra = sweep_rot_enclosure(self.vertices, axis, origin, lo, hi, max_arc, sagitta_tol)
             self.slack += extra
+            self._is_hull = False
         return self._reduce()
 
     def lin(self, direction: np.ndarray, lo: float, hi: float) -> "SweptSet":
         self.vertices = sweep_lin(self.vertices, direction, lo, hi)
+        self._is_hull = False
         return self._reduce()
 
     def translate(self, offsets: np.ndarray) -> "SweptSet":
         """Minkowski sum with ``conv(offsets)`` (exact)."""
         self.vertices = sweep_translate(self.vertices, offsets)
+        self._is_hull = False
         return self._reduce()
 
-    def translate_enclosed(self, offsets: np.ndarray, max_radius: float) -> "SweptSet":
+    def translate_enclosed(self, offsets: np.ndarray, max_radius: float,
+                           enclosure: tuple[np.ndarray, np.ndarray, float] | None = None) -> "SweptSet":
         """Minkowski sum with ``conv(offsets)``, replaced by its enclosing segment + ball
-        (:func:`segment_enclosure`) when that ball is ``<= max_radius`` (m): 2x the vertices
-        instead of ``len(offsets)`` x."""
-        a, b, r = segment_enclosure(offsets)
+        (:func:`segment_enclosure`, or the precomputed ``enclosure``) when that ball is
+        ``<= max_radius`` (m): 2x the vertices instead of ``len(offsets)`` x."""
+        a, b, r = segment_enclosure(offsets) if enclosure is None else enclosure
         if r <= max_radius:
             self.vertices = sweep_translate(self.vertices, np.stack([a, b]))
             self.slack += r
+            self._is_hull = False
             return self._reduce()
         return self.translate(offsets)
 
