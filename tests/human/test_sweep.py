@@ -99,3 +99,24 @@ def test_swept_set_accumulates_slack_and_hulls() -> None:
     s.translate_enclosed(np.array([[0, 0, 0], [0.1, 0.001, 0], [0.2, 0, 0]]), max_radius=0.01)
     V, slack = s.finish()
     assert slack == pytest.approx(s.slack) and len(V) <= 8
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 2.0), st.sampled_from([0.0, 5e-3]))
+def test_labeled_sweep_encloses_each_set(seed: int, span: float, sag: float) -> None:
+    from safe_traj.human.occupancy.sweep import sweep_rot_labeled
+
+    rng = np.random.default_rng(seed)
+    sets = [rng.normal(size=(int(rng.integers(1, 5)), 3)) for _ in range(3)]
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    origin = sets[0][0] if rng.uniform() < 0.3 else rng.normal(size=3)  # sometimes a point on the axis
+    lo = rng.uniform(-1, 1)
+    P = np.vstack(sets)
+    lab = np.repeat(np.arange(3), [len(s) for s in sets])
+    V, vl, extra = sweep_rot_labeled(P, lab, 3, axis, origin, lo, lo + span, np.pi / 4, sag)
+    for k, S in enumerate(sets):
+        samples = _random_convex_samples(rng, S, 20)
+        for phi in np.linspace(lo, lo + span, 21):
+            Q = origin + (samples - origin) @ _rot(axis, phi).T
+            assert np.all(point_hull_distance(Q, V[vl == k]) <= extra[k] + 1e-9)

@@ -44,7 +44,9 @@ from safe_traj.human.model import (
     BODY_PARTS, L1, L2, L3, L4, PART_POINTS, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel,
 )
 from safe_traj.human.occupancy.base import check_interval, group_name
-from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, SweptSet, segment_enclosure
+from safe_traj.human.occupancy.sweep import (
+    DEFAULT_MAX_ARC, SweptSet, hull_vertices, segment_enclosure, sweep_rot_labeled,
+)
 from safe_traj.human.reachability.joint import acceleration_bounded_intervals, velocity_bounded_intervals
 from safe_traj.human.reachability.walking import base_displacement_polygon
 from safe_traj.human.state import HumanEstimate
@@ -137,11 +139,11 @@ class RagagliaPredictor:
             return velocity_bounded_intervals(estimate.p, lim, t_a, t_b)
         return acceleration_bounded_intervals(estimate.p, estimate.pdot, lim, t_a, t_b)
 
-    def base_polygon(self, estimate: HumanEstimate, t_a: float, t_b: float) -> np.ndarray:
-        """Vertices of the base displacement polygon (m, z = 0)."""
+    def base_polygon(self, estimate: HumanEstimate, t_a: float, t_b: float, hull: bool = True) -> np.ndarray:
+        """Vertices of the base displacement polygon (m, z = 0); ``hull=False``: its generating points."""
         p, pd = estimate.p, estimate.pdot
         return base_displacement_polygon(p[THETA], pd[X], pd[Y], pd[THETA], self.params.limits, t_a, t_b,
-                                         self.params.max_arc, velocity_only=self.params.velocity_only)
+                                         self.params.max_arc, velocity_only=self.params.velocity_only, hull=hull)
 
     def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
         t_a, t_b = check_interval(t_a, t_b)
@@ -149,20 +151,39 @@ class RagagliaPredictor:
         p = estimate.p
         lo, hi = self.joint_intervals(estimate, t_a, t_b)
         dlo, dhi = lo - p, hi - p
-        base = self.base_polygon(estimate, t_a, t_b)
+        base = self.base_polygon(estimate, t_a, t_b, hull=False)
         fr = _model_for(estimate.dimensions).frames_single(p)
         pts, axes, origins = fr.points[0], fr.axes[0], fr.origins[0]
         err = estimate.position_error()
-        base_enc = segment_enclosure(base)  # shared by all limbs
-        out = []
-        for part in BODY_PARTS:
-            idx = list(PART_POINTS[part])
-            s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
-            for j in LIMB_CHAINS[part]:
+        # limb-specific joints first (arms), then the chain shared by all limbs (rho, theta, base)
+        # swept for all six limbs in one numpy pass per DOF; one hull per limb at the end.
+        sets, slack = [], np.zeros(len(BODY_PARTS))
+        for k, part in enumerate(BODY_PARTS):
+            s = SweptSet(pts[list(PART_POINTS[part])], hull_threshold=prm.hull_threshold)
+            for j in LIMB_CHAINS[part][:-2]:
                 s.rot(axes[j], origins[j], dlo[j], dhi[j], prm.max_arc, prm.sagitta_tol)
-            s.translate_enclosed(base, prm.base_capsule_tol, base_enc)
-            v, slack = s.finish()
-            r = prm.radius(part) + slack + float(err[idx].max())
+            sets.append(s.vertices)
+            slack[k] = s.slack
+        V = np.concatenate(sets)
+        lab = np.repeat(np.arange(len(sets)), [len(x) for x in sets])
+        for j in (RHO, THETA):
+            V, lab, extra = sweep_rot_labeled(V, lab, len(sets), axes[j], origins[j], dlo[j], dhi[j], prm.max_arc,
+                                              prm.sagitta_tol)
+            slack += extra
+        a, b, rb = segment_enclosure(base)
+        if rb <= prm.base_capsule_tol:
+            offsets = np.stack([a, b])
+            slack += rb
+        else:
+            offsets, bs = hull_vertices(base)  # planar: 2-D hull (slack > 0 only if nearly collinear)
+            slack += bs
+        V = (V[:, None, :] + offsets[None, :, :]).reshape(-1, 3)
+        lab = np.repeat(lab, len(offsets))
+        out = []
+        for k, part in enumerate(BODY_PARTS):
+            v, hs = hull_vertices(V[lab == k])
+            idx = list(PART_POINTS[part])
+            r = prm.radius(part) + slack[k] + hs + float(err[idx].max())
             out.append(SweptVolume(v, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))
         return out
 

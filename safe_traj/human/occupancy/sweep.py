@@ -178,6 +178,70 @@ def sweep_rot_enclosure(
     return out, rmax * (1.0 - np.cos(h))
 
 
+def sweep_rot_labeled(
+    points: np.ndarray,
+    labels: np.ndarray,
+    n_labels: int,
+    axis: np.ndarray,
+    origin: np.ndarray,
+    lo: float,
+    hi: float,
+    max_arc: float = DEFAULT_MAX_ARC,
+    sagitta_tol: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`sweep_rot_enclosure` of several point sets at once (one numpy pass).
+
+    ``labels`` (k,) in ``0..n_labels-1`` says which set each point belongs to; the sweep of each
+    set is the same as sweeping it alone with the arc count chosen for the union. Returns the new
+    points, their labels and the extra radius per set (``(n_labels,)``, m).
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    lab = np.asarray(labels)
+    span = float(hi) - float(lo)
+    extra = np.zeros(n_labels)
+    if span < 0.0:
+        raise InputError(f"sweep_rot needs lo <= hi, got [{lo}, {hi}]")
+    u = np.asarray(axis, dtype=np.float64).reshape(3)
+    o = np.asarray(origin, dtype=np.float64).reshape(3)
+    r = P - o
+    par = np.outer(r @ u, u)
+    perp = r - par
+    rr = np.einsum("ij,ij->i", perp, perp)
+    moving = rr > _ON_AXIS2
+    if span == 0.0 and lo == 0.0 or not np.any(moving):
+        return P, lab, extra
+    cr = _cross_axis(u, perp)
+    rmax = float(np.sqrt(rr.max()))
+    n_tri = arc_subdivision(span, max_arc)
+    chords = sagitta_tol > 0.0
+    if chords:
+        if rmax <= sagitta_tol:
+            m = 1
+        else:
+            m = max(1, int(np.ceil(0.5 * span / float(np.arccos(1.0 - sagitta_tol / rmax)) - 1e-12)))
+        chords = m <= 2 * n_tri
+    if span == 0.0:
+        ang, scale = np.array([lo]), np.ones(1)
+    elif chords:
+        h = 0.5 * span / m
+        ang, scale = lo + 2.0 * h * np.arange(m + 1), np.ones(m + 1)
+        np.maximum.at(extra, lab[moving], np.sqrt(rr[moving]) * (1.0 - np.cos(h)))
+    else:
+        h = 0.5 * span / n_tri
+        ang = np.concatenate([lo + 2.0 * h * np.arange(n_tri + 1), lo + 2.0 * h * (np.arange(n_tri) + 0.5)])
+        scale = np.concatenate([np.ones(n_tri + 1), np.full(n_tri, 1.0 / np.cos(h))])
+    c = (np.cos(ang) * scale)[None, :, None]
+    sn = (np.sin(ang) * scale)[None, :, None]
+    b, pp, cc = (o + par)[moving], perp[moving], cr[moving]
+    out = (b[:, None, :] + c * pp[:, None, :] + sn * cc[:, None, :]).reshape(-1, 3)
+    out_lab = np.repeat(lab[moving], len(ang))
+    fixed = ~moving
+    if np.any(fixed):
+        out = np.concatenate([P[fixed], out])
+        out_lab = np.concatenate([lab[fixed], out_lab])
+    return out, out_lab, extra
+
+
 def segment_enclosure(points2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """A segment ``(a, b)`` and radius ``r`` with ``conv(points) ⊂ [a, b] (+) B(r)`` (points ``(k, 3)``).
 
@@ -209,7 +273,9 @@ def hull_vertices(points: np.ndarray) -> tuple[np.ndarray, float]:
     if len(P) <= 4:
         return _unique_rows(P), 0.0
     try:
-        hull = ConvexHull(P)
+        # "Qt" alone (no Qc/Qz bookkeeping for coplanar points) halves the cost on our
+        # structured point sets; the vertices are the same.
+        hull = ConvexHull(P, qhull_options="Qt")
         return P[hull.vertices], QHULL_SLACK_M
     except QhullError:
         pass

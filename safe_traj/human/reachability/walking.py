@@ -70,6 +70,7 @@ def base_displacement_polygon(
     t_b: float,
     max_arc: float = DEFAULT_MAX_ARC,
     velocity_only: bool = False,
+    hull: bool = True,
 ) -> np.ndarray:
     """Vertices ``(k, 3)`` (z = 0) of a convex polygon containing the base displacement
     ``(x(t), y(t)) - (x0, y0)`` for every ``t in [t_a, t_b]`` (sound version, module docstring).
@@ -77,6 +78,7 @@ def base_displacement_polygon(
     ``vx0, vy0``: world-frame base velocity (m/s); ``omega0`` heading rate (rad/s).
     ``velocity_only``: the positions-only variant of ref. [26] -- the whole speed box of the
     bounds and the heading interval ``theta0 + [w_min, w_max] t_b`` (no velocity estimate used).
+    ``hull=False`` returns the generating points without the 2-D hull (same convex hull).
     """
     t_a, t_b = _check_times(t_a, t_b)
     if t_b == 0.0:
@@ -96,6 +98,8 @@ def base_displacement_polygon(
     corners = np.array([f * fwd + l * left for f in (f_lo, f_hi) for l in (l_lo, l_hi)])
     W = sweep_rot(corners, _EZ, np.zeros(3), th_lo - theta0, th_hi - theta0, max_arc)
     pts = np.concatenate([t_a * W, t_b * W]) if t_a > 0.0 else np.concatenate([np.zeros((1, 3)), t_b * W])
+    if not hull:
+        return pts
     try:  # 2-D hull in the ground plane (the polygon is flat by construction)
         return pts[ConvexHull(pts[:, :2]).vertices]
     except QhullError:  # collinear / repeated: keep the extreme points exactly
