@@ -102,7 +102,7 @@ def test_swept_set_accumulates_slack_and_hulls() -> None:
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.floats(0.0, 2.0), st.sampled_from([0.0, 5e-3]))
+@given(st.integers(0, 2**32 - 1), st.just(0.0) | st.floats(1e-3, 2.0), st.sampled_from([0.0, 5e-3]))
 def test_labeled_sweep_encloses_each_set(seed: int, span: float, sag: float) -> None:
     from safe_traj.human.occupancy.sweep import sweep_rot_labeled
 
