@@ -114,3 +114,18 @@ def test_params_validation() -> None:
     with pytest.raises(ConfigurationError):
         JointSpaceParams(max_arc=4.0)
     assert JointSpaceParams.default().arm_radius == 0.1 and JointSpaceParams.default().hand_radius == 0.205
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), t_b=st.floats(0.005, 0.05), extra=_horizon(0.03))
+def test_nesting_longer_horizon(seed: int, t_b: float, extra: float) -> None:
+    """Exact mode (one triangle per arc, no sagitta balls): a longer horizon never gives a smaller set."""
+    rng = np.random.default_rng(seed)
+    prm = JointSpaceParams(max_arc=3.1, sagitta_tol=0.0)
+    p0, pd0 = random_state(rng, SIM, speed_scale=0.2)
+    est = HumanEstimate.from_joint_state(MODEL, p0, pd0)
+    small = JointSpacePredictor(prm).predict(est, 0.0, t_b)
+    big = JointSpacePredictor(prm).predict(est, 0.0, t_b + extra)
+    for s, b in zip(small, big):
+        assert s.part == b.part
+        assert point_hull_distance(s.vertices, b.vertices).max() <= b.radius - s.radius + 1e-6

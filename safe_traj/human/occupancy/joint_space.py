@@ -92,8 +92,8 @@ class JointSpaceParams:
     head_radius: float = 0.12
     thorax_radius: float = 0.15
     max_arc: float = DEFAULT_MAX_ARC
-    sagitta_tol: float = 0.001
-    hull_threshold: int = 40
+    sagitta_tol: float = 0.005
+    hull_threshold: int = 400
 
     def __post_init__(self) -> None:
         for f in fields(self):
