@@ -172,3 +172,12 @@ def test_position_error_bound_enlarges_radius() -> None:
     r0 = [v.radius for v in RagagliaPredictor().predict(e0, 0, 0.2)]
     r1 = [v.radius for v in RagagliaPredictor().predict(e1, 0, 0.2)]
     assert np.allclose(np.array(r1) - np.array(r0), 0.05)
+
+
+def test_velocity_error_bound_enlarges_radius_with_t_b() -> None:
+    p = np.r_[np.zeros(7), 2.0, np.zeros(3), 2.0]
+    e0 = HumanEstimate.from_joint_state(MODEL, p, np.zeros(12))
+    e1 = HumanEstimate.from_joint_state(MODEL, p, np.zeros(12), velocity_error_bound=0.1)
+    r0 = [v.radius for v in RagagliaPredictor().predict(e0, 0.1, 0.2)]
+    r1 = [v.radius for v in RagagliaPredictor().predict(e1, 0.1, 0.2)]
+    assert np.allclose(np.array(r1) - np.array(r0), 0.1 * 0.2)

@@ -19,14 +19,21 @@ Limb chains (innermost DOF first; the base last)::
 
 (alpha3 rotates about the upper-arm axis, which contains both upper-arm endpoints: its sweep is
 the identity there and is skipped.) Each volume is ``conv(vertices) (+) B(r)`` with ``r`` = the
-Table 2 radius + the sweep slack + the estimate's Cartesian position error bound of the part's
-points.
+Table 2 radius + the sweep slack (sagitta balls, base capsule radius, hull precision) + the
+estimate's Cartesian position error bound of the part's points + its velocity error bound times
+``t_b`` (first order: exact while the Jacobian is constant over the horizon).
+
+Implementation: the limb-specific joints are swept per limb; the chain shared by all limbs
+(rho, theta, base) is swept for all six limbs in one numpy pass per DOF (current world axes,
+product-of-exponentials order, see :mod:`.sweep`); one Qhull call per limb at the end. Measured
+~3 ms per human and frame on the shared 2-core machine (Qhull is ~1.2 ms of it), i.e. the 0.5 ms
+target of the issue is not met in pure Python.
 
 Conservative if (each assumption is the caller's to guarantee): every DOF's velocity and
 acceleration stay within its own bounds independently (Alg. 1), the walking speeds/rates within
 the body-frame ``x``/``y`` bounds (no backward walking with the Table 1 preset), the estimated
-joint state is exact (only a Cartesian position error bound is added; joint-velocity errors
-are not covered), and the human's body lies within the Table 2 radii of its skeleton segments.
+joint state is exact up to the estimate's Cartesian error bounds (position error: exact;
+velocity error: to first order), and the human's body lies within the Table 2 radii of its skeleton segments.
 Arc triangles are exact-or-larger because every sub-arc is < pi (``max_arc``).
 """
 
@@ -155,6 +162,7 @@ class RagagliaPredictor:
         fr = _model_for(estimate.dimensions).frames_single(p)
         pts, axes, origins = fr.points[0], fr.axes[0], fr.origins[0]
         err = estimate.position_error()
+        verr = estimate.velocity_error()
         # limb-specific joints first (arms), then the chain shared by all limbs (rho, theta, base)
         # swept for all six limbs in one numpy pass per DOF; one hull per limb at the end.
         sets, slack = [], np.zeros(len(BODY_PARTS))
@@ -183,7 +191,7 @@ class RagagliaPredictor:
         for k, part in enumerate(BODY_PARTS):
             v, hs = hull_vertices(V[lab == k])
             idx = list(PART_POINTS[part])
-            r = prm.radius(part) + slack[k] + hs + float(err[idx].max())
+            r = prm.radius(part) + slack[k] + hs + float(err[idx].max()) + float(verr[idx].max()) * t_b
             out.append(SweptVolume(v, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))
         return out
 
