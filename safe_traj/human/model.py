@@ -14,16 +14,27 @@ eq. (34) of :mod:`safe_traj.human.limits` is written for them). World: ``z`` up.
 frame ``B = Rz(theta)``: ``x_B`` forward, ``y_B`` to the human's left, ``z_B`` up. Torso
 frame ``T = B * Ry(rho)``: ``z_T`` along the spine (hip -> neck), ``rho > 0`` bends forward::
 
-        side view (right arm, y_B out of page)        front view (human facing you)
-                     z_T                                         head
-              head o  |  rho (flexion, about y_B)                 o
-                     |/ -> forward x_B               l_shoulder   | neck  r_shoulder
-          shoulder o-o neck                             o---------o---------o
-                  /  |                                  |  alpha1 |         |\\ alpha1
-        alpha2   /   |  torso                           |  (abd.) |         | \\ (abduction,
-       (flexion)o    |                                  o         |         o  up & outward)
-         elbow   \\   o hip (x, y, hip_height)                      o hip
-                  o wrist  (alpha4 = interior elbow angle, pi = straight)
+    side view from the human's right (x_B forward = right of the page, z up, y_B into the page)
+
+                     o head          rho > 0: the spine (hip -> neck) tilts towards +x_B
+                     |
+        neck, r_sh.  o---> x_B       alpha2 > 0: flexion, the arm swings forward and up
+                    /|\
+      alpha2 = 0:  | | \  alpha2 ~ pi/4
+      (hanging)    | |  o elbow      alpha4: interior elbow angle (pi = straight arm)
+                   o |   \
+             elbow | |    o wrist
+                   o o hip (x, y, hip_height)
+             wrist   |
+      ===================== floor (z = 0)
+
+    seen from behind the human (y_B = human's left = left of the page, z up)
+
+        l_shoulder      neck      r_shoulder
+             o------------o------------o      alpha1 > 0: abduction, each arm raised
+            /             |             \     sideways away from the body
+     elbow o              |              o elbow
+                          o hip
 
 Right arm rotation from the torso frame to the upper arm (upper arm along ``-z`` locally)::
 
