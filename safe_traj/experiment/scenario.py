@@ -43,7 +43,7 @@ import numpy as np
 
 from safe_traj.errors import ConfigurationError
 from safe_traj.experiment.path import PickAndPlacePath
-from safe_traj.human.limits import HumanLimits
+from safe_traj.human.limits import HumanLimits, shoulder_bounds
 from safe_traj.human.model import N_DOF, N_POINTS, HumanDimensions, HumanModel
 
 CONTROLLERS: tuple[str, ...] = ("qp", "scaling", "qp+shield")
@@ -742,6 +742,18 @@ class AdversarialMotion:
             if m > 0:
                 vdes[4:8] = k * qd / m
         vdes[3] = k * float(np.clip(0.5 * (0.4 - p[3]), a["vel_min"][3], a["vel_max"][3]))
+        # braking look-ahead toward the position limits (box, and eq. 34b/c at the current angles)
+        lo, hi = a["pos_min"].copy(), a["pos_max"].copy()
+        for i1, i2, i3 in ((4, 5, 6), (8, 9, 10)):
+            (l2, h2), (l3, h3) = shoulder_bounds(p[i1], p[i2])
+            lo[i2], hi[i2] = max(lo[i2], float(l2)), min(hi[i2], float(h2))
+            lo[i3], hi[i3] = max(lo[i3], float(l3)), min(hi[i3], float(h3))
+        acc_brake = np.minimum(np.abs(a["acc_min"]), a["acc_max"])
+        for j in range(3, N_DOF):
+            room_hi = max(hi[j] - p[j] - 1e-3, 0.0)
+            room_lo = max(p[j] - lo[j] - 1e-3, 0.0)
+            vdes[j] = float(np.clip(vdes[j], -0.6 * math.sqrt(2 * acc_brake[j] * room_lo),
+                                    0.6 * math.sqrt(2 * acc_brake[j] * room_hi)))
         # world-frame base velocity limits in the body frame: accelerate toward vdes at the bounds
         acc = np.clip((vdes - v) / dt, a["acc_min"], a["acc_max"])
         fwd_acc = c * acc[0] + sn * acc[1]
@@ -800,7 +812,10 @@ def replay_motion(h: HumanConfig, where: str) -> PlacedReplay:
         raise ConfigurationError(f"{where}: replay needs safe_traj.human.recordings, which is not available ({exc})") from exc
     rec = _read_recording(recordings, path, h.format, where)
     times = np.asarray(getattr(rec, "times", getattr(rec, "t", None)), float).reshape(-1)
-    pts = np.asarray(rec.points if not callable(getattr(rec, "points", None)) else rec.points(), float)
+    pts = np.array(rec.points if not callable(getattr(rec, "points", None)) else rec.points(), dtype=float)
+    valid = getattr(rec, "valid", None)
+    if valid is not None and np.shape(valid) == pts.shape[:2]:
+        pts[~np.asarray(valid, bool)] = np.nan  # glitched samples are not the truth: held at the last valid value
     if pts.ndim != 3 or pts.shape[1:] != (N_POINTS, 3) or pts.shape[0] != times.size or times.size < 2:
         raise ConfigurationError(f"{where}.file: recording has points {pts.shape}, expected (T, 9, 3)")
     yaw = math.radians(h.yaw_deg)

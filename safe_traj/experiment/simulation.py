@@ -498,7 +498,7 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
             occ_ms.append((time.perf_counter() - t0) * 1e3)
 
             # ---- 4. controller
-            valid_for = horizon - (t - t_pred)
+            valid_for = horizon - (t - t_pred) if agents else math.inf
             t0 = time.perf_counter()
             res, scale, override = controller.step(q, v, volumes, data.tcp_position, dt, valid_for)
             tick_ms.append((time.perf_counter() - t0) * 1e3)
@@ -526,7 +526,7 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
             dev = polyline_distance(path, tcp)
             done = pt >= path.duration
             row = [t, pt, *q, *v, *tcp, float(np.linalg.norm(data.tcp_velocity[:3])), dev,
-                   not moving, in_dwell, done, dg.min_distance, true_d, contact, dg.brake, dg.status, dg.retried,
+                   float(np.linalg.norm(data.tcp_velocity[:3])) < M.STOP_TCP_SPEED, in_dwell, done, dg.min_distance, true_d, contact, dg.brake, dg.status, dg.retried,
                    dg.status in QP_FAILURE_STATUSES, violation, viol if math.isfinite(viol) else float("nan"), override,
                    scale, dg.rows_after, len(volumes), len(ests), oob, tick_ms[-1], occ_ms[-1], fus_ms[-1]]
             for pts, (pj, pdj) in zip(truth_pts, joint_rows):

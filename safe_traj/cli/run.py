@@ -1,0 +1,98 @@
+"""Run one pick-and-place experiment and write its run folder (metrics.json, ticks.csv, plots).
+
+With no arguments: the embedded default scenario (the IRB 140 cell of Ragaglia et al. section 6,
+one scripted worker, depth sensors + Kalman fusion, the QP of eq. 66 with the Ragaglia
+occupancy), one cycle, written to ``./runs/<timestamp>/``. Exit code 0 when the run had no
+contact and no constraint violation, 1 otherwise, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from safe_traj.errors import ConfigurationError
+from safe_traj.experiment.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", metavar="FILE", help="scenario TOML (default: the embedded scenario)")
+    parser.add_argument("--controller", choices=CONTROLLERS, help="override [controller].name")
+    parser.add_argument("--predictor", choices=PREDICTORS,
+                        help="override [predictor].name ('combined' = per-link tightest of every model)")
+    parser.add_argument("--behaviour", metavar="NAME",
+                        help=f"override every worker's behaviour: {', '.join(BEHAVIOURS)} "
+                             f"(scripted:{{{','.join(SCRIPTED_VARIANTS)}}})")
+    parser.add_argument("--sensing", choices=SENSING_MODES, help="override [sensing].mode")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (sensor noise); a run is a pure function of config and seed")
+    parser.add_argument("--duration", type=float, metavar="S", help="cap the simulated time (s)")
+    parser.add_argument("--out", metavar="DIR", help="run folder (default ./runs/<timestamp>)")
+    parser.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
+    parser.add_argument("--view", action="store_true", help="show the run live in meshcat (opens a local server)")
+
+
+def build_scenario(args: argparse.Namespace):
+    from safe_traj.experiment.scenario import load_scenario
+
+    sc = load_scenario(args.config)
+    sc = sc.with_overrides(controller=args.controller, predictor=args.predictor, behaviour=args.behaviour)
+    if getattr(args, "sensing", None):
+        sc = replace(sc, sensing=replace(sc.sensing, mode=args.sensing))
+    return sc
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.seed < 0:
+        raise ConfigurationError(f"--seed must be >= 0, got {args.seed}")
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigurationError(f"--duration must be > 0 s, got {args.duration}")
+    sc = build_scenario(args)
+    out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
+    from safe_traj.experiment.simulation import run_simulation
+
+    observer = None
+    if args.view:
+        from safe_traj.experiment.viewer import LiveViewer
+
+        observer = LiveViewer(sc)
+        print(f"safe-traj run: meshcat at {observer.url}", file=sys.stderr)
+    print(f"safe-traj run: {sc.controller.name} / {sc.predictor.name} / {sc.behaviour_label()} / "
+          f"sensing {sc.sensing.mode} / seed {args.seed} -> {out}")
+    res = run_simulation(sc, args.seed, out, observer=observer, max_duration_s=args.duration)
+    m = res.metrics
+    if not args.no_plots:
+        try:
+            from safe_traj.experiment.plots import plot_run
+
+            plot_run(out)
+        except ImportError as exc:  # pragma: no cover - plots are optional
+            print(f"safe-traj run: plots skipped ({exc})", file=sys.stderr)
+    for line in summary_lines(m):
+        print("  " + line)
+    return 0 if (m["contacts"] == 0 and m["violations"] == 0) else 1
+
+
+def _f(x: object, fmt: str) -> str:
+    return "n/a" if x is None else format(x, fmt)
+
+
+def summary_lines(m: dict) -> list[str]:
+    pct = lambda x: "n/a" if x is None else f"{100 * x:.1f} %"  # noqa: E731
+    return [
+        f"pieces placed          {m['pieces_placed']} / {m['pieces_total']}"
+        f"   cycle time {_f(m['cycle_time_s'], '.2f')} s   simulated {m['simulated_s']:.2f} s",
+        f"stopped                {pct(m['stopped_fraction'])} of the time, "
+        f"{pct(m['stopped_within_0p5m_fraction'])} while the occupancy is within 0.5 m",
+        f"path deviation         max {_f(m['path_deviation_max_m'], '.3f')} m, mean {_f(m['path_deviation_mean_m'], '.4f')} m",
+        f"true min distance      {_f(m['min_true_distance_m'], '.3f')} m (robot capsules to the true body)"
+        f"   contacts {m['contacts']}   violations {m['violations']}",
+        f"brakes / QP failures   {m['brake_ticks']} / {m['qp_failures']}   QP retries {m['qp_retries']}"
+        f"   shield overrides {m['shield_overrides']}",
+        f"human out of bounds    {m['human_out_of_bounds_ticks']} ticks   untracked {m['untracked_human_ticks']} ticks",
+        f"controller tick        median {_f(m['tick_ms']['median'], '.2f')} ms, p99 {_f(m['tick_ms']['p99'], '.2f')} ms"
+        f"   occupancy p99 {_f(m['occupancy_ms']['p99'], '.1f')} ms",
+        f"partial                {m['partial']}",
+    ]
