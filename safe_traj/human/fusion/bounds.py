@@ -21,7 +21,7 @@ predictors as the measurement-error enlargements of Ragaglia / Pereira & Althoff
 - omega_max * delta_y_j, with omega_max = sum of |estimated angular joint rates|, bounds the
   first-order velocity error caused by a position error delta_y on a rotating chain
   (v = omega x r; the chain's angular velocity has magnitude <= the sum of its joint rates);
-- e_model, e_model_v (``model_error_m``, ``velocity_model_error_mps``) cover the unmodelled,
+- e_model, e_model_v (``model_error_m`` / ``head_model_error_m``, ``velocity_model_error_mps``) cover the unmodelled,
   varying mismatch between the person and the 12-DOF model; the *static* part, learnt per sensor
   and point by the tracker (see :mod:`safe_traj.human.fusion.gating`), is added to delta_y_j as
   ``mismatch`` (the output points are the model's forward kinematics).
@@ -67,7 +67,7 @@ def error_bounds(model: FusionModel, data: TrackData, J2: np.ndarray) -> tuple[n
     P = data.P
     var_p = J2 @ P[:N_DOF, 0, 0] + float(P[N_DOF:, 0, 0].sum())
     var_v = J2 @ P[:N_DOF, 1, 1]
-    dy = k * np.sqrt(c * np.maximum(var_p, 0.0)) + prm.model_error_m
+    dy = k * np.sqrt(c * np.maximum(var_p, 0.0)) + model.model_error
     omega = float(np.abs(data.S[_ANGULAR, 1]).sum())
     dv = k * np.sqrt(c * np.maximum(var_v, 0.0)) + omega * dy + prm.velocity_model_error_mps
     return dy, dv

@@ -28,6 +28,13 @@ average of the residuals of accepted points with time constant
 ``FusionParams.mismatch_time_constant_s``) and gates r_j - b_j. A single-frame glitch moves b_j
 by at most dt/tau of its size, and never when it is gated.
 
+Temporal test. The FK gate must allow for the unmodelled part of the mismatch (``model_error_m``),
+which lets glitches of a few centimetres through. Each point is therefore also tested on its
+displacement since the same sensor's previous accepted measurement of it (at most
+``temporal_gate_max_gap_s`` earlier) against the displacement the filter predicts,
+:func:`temporal_mahalanobis`; the mismatch cancels in the difference, so at 100 Hz an 8 cm
+single-frame jump is far outside that gate. A point is an outlier if it fails either test.
+
 The gate is *per point*: a gated point invalidates only the channels whose inverse kinematics
 reads it (``FusionModel.dependency``, computed here by :func:`ik_dependency`).
 """
@@ -109,7 +116,7 @@ def point_mahalanobis(
     predicted: np.ndarray,
     jacobians: np.ndarray,
     joint_var: np.ndarray,
-    isotropic_var: float,
+    isotropic_var: float | np.ndarray,
 ) -> np.ndarray:
     """(9,) squared Mahalanobis distances of measured vs predicted points.
 
@@ -117,15 +124,46 @@ def point_mahalanobis(
         measured, predicted: (9, 3) m.
         jacobians: (9, 3, 12) point Jacobians at the prediction.
         joint_var: (12,) marginal variances of the predicted joint values.
-        isotropic_var: m^2 added on the diagonal (sensor noise + model error + lengths).
+        isotropic_var: m^2 added on the diagonal (sensor noise + model error + lengths), scalar or (9,).
     """
     r = np.asarray(measured, dtype=float) - np.asarray(predicted, dtype=float)
     J = np.asarray(jacobians, dtype=float)
     sig = np.einsum("kaj,j,kbj->kab", J, joint_var, J)
-    sig[:, [0, 1, 2], [0, 1, 2]] += isotropic_var
+    sig[:, [0, 1, 2], [0, 1, 2]] += np.reshape(isotropic_var, (-1, 1))
     sol = np.linalg.solve(sig, r[:, :, None])[:, :, 0]
     d2 = np.einsum("ka,ka->k", r, sol)
     return d2
+
+
+def temporal_mahalanobis(
+    measured: np.ndarray,
+    previous: np.ndarray,
+    gap_s: np.ndarray,
+    predicted_velocity: np.ndarray,
+    jacobians: np.ndarray,
+    joint_vel_var: np.ndarray,
+    noise_var: float,
+    acc_max: float,
+) -> np.ndarray:
+    """(9,) squared Mahalanobis distances of each point's displacement since the same sensor's
+    previous *accepted* measurement of it, against the displacement the filter predicts.
+
+    v_j = (y_j - y_prev_j) - ydot_j * gap_j, covariance
+    C_j = (2 sigma_pt^2 + (acc_max gap_j^2 / 2)^2) I + gap_j^2 J_j diag(var(p')) J_j^T.
+    Differences of two measurements of one sensor cancel the static model mismatch, so this test
+    stays tight where the FK gate must allow for the model error. Points without a recent previous
+    measurement (gap_j = inf or nan) get 0 (not tested).
+    """
+    gap = np.asarray(gap_s, dtype=float)
+    ok = np.isfinite(gap)
+    g = np.where(ok, gap, 0.0)
+    v = np.asarray(measured) - np.asarray(previous) - np.asarray(predicted_velocity) * g[:, None]
+    J = np.asarray(jacobians, dtype=float)
+    C = np.einsum("kaj,j,kbj->kab", J, joint_vel_var, J) * (g * g)[:, None, None]
+    C[:, [0, 1, 2], [0, 1, 2]] += (2.0 * noise_var + (0.5 * acc_max * g * g) ** 2)[:, None]
+    v = np.where(ok[:, None], v, 0.0)
+    sol = np.linalg.solve(C, v[:, :, None])[:, :, 0]
+    return np.einsum("ka,ka->k", v, sol)
 
 
 def isotropic_gate_variance(point_noise_m: float, model_error_m: float, length_var_sum: float) -> float:
@@ -146,6 +184,7 @@ __all__ = [
     "ik_dependency",
     "isotropic_gate_variance",
     "point_mahalanobis",
+    "temporal_mahalanobis",
     "run_ik",
     "taylor_row",
 ]

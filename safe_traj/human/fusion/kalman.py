@@ -108,6 +108,8 @@ class FusionParams:
         chi-square(3) quantile of this probability (see :mod:`safe_traj.human.fusion.gating`).
     model_error_m: how far the real skeleton points may be from the model's forward kinematics
         (m), added to the gate covariance and to the position bound.
+    head_model_error_m: the same for the head point (m): the model's head is fixed on the spine
+        axis, a real head nods and turns (~0.15 m lever), so its mismatch varies most.
     velocity_model_error_mps: the same for point velocities (m/s), added to the velocity bound.
     bound_sigma: k of the k-sigma error bounds; covariance_inflation: factor on the covariance
         in the bounds (compensates the saw-tooth double counting).
@@ -115,6 +117,17 @@ class FusionParams:
         is re-initialised from the latest frame (the gate must not lock the filter out forever).
     mismatch_time_constant_s: time constant (s) of the running estimate of each sensor's static
         point mismatch with the model (see :mod:`safe_traj.human.fusion.gating`).
+    point_acceleration_max_mps2, temporal_gate_max_gap_s: the temporal outlier test (see
+        :mod:`safe_traj.human.fusion.gating`): largest point acceleration not in the filter's
+        velocity (m/s^2) and largest gap to the previous accepted measurement that is tested (s).
+    coast_after_s, coast_time_constant_s: a channel without any valid measurement for longer than
+        coast_after_s (occluded) has its velocity, acceleration and jerk *means* decayed with this
+        time constant, so an occluded arm is not extrapolated by a third-order Taylor model for
+        seconds; the covariance keeps growing as in eq. (49) (the error bounds stay those of
+        the undamped model, the conservative side). An extension of the paper.
+    occlusion_reset_s: a point untrusted in a sensor for longer than this is *re-acquired* when
+        it reappears: its mismatch is re-learnt from the frame's IK-fit residual and the channels that
+        no sensor measured meanwhile restart from this frame (see ``HumanTracker._reacquire``).
     saturate: apply the bounded-estimate step (eqs. 59-65) and feed it back.
     validity: :class:`ValidityParams`.
     """
@@ -133,11 +146,17 @@ class FusionParams:
     max_measurement_age_s: float = 0.25
     gate_probability: float = 0.9999
     model_error_m: float = 0.02
+    head_model_error_m: float = 0.08
     velocity_model_error_mps: float = 0.05
     bound_sigma: float = 3.0
     covariance_inflation: float = 1.5
     reacquire_after_s: float = 0.5
     mismatch_time_constant_s: float = 0.5
+    point_acceleration_max_mps2: float = 50.0
+    temporal_gate_max_gap_s: float = 0.1
+    coast_after_s: float = 0.1
+    occlusion_reset_s: float = 0.2
+    coast_time_constant_s: float = 0.2
     saturate: bool = True
     validity: ValidityParams = field(default_factory=ValidityParams)
 
@@ -168,6 +187,7 @@ class FusionParams:
         if not (0.0 < self.gate_probability < 1.0):
             raise ConfigurationError(f"FusionParams.gate_probability must be in (0, 1), got {self.gate_probability!r}")
         _check_positive("model_error_m", self.model_error_m, allow_zero=True)
+        _check_positive("head_model_error_m", self.head_model_error_m, allow_zero=True)
         _check_positive("velocity_model_error_mps", self.velocity_model_error_mps, allow_zero=True)
         _check_positive("bound_sigma", self.bound_sigma)
         if not (math.isfinite(self.covariance_inflation) and self.covariance_inflation >= 1.0):
@@ -176,6 +196,11 @@ class FusionParams:
             )
         _check_positive("reacquire_after_s", self.reacquire_after_s)
         _check_positive("mismatch_time_constant_s", self.mismatch_time_constant_s)
+        _check_positive("coast_after_s", self.coast_after_s)
+        _check_positive("point_acceleration_max_mps2", self.point_acceleration_max_mps2)
+        _check_positive("temporal_gate_max_gap_s", self.temporal_gate_max_gap_s)
+        _check_positive("occlusion_reset_s", self.occlusion_reset_s)
+        _check_positive("coast_time_constant_s", self.coast_time_constant_s)
         if not isinstance(self.validity, ValidityParams):
             raise ConfigurationError("FusionParams.validity must be a ValidityParams")
 
@@ -241,6 +266,9 @@ class FusionModel:
         object.__setattr__(self, "FFT", _readonly(np.kron(self.F4, self.F4).T.copy()))
         object.__setattr__(self, "G_flat", _readonly(self._g_flat(prm.dt)))
         object.__setattr__(self, "angular_f", _readonly(angular.astype(float)))
+        me = np.full(9, prm.model_error_m)
+        me[0] = max(prm.head_model_error_m, prm.model_error_m)  # POINTS[0] == "head"
+        object.__setattr__(self, "model_error", _readonly(me))
         object.__setattr__(self, "default_dimensions", _readonly(dvec))
 
     # typed attributes set in __post_init__ (declared for type checkers)
@@ -256,6 +284,7 @@ class FusionModel:
     FFT: np.ndarray = field(init=False, repr=False)
     G_flat: np.ndarray = field(init=False, repr=False)
     angular_f: np.ndarray = field(init=False, repr=False)
+    model_error: np.ndarray = field(init=False, repr=False)  # (9,) m per skeleton point
 
     def _g_flat(self, dt: float) -> np.ndarray:
         """(18, 16) G of eq. (44) as flattened 4x4 diagonal blocks per channel."""
@@ -302,6 +331,7 @@ class TrackData:
         self.z_reuse = np.zeros(n, dtype=np.int64)
         self._P_flat = self.P.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)  # a view
         self._h = np.ones(N_DERIVATIVES)
+        self.channel_last_valid = np.full(N_CHANNELS, -math.inf)  # last time a valid measurement entered
         # counters (diagnostics)
         self.n_ticks = 0
         self.n_measurement_updates = 0
@@ -332,6 +362,7 @@ def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: n
     data.S[N_DOF:, 0] = dimensions
     data.P[:] = model.P0
     data.t = float(t)
+    data.channel_last_valid[:] = t
     data.initialised = True
 
 
@@ -352,6 +383,9 @@ def predict(model: FusionModel, data: TrackData, t: float) -> None:
         F = taylor_transition(dt)
         FT, FFT, G = F.T, np.kron(F, F).T, model._g_flat(dt)
     data.S[...] = data.S @ FT
+    coasting = (data.t - data.channel_last_valid) > model.params.coast_after_s
+    if coasting.any():  # occluded channels: decay the derivative means (not the covariance)
+        data.S[coasting, 1:] *= math.exp(-dt / model.params.coast_time_constant_s)
     Pf = data._P_flat
     Pf[...] = Pf @ FFT
     Pf += G
@@ -401,6 +435,7 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
         k = PH * w[:, None]
         S += k * y[:, None]  # eq. (54)
         P -= k[:, :, None] * PH[:, None, :]  # eq. (55): P - K (H P)
+        data.channel_last_valid[valid] = t
         used += nv
     if used:
         data.n_measurement_updates += 1

@@ -49,6 +49,7 @@ from safe_traj.human.fusion.gating import (
     isotropic_gate_variance,
     point_mahalanobis,
     run_ik,
+    temporal_mahalanobis,
     taylor_row,
 )
 from safe_traj.human.fusion.kalman import (
@@ -105,6 +106,9 @@ class Track:
         self.bias = np.zeros((model.n_sensors, N_POINTS, 3))
         self.bias_ready = [False] * model.n_sensors
         self.last_frame_t = [-math.inf] * model.n_sensors
+        self.point_last_ok = np.full((model.n_sensors, N_POINTS), -math.inf)  # capture time
+        self.point_last_trusted = np.full((model.n_sensors, N_POINTS), -math.inf)
+        self.prev_points = np.zeros((model.n_sensors, N_POINTS, 3))  # last accepted measurement per point
 
     def mismatch(self) -> np.ndarray:
         """(9,) largest learnt model mismatch |measured - FK| per point over the sensors (m)."""
@@ -140,7 +144,7 @@ class HumanTracker:
         self._last_stamp = np.full(model.n_sensors, -math.inf)
         self._next_id = 0
         self._t = -math.inf
-        self._iso_base = model.params.point_noise_m**2 + model.params.model_error_m**2
+        self._iso_base = model.params.point_noise_m**2 + model.model_error**2  # (9,)
 
     # ------------------------------------------------------------------ frames
     def push(self, frame: SkeletonFrame) -> None:
@@ -219,6 +223,9 @@ class HumanTracker:
             saturate(self.bounds, data.S, prm.dt)
             track.points_ref = np.array(frame.points)
             track.last_accept[:] = tc
+            track.point_last_ok[:] = tc
+            track.point_last_trusted[sid] = tc
+            track.prev_points[sid] = frame.points
             self._store(data, sid, np.concatenate([data.S[:N_DOF, 0], data.S[N_DOF:, 0]]), np.ones(N_CHANNELS, bool), tc)
             dg.frames_used += 1
             return
@@ -232,10 +239,32 @@ class HumanTracker:
         pred = np.asarray(hm.points(p_sat))
         J = np.asarray(hm.point_jacobians(p_sat))
         track.J2 = squared_jacobian(J)
-        iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())
         bias = track.bias[sid]
+        # points reappearing after an occlusion: re-learn their mismatch, restart the channels that
+        # nothing measured meanwhile (their coasted prediction is stale), then gate as usual
+        reappear = trusted & (tc - track.point_last_trusted[sid] > prm.occlusion_reset_s)
+        track.point_last_trusted[sid, trusted] = tc
+        if reappear.any() and track.bias_ready[sid]:
+            if self._reacquire(track, frame, trusted, reappear, pred, bias):
+                p_c = data.S[:N_DOF] @ row
+                var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
+                p_sat = p_c.copy()
+                saturate_positions(self.bounds, p_sat)
+                pred = np.asarray(hm.points(p_sat))
+                J = np.asarray(hm.point_jacobians(p_sat))
+                track.J2 = squared_jacobian(J)
+        iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())  # (9,)
         d2 = point_mahalanobis(frame.points - bias, pred, J, var_c, iso)
         inside = gate_points(d2, prm.gate_probability)
+        gap = tc - track.point_last_ok[sid]
+        gap = np.where((gap > 0.0) & (gap <= prm.temporal_gate_max_gap_s), gap, np.nan)
+        if np.isfinite(gap).any():
+            v_c = data.S[:N_DOF] @ np.array([0.0, 1.0, row[1], row[2]])  # predicted joint velocity at t_c
+            d2t = temporal_mahalanobis(
+                frame.points, track.prev_points[sid], gap, J @ v_c, J, data.P[:N_DOF, 1, 1],
+                prm.point_noise_m**2, prm.point_acceleration_max_mps2,
+            )
+            inside &= gate_points(d2t, prm.gate_probability)
         gated = trusted & ~inside
         n_gated = int(gated.sum())
         if n_gated:
@@ -266,16 +295,28 @@ class HumanTracker:
         self._store(data, sid, z, valid, tc)
         dg.frames_used += 1
         track.last_accept[valid] = np.maximum(track.last_accept[valid], tc)
-        # lock-out recovery: channels confidently measured but gated for too long
+        # lock-out recovery: points gated (and channels rejected) for too long although confident
+        track.point_last_ok[sid, ok_pts] = tc
+        track.prev_points[sid, ok_pts] = frame.points[ok_pts]
+        locked_pts = gated & (tc - track.point_last_ok[sid] > prm.reacquire_after_s)
         confident = channel_validity(frame.confidences, model.dependency, model.params.validity, trusted)
         locked = confident & ~valid & (tc - track.last_accept > prm.reacquire_after_s)
+        if locked_pts.any():
+            locked |= confident & model.dependency[:, locked_pts].any(axis=1)
         if locked.any():
+            raw = np.where(trusted[:, None], frame.points, pred + bias)
             try:
-                q_raw, l_raw = run_ik(hm, np.where(trusted[:, None], frame.points, pred + bias))
+                q_raw, l_raw = run_ik(hm, raw)
+                fk_raw = np.asarray(HumanModel(make_dimensions(l_raw)).points(q_raw)) if locked_pts.any() else None
             except Exception:
                 return
             z_raw = np.concatenate([q_raw, l_raw])
             locked &= np.isfinite(z_raw)
+            if locked_pts.any() and fk_raw is not None:
+                # re-learn the static mismatch of these points from this frame's IK-fit residual
+                bias[locked_pts] = (frame.points - fk_raw)[locked_pts]
+                track.point_last_ok[sid, locked_pts] = tc
+                track.prev_points[sid, locked_pts] = frame.points[locked_pts]
             if locked.any():
                 idx = np.flatnonzero(locked)
                 data.S[idx] = 0.0
@@ -285,6 +326,35 @@ class HumanTracker:
                 dg.reinitialisations += int(idx.size)
                 data.z[sid, idx] = z_raw[idx]
                 data.z_valid[sid, idx] = True
+
+    def _reacquire(
+        self, track: Track, frame: SkeletonFrame, trusted: np.ndarray, reappear: np.ndarray, pred: np.ndarray, bias: np.ndarray
+    ) -> bool:
+        """Re-acquisition after an occlusion (see :meth:`_ingest`). Returns True if channels were reset."""
+        model, data, tc = self.model, track.data, frame.timestamp
+        raw = np.where(trusted[:, None], frame.points, pred + bias)
+        try:
+            q_raw, l_raw = run_ik(track.models.model, raw)
+            fk_raw = np.asarray(HumanModel(make_dimensions(l_raw)).points(q_raw))
+        except Exception:
+            return False
+        z_raw = np.concatenate([q_raw, l_raw])
+        if not (np.all(np.isfinite(z_raw)) and np.all(np.isfinite(fk_raw))):
+            return False
+        bias[reappear] = (frame.points - fk_raw)[reappear]
+        confident = channel_validity(frame.confidences, model.dependency, model.params.validity, trusted)
+        chans = confident & model.dependency[:, reappear].any(axis=1)
+        chans &= (tc - data.channel_last_valid) > model.params.occlusion_reset_s
+        if not chans.any():
+            return False
+        idx = np.flatnonzero(chans)
+        data.S[idx] = 0.0
+        data.S[idx, 0] = z_raw[idx]
+        data.P[idx] = model.P0[idx]
+        data.channel_last_valid[idx] = tc
+        track.last_accept[idx] = tc
+        self.diagnostics.reinitialisations += int(idx.size)
+        return True
 
     @staticmethod
     def _init_bias(track: Track, frame: SkeletonFrame) -> None:
