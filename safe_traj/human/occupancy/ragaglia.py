@@ -76,7 +76,8 @@ class RagagliaParams:
     ``limits``: joint bounds (default Table 1); ``head_radius, thorax_radius, upper_arm_radius,
     forearm_radius`` (m): Table 2; ``max_arc`` (rad, < pi): largest arc per enclosing triangle;
     ``velocity_only``: positions-only variant of ref. [26]; ``hull_threshold``: recompute the
-    hull after a sweep only when more vertices than this (speed/vertex-count trade-off; the
+    hull after a limb-specific sweep only when more vertices than this, and before the shared
+    rho/theta/base tail when more than ``tail_hull_threshold`` (speed/vertex-count trade-off; the
     final volume is always hulled); ``sagitta_tol`` (m): an arc may be enclosed by chords plus a
     ball of its sagitta up to this size instead of tangent triangles (fewer vertices; 0 = the
     paper's triangles only); ``base_capsule_tol`` (m): the base displacement polygon is replaced
@@ -91,6 +92,7 @@ class RagagliaParams:
     max_arc: float = DEFAULT_MAX_ARC
     velocity_only: bool = False
     hull_threshold: int = 400
+    tail_hull_threshold: int = 48
     sagitta_tol: float = 0.005
     base_capsule_tol: float = 0.02
 
@@ -108,6 +110,8 @@ class RagagliaParams:
             v = float(getattr(self, n))
             if not np.isfinite(v) or v < 0 or v > 0.1:
                 raise ConfigurationError(f"RagagliaParams.{n} must be within 0..0.1 m, got {getattr(self, n)!r}")
+        if int(self.tail_hull_threshold) < 4:
+            raise ConfigurationError(f"RagagliaParams.tail_hull_threshold must be >= 4, got {self.tail_hull_threshold!r}")
         if int(self.hull_threshold) < 4:
             raise ConfigurationError(f"RagagliaParams.hull_threshold must be >= 4, got {self.hull_threshold!r}")
 
@@ -170,6 +174,8 @@ class RagagliaPredictor:
             s = SweptSet(pts[list(PART_POINTS[part])], hull_threshold=prm.hull_threshold)
             for j in LIMB_CHAINS[part][:-2]:
                 s.rot(axes[j], origins[j], dlo[j], dhi[j], prm.max_arc, prm.sagitta_tol)
+            if len(s.vertices) > prm.tail_hull_threshold:  # the tail multiplies the count by >= 8
+                s.finish()
             sets.append(s.vertices)
             slack[k] = s.slack
         V = np.concatenate(sets)
