@@ -293,20 +293,19 @@ class SafetyConstraintBuilder:
         """
         use_coal_for_all = self.params.distance_backend == "coal"
         queries = 0
+        needed = need.any(axis=0)
         if not use_coal_for_all:
-            for k in (1, 2):
-                cols = np.flatnonzero((nverts == k) & need.any(axis=0))
-                if cols.size == 0:
-                    continue
-                P = np.array([volumes[j].vertices for j in cols])  # (c, k, 3)
-                if k == 1:
-                    d = segment_segment_distance(A[:, None, :], B[:, None, :], P[None, :, 0, :], P[None, :, 0, :])
-                else:
-                    d = segment_segment_distance(A[:, None, :], B[:, None, :], P[None, :, 0, :], P[None, :, 1, :])
-                vals = d - r_link[:, None] - vol_r[cols][None, :]
+            cols = np.flatnonzero(needed & (nverts <= 2))
+            if cols.size:
+                # balls are zero-length segments: one closed-form call for every primitive
+                P0 = np.array([volumes[j].vertices[0] for j in cols])
+                P1 = np.array([volumes[j].vertices[-1] for j in cols])
+                dd = segment_segment_distance(A[:, None, :], B[:, None, :], P0[None], P1[None])
+                dd -= r_link[:, None]
+                dd -= vol_r[cols][None, :]
                 sub = need[:, cols]
-                sep[:, cols] = np.where(sub, vals, sep[:, cols])
-        hull_cols = np.flatnonzero(need.any(axis=0) & ((nverts >= 3) | use_coal_for_all))
+                sep[:, cols] = np.where(sub, dd, sep[:, cols])
+        hull_cols = np.flatnonzero(needed & ((nverts >= 3) | use_coal_for_all))
         if hull_cols.size == 0:
             return 0
         tfs: dict[int, object] = {}
