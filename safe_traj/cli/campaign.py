@@ -1,0 +1,41 @@
+"""Many runs in parallel (controllers x behaviours x predictors x seeds) -> one table + a summary.
+
+``safe-traj campaign CONFIG --seeds N --workers K``: CONFIG is a scenario TOML with an optional
+``[campaign]`` table (``controllers``, ``behaviours``, ``predictors``, ``duration_s``). Writes
+``OUT/results.csv`` (one row per run), ``OUT/summary.md`` (controllers compared) and every run's
+folder under ``OUT/runs/``. Each run is a pure function of (config, seed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+from pathlib import Path
+
+from safe_traj.errors import ConfigurationError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", metavar="CONFIG", help="scenario TOML with an optional [campaign] table")
+    parser.add_argument("--seeds", type=int, default=3, help="seeds per combination (default 3)")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--out", metavar="DIR", help="output folder (default ./campaigns/<timestamp>)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.seeds < 1:
+        raise ConfigurationError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.workers < 1:
+        raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    from safe_traj.experiment.campaign import load_campaign, make_specs, run_campaign
+
+    text, camp = load_campaign(args.config)
+    out = Path(args.out) if args.out else Path("campaigns") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    specs = make_specs(text, repr(str(args.config)), camp, args.seeds, out)
+    print(f"safe-traj campaign: {len(specs)} runs on {args.workers} workers -> {out}")
+    rows = run_campaign(specs, args.workers, out, progress=not args.no_progress)
+    print((out / "summary.md").read_text())
+    bad = [r for r in rows if r.get("error") or (r.get("contacts") or 0) > 0 or (r.get("violations") or 0) > 0]
+    return 1 if bad else 0

@@ -1,0 +1,210 @@
+"""Campaigns: controllers x behaviours x predictors x seeds, in parallel worker processes.
+
+A campaign is a list of :class:`RunSpec` (scenario file text + overrides + seed); each run is a
+pure function of its spec (:func:`execute`), so the same list can be shipped to a cluster engine
+unchanged (every spec is JSON-serialisable, :meth:`RunSpec.to_dict`). Locally the specs run in a
+``concurrent.futures.ProcessPoolExecutor`` with a tqdm progress bar; results are collected into
+one CSV table (``results.csv``, one row per run) and a Markdown summary (``summary.md``) that
+compares the controllers (means over seeds, per behaviour and predictor).
+
+Campaign TOML: a scenario file (every scenario key) plus an optional ``[campaign]`` table with
+``controllers``, ``behaviours``, ``predictors`` (lists of names) and ``duration_s``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import math
+import os
+import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from safe_traj.errors import ConfigurationError
+from safe_traj.experiment.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
+
+#: columns of results.csv (scalar metrics of each run)
+RESULT_COLUMNS = ("controller", "behaviour", "predictor", "seed", "pieces_placed", "pieces_total", "completed",
+                  "cycle_time_s", "stopped_fraction", "stopped_within_0p5m_fraction", "path_deviation_max_m",
+                  "path_deviation_mean_m", "min_true_distance_m", "contacts", "violations", "brake_ticks",
+                  "qp_failures", "shield_overrides", "human_out_of_bounds_ticks", "tick_ms_median", "tick_ms_p99",
+                  "partial", "error", "run_dir")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: the scenario TOML text (the [campaign] table removed), overrides, seed, folder."""
+
+    scenario_toml: str
+    source: str
+    controller: str
+    behaviour: str
+    predictor: str
+    seed: int
+    out_dir: str | None
+    duration_s: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def execute(spec: RunSpec) -> dict[str, Any]:
+    """Run one spec (in any process); returns a flat result row (errors are reported, not raised)."""
+    from safe_traj.experiment.simulation import run_simulation
+
+    row: dict[str, Any] = {"controller": spec.controller, "behaviour": spec.behaviour, "predictor": spec.predictor,
+                           "seed": spec.seed, "run_dir": spec.out_dir, "error": ""}
+    try:
+        sc = parse_scenario(spec.scenario_toml, spec.source).with_overrides(
+            controller=spec.controller, predictor=spec.predictor, behaviour=spec.behaviour)
+        m = run_simulation(sc, spec.seed, spec.out_dir, max_duration_s=spec.duration_s).metrics
+    except Exception as exc:  # noqa: BLE001 - one failing run must not kill the campaign
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        return row
+    for k in RESULT_COLUMNS:
+        if k in m:
+            row[k] = m[k]
+    row["tick_ms_median"] = m["tick_ms"]["median"]
+    row["tick_ms_p99"] = m["tick_ms"]["p99"]
+    return row
+
+
+def load_campaign(path: str | Path) -> tuple[str, dict[str, Any]]:
+    """Scenario text (without [campaign]) and the campaign table, validated."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError as exc:
+        raise ConfigurationError(f"campaign file not found: {str(p)!r}") from exc
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{str(p)!r}: invalid TOML: {exc}") from exc
+    camp = raw.pop("campaign", {})
+    if not isinstance(camp, dict):
+        raise ConfigurationError(f"{str(p)!r}: [campaign] must be a table")
+    unknown = set(camp) - {"controllers", "behaviours", "predictors", "duration_s"}
+    if unknown:
+        raise ConfigurationError(f"{str(p)!r}: [campaign]: unknown key(s) {', '.join(map(repr, sorted(unknown)))}")
+    out: dict[str, Any] = {}
+    for key, allowed, default in (("controllers", CONTROLLERS, list(CONTROLLERS)),
+                                  ("behaviours", None, ["scripted", "adversarial"]),
+                                  ("predictors", PREDICTORS, ["ragaglia"])):
+        v = camp.get(key, default)
+        if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):
+            raise ConfigurationError(f"{str(p)!r}: [campaign].{key} must be a non-empty list of names")
+        for x in v:
+            ok = x in allowed if allowed is not None else (
+                x.partition(":")[0] in BEHAVIOURS and (not x.partition(":")[2] or x.partition(":")[2] in SCRIPTED_VARIANTS))
+            if not ok:
+                raise ConfigurationError(f"{str(p)!r}: [campaign].{key}: unknown name {x!r}")
+        out[key] = v
+    d = camp.get("duration_s")
+    if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not 0 < d <= 3600):
+        raise ConfigurationError(f"{str(p)!r}: [campaign].duration_s must be within (0, 3600] s, got {d!r}")
+    out["duration_s"] = None if d is None else float(d)
+    # validate the scenario part now (one-line error before any worker starts)
+    scen_text = _strip_campaign(text)
+    parse_scenario(scen_text, repr(str(p)))
+    return scen_text, out
+
+
+def _strip_campaign(text: str) -> str:
+    """The TOML text without the [campaign] table (kept verbatim otherwise)."""
+    lines, skip = [], False
+    for line in text.splitlines():
+        s = line.strip()
+        if s.startswith("["):
+            skip = s.replace(" ", "") in ("[campaign]",)
+        if not skip:
+            lines.append(line)
+    return "\n".join(lines) + "\n"
+
+
+def make_specs(scenario_toml: str, source: str, camp: dict[str, Any], seeds: int, out_dir: Path) -> list[RunSpec]:
+    specs = []
+    for c, b, p, s in itertools.product(camp["controllers"], camp["behaviours"], camp["predictors"], range(seeds)):
+        name = f"{c.replace('+', '_')}__{b.replace(':', '-')}__{p}__s{s}"
+        specs.append(RunSpec(scenario_toml, source, c, b, p, s, str(out_dir / "runs" / name), camp.get("duration_s")))
+    return specs
+
+
+def run_campaign(specs: Sequence[RunSpec], workers: int, out_dir: Path, progress: bool = True) -> list[dict[str, Any]]:
+    """Execute specs on ``workers`` processes; write results.csv and summary.md into ``out_dir``."""
+    rows: list[dict[str, Any]] = []
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(specs), unit="run", desc="campaign")
+        except ImportError:  # pragma: no cover
+            bar = None
+    if workers <= 1:
+        for s in specs:
+            rows.append(execute(s))
+            if bar:
+                bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            futs = [ex.submit(execute, s) for s in specs]
+            for f in as_completed(futs):
+                rows.append(f.result())
+                if bar:
+                    bar.update(1)
+    if bar:
+        bar.close()
+    rows.sort(key=lambda r: (r["controller"], r["behaviour"], r["predictor"], r["seed"]))
+    from safe_traj.experiment.metrics import write_csv_atomic, _atomic_write_text
+
+    write_csv_atomic(out_dir / "results.csv", RESULT_COLUMNS, [[r.get(k, "") for k in RESULT_COLUMNS] for r in rows])
+    _atomic_write_text(out_dir / "summary.md", summary_markdown(rows))
+    return rows
+
+
+def _mean(vals: list[Any]) -> float | None:
+    v = [float(x) for x in vals if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(float(x))]
+    return sum(v) / len(v) if v else None
+
+
+def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown tables comparing the controllers (means over seeds) per behaviour and predictor."""
+    buf = io.StringIO()
+    buf.write("# Campaign summary\n\n")
+    buf.write("Means over seeds. *stopped near* = fraction of time the robot is stopped while the predicted "
+              "occupancy is within 0.5 m (Ragaglia et al. report 86.44 % for scaling vs 30.06 % for the QP).\n\n")
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["behaviour"], r["predictor"]), []).append(r)
+    for (b, p), rs in sorted(groups.items()):
+        buf.write(f"## behaviour `{b}`, predictor `{p}`\n\n")
+        buf.write("| controller | runs | pieces placed | cycle time [s] | stopped [%] | stopped near [%] | max deviation [m] "
+                  "| min true distance [m] | contacts | violations | shield overrides | tick p99 [ms] | errors |\n")
+        buf.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+        by_c: dict[str, list[dict[str, Any]]] = {}
+        for r in rs:
+            by_c.setdefault(r["controller"], []).append(r)
+        for c in sorted(by_c):
+            rr = by_c[c]
+            ok = [r for r in rr if not r.get("error")]
+
+            def f(key: str, scale: float = 1.0, fmt: str = ".2f") -> str:
+                m = _mean([r.get(key) for r in ok])
+                return "n/a" if m is None else format(m * scale, fmt)
+
+            mins = [r.get("min_true_distance_m") for r in ok if isinstance(r.get("min_true_distance_m"), (int, float))]
+            buf.write(f"| {c} | {len(rr)} | {f('pieces_placed')} | {f('cycle_time_s')} | {f('stopped_fraction', 100, '.1f')} "
+                      f"| {f('stopped_within_0p5m_fraction', 100, '.1f')} | {f('path_deviation_max_m', 1, '.3f')} "
+                      f"| {min(mins) if mins else float('nan'):.3f} | {sum(int(r.get('contacts') or 0) for r in ok)} "
+                      f"| {sum(int(r.get('violations') or 0) for r in ok)} | {f('shield_overrides', 1, '.0f')} "
+                      f"| {f('tick_ms_p99')} | {len(rr) - len(ok)} |\n")
+        buf.write("\n")
+    return buf.getvalue()
+
+
+def default_workers() -> int:
+    return max(1, (os.cpu_count() or 2) - 0)
