@@ -73,3 +73,23 @@ def test_arrays_form_and_bad_input():
         union_volume_arrays(V, np.array([0.2]))
     with pytest.raises(InputError):
         union_volume_arrays(V, np.array([0.2, -1.0]))
+
+
+def test_fast_point_in_volume_equals_exact_distance():
+    from safe_traj.geometry.distance import point_hull_distance
+    from safe_traj.human.occupancy.measure import points_in_volume
+
+    rng = np.random.default_rng(4)
+    for k in (1, 2, 3, 5, 12):
+        v = rng.normal(scale=0.3, size=(k, 3))
+        r = float(rng.uniform(0.0, 0.3))
+        pts = rng.normal(scale=0.6, size=(3000, 3))
+        np.testing.assert_array_equal(points_in_volume(pts, v, r), point_hull_distance(pts, v) <= r)
+
+
+def test_subset_volume_from_the_same_samples():
+    V = np.zeros((2, 1, 3))
+    V[1] += 3.0
+    full, sub = union_volume_arrays(V, np.array([0.2, 0.3]), n_samples=50_000, rng=0, subset=[1])
+    assert full.interval[0] <= 4 / 3 * math.pi * (0.008 + 0.027) <= full.interval[1]
+    assert sub.interval[0] <= 4 / 3 * math.pi * 0.027 <= sub.interval[1]
