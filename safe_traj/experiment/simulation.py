@@ -105,27 +105,20 @@ def make_predictors(name: str, limits: HumanLimits) -> list[Any]:
         "iso": iso, "js": js,
     }
     if name == "combined":
-        try:
-            from safe_traj.human.occupancy import combination  # type: ignore[attr-defined]
-
-            for attr in ("combined_predictor", "make_combined", "CombinedPredictor", "TightestOfModels"):
-                f = getattr(combination, attr, None)
-                if callable(f):
-                    try:
-                        return [f()]
-                    except TypeError:
-                        break
-        except ImportError:
-            pass
         out = []
         for n in ("ragaglia", "cartesian", "js"):
             try:
                 out.append(factories[n]())
             except ImportError:
-                continue
+                continue  # a model missing from this build is left out (reported by its absence in the volumes)
         if not out:
             raise ConfigurationError("predictor 'combined': no occupancy model is available")
-        return out
+        try:
+            from safe_traj.human.occupancy.combination import CombinedPredictor
+
+            return [CombinedPredictor(out)]
+        except ImportError:
+            return out
     if name not in factories:
         raise ConfigurationError(f"unknown predictor {name!r}")
     try:

@@ -84,6 +84,8 @@ class RecordingWindow:
     """Stands in for meshcat's ZMQ window: records every command; :meth:`static_html` packs them
     with meshcat's own viewer JavaScript into one self-contained page (no server needed)."""
 
+    web_url = "(static recording, no server)"
+
     def __init__(self) -> None:
         self.commands: list[bytes] = []
 

@@ -82,8 +82,10 @@ def test_unavailable_predictor_is_reported_not_crashed(monkeypatch):
     with pytest.raises(ConfigurationError, match="'js' is not available"):
         S.make_predictors("js", S.HumanLimits.ragaglia2018())
     # the combination degrades to the models that are there
-    names = {p.name for p in S.make_predictors("combined", S.HumanLimits.ragaglia2018())}
-    assert "js" not in names and names
+    preds = S.make_predictors("combined", S.HumanLimits.ragaglia2018())
+    inner = getattr(preds[0], "predictors", preds)
+    names = {p.name for p in inner}
+    assert "js" not in names and {"ragaglia", "cartesian"} <= names
 
 
 def test_body_volumes_are_table2_capsules():

@@ -48,3 +48,15 @@ def test_headless_chromium_renders_the_scene(run_dir, tmp_path):
     # the robot (orange) and the worker (green) are both on screen
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     assert np.mean((r > 0.6) & (g > 0.4) & (b < 0.4)) > 1e-4 or np.mean((g > r + 0.1) & (g > b + 0.05)) > 1e-4
+
+
+def test_live_viewer_draws_robot_humans_and_volumes():
+    from safe_traj.experiment.viewer import LiveViewer, static_visualizer
+
+    vis = static_visualizer()
+    live = LiveViewer(near_worker(), vis=vis)
+    n0 = len(vis.window.commands)
+    states = []
+    run_simulation(near_worker(), 0, None, observer=lambda s: (states.append(1), live(s)), observe_every=20,
+                   max_duration_s=0.2)
+    assert states and len(vis.window.commands) > n0 + 13 * len(states)  # robot + human transforms per frame
