@@ -8,12 +8,14 @@ Usage per control tick::
     estimates = tracker.step(t)                     # list[HumanEstimate], one per tracked person
 
 ``push`` converts a frame into a joint-space measurement of one track: per-sensor timestamp
-check, association, frozen-frame check, validity from confidences (:mod:`.validity`), outlier
-gate against the prediction (:mod:`.gating`), closed-form IK with untrusted points replaced by the
-prediction, and stores it in the track's slot for that sensor (the slot is *held* and re-used at
-every tick, section 4.1.1). ``step`` runs, for each track, the a-priori step, the update with all
-held frames (:mod:`.kalman`), the saturation fed back into the filter (:mod:`.saturation`) and
-builds the output with error bounds (:mod:`.bounds`).
+check, association, frozen-frame check (a frame bit-identical to the sensor's previous one is a
+frozen tracker, ignored), validity from confidences (:mod:`.validity`), outlier gates against the
+prediction (:mod:`.gating`: chi-square on the FK residual minus the learnt per-sensor model
+mismatch, and on the displacement since the previous accepted measurement), closed-form IK with
+untrusted points replaced by the prediction, and stores it in the track's slot for that sensor
+(the slot is *held* and re-used at every tick, section 4.1.1). ``step`` runs, for each track, the
+a-priori step, the update with all held frames (:mod:`.kalman`), the saturation fed back into
+the filter (:mod:`.saturation`) and builds the output with error bounds (:mod:`.bounds`).
 
 Several people: one filter per tracked person. **Association is by nearest track**: a frame goes
 to the track whose predicted skeleton (at the frame's capture time) is nearest in mean distance
@@ -29,10 +31,20 @@ timestamps are accepted (one sensor frame may contain several people). A sensor 
 ``range(n_sensors)`` raises :class:`~safe_traj.errors.InputError`; so does a ``step`` time older
 than the previous one. Nothing else raises in the loop.
 
-Recovery: if the gate has rejected every confident measurement of a channel for longer than
-``FusionParams.reacquire_after_s`` (the person really moved where the filter does not believe),
-that channel is re-initialised from the latest confident measurement (``diagnostics.reinitialisations``).
-A track with no accepted measurement for ``track_timeout_s`` is dropped.
+Recovery (extensions of the paper, so that the gate cannot lock the filter out):
+
+- a point that has been gated for longer than ``FusionParams.reacquire_after_s`` while confident
+  has its mismatch re-learnt from the frame's IK-fit residual, and the channels reading it restart
+  from the frame's IK (``diagnostics.reinitialisations``); the same for channels confidently
+  measured but rejected for that long;
+- a point reappearing after an occlusion longer than ``FusionParams.occlusion_reset_s`` has its
+  mismatch re-learnt, and the channels no sensor measured meanwhile restart from the frame;
+- channels without measurements coast with decaying derivatives (``FusionParams.coast_after_s``).
+
+A track with no accepted measurement for ``track_timeout_s`` is dropped. Known limitation: the
+joint-level observation (eqs. 45-46) needs complete point sets for the IK, so while e.g. one
+shoulder is occluded the heading, the torso and, through them, the arms are not measured by that
+sensor even though most of their points are visible.
 """
 
 from __future__ import annotations
