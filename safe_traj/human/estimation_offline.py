@@ -142,5 +142,11 @@ def filter_recording(rec: Recording, params: KalmanParameters | None = None) -> 
     X = out_x.reshape(N, N_POINTS, 3, 3)
     S = out_p.reshape(N, N_POINTS, 3, 3)
     use = usable.reshape(N, N_POINTS, 3).all(axis=2)
-    return PointTrack(rec.times, X[..., 0], X[..., 1], X[..., 2], np.nanmax(S[..., 0], axis=2) if N else S[..., 0, 0],
-                      np.nanmax(S[..., 1], axis=2) if N else S[..., 0, 1], use, seg, prm.sigma)
+    return PointTrack(rec.times, X[..., 0], X[..., 1], X[..., 2], _axis_max(S[..., 0]), _axis_max(S[..., 1]),
+                      use, seg, prm.sigma)
+
+
+def _axis_max(s: np.ndarray) -> np.ndarray:
+    """Max over the last axis, NaN where every entry is NaN (a point not yet tracked)."""
+    m = np.where(np.isnan(s), -np.inf, s).max(axis=-1)
+    return np.where(np.isfinite(m), m, np.nan)
