@@ -120,12 +120,14 @@ def run(args: argparse.Namespace) -> int:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "machine": platform.machine(),
+        "loadavg_1min": os.getloadavg()[0],  # the machine is shared: timings scale with the load
     }
     print(f"safe-traj bench fusion: {len(upd)} ticks, {result['frames']} frames")
     print(f"{'part':<22}{'median us':>12}{'p99 us':>12}")
     for key in ("update_us", "ingest_us_per_frame", "estimate_us", "tick_us"):
         print(f"{key:<22}{result[key]['median']:>12.1f}{result[key]['p99']:>12.1f}")
     print(f"outliers injected {result['injected_outliers']}, glitch frames gated {dg.glitch_frames}")
+    print(f"1-min load average {result['loadavg_1min']:.2f} (on a shared machine timings scale with it)")
     if args.json:
         d = os.path.dirname(os.path.abspath(args.json))
         fd, tmp = tempfile.mkstemp(dir=d, suffix=".json.tmp")
