@@ -284,17 +284,31 @@ def point_hull_distance(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
         return segment_point_distance(v[0], v[1], pts)
     c = v.mean(axis=0)
     _, s, vt = np.linalg.svd(v - c, full_matrices=False)
-    scale = max(float(s[0]), 1e-300)
+    if s[0] <= 1e-12:  # all vertices within ~1e-12 m of their mean: a point
+        return np.linalg.norm(pts - c, axis=1)
+    scale = float(s[0])
     if s[1] <= 1e-10 * scale:  # collinear
-        t = (v - c) @ vt[0]
-        return segment_point_distance(v[int(np.argmin(t))], v[int(np.argmax(t))], pts)
-    if s[2] <= 1e-10 * scale:  # coplanar: triangulate the 2-D hull as a fan
-        uv = (v - c) @ vt[:2].T
+        return _line_distance(pts, v, c, vt[0])
+    if s[2] > 1e-10 * scale:
+        try:
+            hull = ConvexHull(v)
+        except QhullError:  # a sliver qhull cannot resolve: treat it as planar (error ~ its thickness)
+            hull = None
+        if hull is not None:
+            inside = np.all(pts @ hull.equations[:, :3].T + hull.equations[:, 3] <= 1e-12, axis=1)
+            tri = v[hull.simplices]
+            d = point_triangle_distance(pts, tri[:, 0], tri[:, 1], tri[:, 2]).min(axis=1)
+            return np.where(inside, 0.0, d)
+    # coplanar: triangulate the 2-D hull as a fan
+    uv = (v - c) @ vt[:2].T
+    try:
         ring = v[ConvexHull(uv).vertices]
-        tri_a = np.repeat(ring[:1], len(ring) - 2, axis=0)
-        return point_triangle_distance(pts, tri_a, ring[1:-1], ring[2:]).min(axis=1)
-    hull = ConvexHull(v)
-    inside = np.all(pts @ hull.equations[:, :3].T + hull.equations[:, 3] <= 1e-12, axis=1)
-    tri = v[hull.simplices]
-    d = point_triangle_distance(pts, tri[:, 0], tri[:, 1], tri[:, 2]).min(axis=1)
-    return np.where(inside, 0.0, d)
+    except QhullError:  # numerically collinear in the plane
+        return _line_distance(pts, v, c, vt[0])
+    tri_a = np.repeat(ring[:1], len(ring) - 2, axis=0)
+    return point_triangle_distance(pts, tri_a, ring[1:-1], ring[2:]).min(axis=1)
+
+
+def _line_distance(pts: np.ndarray, v: np.ndarray, c: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    t = (v - c) @ axis
+    return segment_point_distance(v[int(np.argmin(t))], v[int(np.argmax(t))], pts)
