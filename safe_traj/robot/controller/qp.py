@@ -1,14 +1,23 @@
 """ProxSuite's dense ProxQP, created once and updated every tick (Ragaglia et al. eq. 66).
 
 The problem ``min ½ uᵀHu + gᵀu  s.t.  l <= C u <= u_,  lo <= u <= hi`` has a fixed number of
-variables but a varying number of safety rows. ProxQP's dense solver fixes its dimensions at
-construction, so rows are padded to a capacity (zero rows with infinite bounds) that doubles,
-with one reallocation, when a tick needs more: no allocation in the steady state.
+variables but a number of safety rows that changes every tick. ProxQP's dense solver fixes its
+dimensions at construction and its cost grows with them, so we keep one solver per capacity
+*tier* (16, 32, 64, ... rows), each created once, the first time a tick needs it, and pad the
+rows of a tick to the smallest tier that holds them (zero rows with infinite bounds): no
+allocation in the steady state, and a 30-row tick does not pay for a 500-row one.
 
-Warm start from the previous tick's solution (never before the first successful solve: ProxQP
-0.8 segfaults when asked to warm-start without a previous result). ProxQP 0.8 has been seen to report false primal
-infeasibility on warm starts (about 4 in 1,000 ticks of a feasible problem), so on any status
-other than solved the tick retries once from a cold start before declaring failure.
+Warm start from the previous tick's solution when the tier did not change (never before the
+tier's first successful solve: ProxQP 0.8 segfaults when asked to warm-start without a previous
+result). ProxQP 0.8 has been seen to report false primal infeasibility on warm starts (about 4 in
+1,000 ticks of a feasible problem), so on any status other than solved the tick retries once from
+a cold start before declaring failure.
+
+Two more ProxQP 0.8 quirks handled here: passing ``A=None`` with zero equality constraints
+crashes ``init`` (we pass a 0 x n matrix), and the default primal-infeasibility threshold
+(1e-4) fires on feasible but degenerate safety-row sets (many rows through one point when
+f = 0, robot at rest; DAQP, quadprog and an LP all find them feasible), so it is tightened to
+1e-12: a truly infeasible tick then ends at ``max_iter`` and brakes all the same.
 """
 
 from __future__ import annotations
@@ -19,7 +28,10 @@ import numpy as np
 import proxsuite
 
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+_WARM = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+_COLD = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
 _BIG = 1e20
+_MIN_TIER = 16
 
 
 @dataclass
@@ -28,79 +40,95 @@ class QPOutcome:
     retried: bool
     status: str
     iterations: int
-    resized: bool
+    resized: bool  # a tier was created in this tick (allocation; happens once per tier)
+    capacity: int = 0
+
+
+class _Tier:
+    """One ProxQP dense solver with a fixed row capacity and its padded buffers."""
+
+    def __init__(self, n: int, capacity: int, eps_abs: float, max_iter: int) -> None:
+        self.capacity = capacity
+        self.C = np.zeros((capacity, n))
+        self.l = np.full(capacity, -_BIG)
+        self.u = np.full(capacity, _BIG)
+        self.used = 0  # rows written by the last tick (the rest is clean padding)
+        self.initialised = False
+        self.has_result = False
+        self.qp = proxsuite.proxqp.dense.QP(n, 0, capacity, True)
+        s = self.qp.settings
+        s.eps_abs = eps_abs
+        s.eps_rel = 0.0
+        s.max_iter = max_iter
+        s.eps_primal_inf = 1e-12
+        s.verbose = False
+        s.initial_guess = _COLD
 
 
 class DenseQP:
-    """A reusable ProxQP dense problem with ``n`` variables, box constraints and padded rows."""
+    """Reusable ProxQP dense problems with ``n`` variables, box constraints and padded rows."""
 
     def __init__(self, n: int, capacity: int = 64, eps_abs: float = 1e-9, max_iter: int = 200) -> None:
         self.n = n
         self.eps_abs = eps_abs
         self.max_iter = max_iter
-        self._alloc(capacity)
-        self.x = np.zeros(n)
-
-    def _alloc(self, capacity: int) -> None:
-        self.capacity = capacity
-        self.C = np.zeros((capacity, self.n))
-        self.l = np.full(capacity, -_BIG)
-        self.u = np.full(capacity, _BIG)
-        self._A0 = np.zeros((0, self.n))  # no equality constraints (passing None crashes 0.8)
+        self._A0 = np.zeros((0, n))
         self._b0 = np.zeros(0)
-        self._qp = proxsuite.proxqp.dense.QP(self.n, 0, capacity, True)
-        s = self._qp.settings
-        s.eps_abs = self.eps_abs
-        s.eps_rel = 0.0
-        s.max_iter = self.max_iter
-        # ProxQP's default primal-infeasibility certificate (1e-4) fires on feasible but
-        # degenerate safety-row sets (many rows through one point when f = 0, robot at rest);
-        # DAQP, quadprog and an LP all find them feasible. A tight threshold removes those false
-        # alarms; a truly infeasible tick then ends at max_iter and brakes all the same.
-        s.eps_primal_inf = 1e-12
-        s.verbose = False
-        s.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
-        self._initialised = False
-        self._has_result = False
+        self._tiers: dict[int, _Tier] = {}
+        self._last_tier: int | None = None
+        self.x = np.zeros(n)
+        self._tier_for(capacity)  # pre-allocate the common tier
+
+    @property
+    def capacity(self) -> int:
+        return max(self._tiers)
+
+    def _tier_for(self, m: int) -> tuple[_Tier, bool]:
+        cap = _MIN_TIER
+        while cap < m:
+            cap *= 2
+        tier = self._tiers.get(cap)
+        if tier is None:
+            tier = self._tiers[cap] = _Tier(self.n, cap, self.eps_abs, self.max_iter)
+            return tier, True
+        return tier, False
 
     def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray,
               lo: np.ndarray, hi: np.ndarray, force_cold: bool = False) -> QPOutcome:
         """Solve; the solution is in :attr:`x` (only meaningful when ``solved``)."""
         m = C.shape[0]
-        resized = False
-        if m > self.capacity:
-            self._alloc(max(m, 2 * self.capacity))
-            resized = True
-        self.C[:m] = C
-        self.l[:m] = l
-        self.u[:m] = u
-        if m < self.capacity:  # clear what the previous tick left in the padding
-            self.C[m:] = 0.0
-            self.l[m:] = -_BIG
-            self.u[m:] = _BIG
-        qp = self._qp
-        if not self._initialised:
-            qp.init(H=H, g=g, A=self._A0, b=self._b0, C=self.C, l=self.l, u=self.u, l_box=lo, u_box=hi)
-            self._initialised = True
+        tier, created = self._tier_for(m)
+        tier.C[:m] = C
+        tier.l[:m] = l
+        tier.u[:m] = u
+        if tier.used > m:  # clear what an earlier tick left beyond this tick's rows
+            tier.C[m : tier.used] = 0.0
+            tier.l[m : tier.used] = -_BIG
+            tier.u[m : tier.used] = _BIG
+        tier.used = m
+        qp = tier.qp
+        if not tier.initialised:
+            qp.init(H=H, g=g, A=self._A0, b=self._b0, C=tier.C, l=tier.l, u=tier.u, l_box=lo, u_box=hi)
+            tier.initialised = True
         else:
-            # Keeping the first tick's preconditioner is 3x faster than recomputing it and the
-            # rows are unit-normalised anyway; accuracy is checked by the controller's verification.
-            qp.update(H=H, g=g, A=self._A0, b=self._b0, C=self.C, l=self.l, u=self.u, l_box=lo, u_box=hi,
+            # Keeping the tier's first preconditioner is 3x faster than recomputing it; rows are
+            # unit-normalised anyway and the controller verifies every solution.
+            qp.update(H=H, g=g, A=self._A0, b=self._b0, C=tier.C, l=tier.l, u=tier.u, l_box=lo, u_box=hi,
                       update_preconditioner=False)
-        # warm-starting without a previous result segfaults ProxQP 0.8: only warm after a solve
-        warm = self._has_result and not (force_cold or resized)
-        qp.settings.initial_guess = (proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT if warm
-                                     else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS)
+        cap = tier.capacity
+        warm = tier.has_result and self._last_tier == cap and not force_cold
+        qp.settings.initial_guess = _WARM if warm else _COLD
         qp.solve()
         info = qp.results.info
         retried = False
         if info.status != _SOLVED and warm:
             retried = True
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+            qp.settings.initial_guess = _COLD
             qp.solve()
             info = qp.results.info
         solved = info.status == _SOLVED
-        self._has_result = solved
+        tier.has_result = solved
+        self._last_tier = cap
         if solved:
             self.x[:] = qp.results.x
-        return QPOutcome(solved, retried, str(info.status).rsplit(".", 1)[-1], int(info.iter), resized)
+        return QPOutcome(solved, retried, str(info.status).rsplit(".", 1)[-1], int(info.iter), created, cap)
