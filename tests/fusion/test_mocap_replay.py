@@ -2,9 +2,9 @@
 sensors into the fusion: no divergence, the recordings' tracking glitches are rejected and
 counted. Skips cleanly when the data is absent.
 
-The recording reader of ``safe_traj.human.recordings`` is another helper's module; when it is
-not available this file uses a minimal reader of the documented Vicon "Objects" CSV format
-(README of the data set) and feeds it through the replay hook
+Recordings are read with ``safe_traj.human.recordings.read_recording``; its data-quality report
+(``report.glitch``, the recordings' single-frame jumps) is the ground truth the gate is scored
+against, and the motion reaches the simulated sensors through the replay hook
 :func:`safe_traj.experiment.motion.replay_from_recording`.
 """
 
@@ -21,71 +21,20 @@ from safe_traj.experiment.sensors import SensorRig, looking_at
 from safe_traj.human.fusion.kalman import FusionModel, FusionParams
 from safe_traj.human.fusion.tracker import HumanTracker
 from safe_traj.human.limits import DofBounds, HumanLimits
-from safe_traj.human.model import DOF_NAMES, POINTS, HumanModel
+from safe_traj.human.model import DOF_NAMES, HumanModel
+from safe_traj.human.recordings import read_recording
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "hrc-mocap"
-#: Vicon segment -> model skeleton point
-SEGMENT_OF = {
-    "head": "head", "neck": "collar", "hip": "hip",
-    "r_shoulder": "right_shoulder", "r_elbow": "right_elbow", "r_wrist": "right_hand",
-    "l_shoulder": "left_shoulder", "l_elbow": "left_elbow", "l_wrist": "left_hand",
-}
-#: a sample deviating from the 7-sample running median of its point by more than this is a
-#: tracking glitch (>= 10 m/s implied speed at 100 Hz; README: glitches are 10-36 m/s)
-GLITCH_M = 0.06
-
-
-def _read_vicon(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """times (T,) s and points (T, 9, 3) m (NaN where untracked) of one Vicon Objects export."""
-    lines = path.read_text(encoding="utf-8-sig").splitlines()
-    rate = float(lines[1].split(",")[0])
-    col = {}
-    for i, name in enumerate(lines[2].split(",")):
-        if name.startswith("Global Angle "):
-            col[name[len("Global Angle "):].split(":")[0]] = i + 3  # TX, TY, TZ follow RX, RY, RZ
-    rows = []
-    for ln in lines[5:]:
-        if not ln.strip():
-            break
-        cells = ln.split(",")
-        pts = np.full((9, 3), np.nan)
-        for j, name in enumerate(POINTS):
-            c = col[SEGMENT_OF[name]]
-            try:
-                pts[j] = [float(cells[c + k]) for k in range(3)]
-            except (ValueError, IndexError):
-                pass
-        rows.append(pts)
-    pts = np.array(rows) / 1000.0
-    return np.arange(len(pts)) / rate, pts
 
 
 def _load(rel: str):
+    """times (T,) s, points (T, 9, 3) m (NaN where missing, glitched samples raw) and the
+    recording's own glitch mask (T, 9) from ``safe_traj.human.recordings``."""
     path = DATA / rel
     if not path.is_file():
         pytest.skip(f"recordings not available ({path})")
-    try:  # prefer the project's reader when it exists
-        from safe_traj.human import recordings  # type: ignore[attr-defined]
-
-        rec = recordings.read(path)  # pragma: no cover - depends on the other helper's API
-        return np.asarray(rec.times), np.asarray(rec.points)
-    except Exception:
-        return _read_vicon(path)
-
-
-def _glitch_mask(pts: np.ndarray) -> np.ndarray:
-    """(T, 9) bool: sample deviates from its point's 7-sample NaN-aware running median by > GLITCH_M."""
-    T = pts.shape[0]
-    pad = np.concatenate([np.repeat(pts[:1], 3, 0), pts, np.repeat(pts[-1:], 3, 0)])
-    win = np.stack([pad[k : k + T] for k in range(7)])  # (7, T, 9, 3)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(win, axis=0)
-    dev = np.linalg.norm(pts - med, axis=2)
-    return np.nan_to_num(dev, nan=0.0) > GLITCH_M
+    rec = read_recording(path)
+    return rec.times, rec.points, rec.report.glitch
 
 
 def _physiological_limits() -> HumanLimits:
@@ -102,9 +51,8 @@ def _physiological_limits() -> HumanLimits:
 
 
 def _replay(rel: str, first: int, last: int):
-    times, pts = _load(rel)
-    times, pts = times[first:last] - times[first], pts[first:last]
-    glitch = _glitch_mask(pts)
+    times, pts, glitch = _load(rel)
+    times, pts, glitch = times[first:last] - times[first], pts[first:last], glitch[first:last]
     hip0 = pts[np.isfinite(pts[:, 2, 0])][0, 2]
     motion = replay_from_recording((times, pts), offset=np.array([1.5, 0.0, 0.95]) - hip0)
     c = (1.5, 0.0, 1.2)
@@ -155,9 +103,9 @@ def _replay(rel: str, first: int, last: int):
 #: ~1 s with head and right arm also lost) heading and torso are not measured, the prediction coasts
 #: and returning points are gated until re-acquisition, hence the looser limits for that window.
 CASES = [
-    ("HumanRobotHandover/2.csv", 400, 900, 0.05, 0.25),  # three ~8 cm single-frame elbow glitches
+    ("HumanRobotHandover/2.csv", 400, 900, 0.05, 0.25),  # ~8 cm elbow glitches (458, 520-524, 791, 806)
     ("CollaborativeHammering/0.csv", 1200, 1700, 0.05, 0.40),  # a hip glitch at frame 1478
-    ("CollaborativeHammering/1.csv", 100, 700, 0.50, 1.00),  # shoulder/elbow glitches, long occlusions
+    ("CollaborativeHammering/1.csv", 100, 700, 0.50, 1.00),  # hip/shoulder/elbow glitches, long occlusions
     ("CollaborativeLifting/0.csv", 0, 600, 0.10, 0.40),
 ]
 
@@ -180,6 +128,5 @@ def test_recordings_contain_the_glitches_the_replay_checks():
     """The glitch detector finds the documented single-frame jumps (so the test above is not vacuous)."""
     n = 0
     for rel, first, last, _, _ in CASES:
-        _, pts = _load(rel)
-        n += int(_glitch_mask(pts[first:last]).any(axis=1).sum())
+        n += int(_load(rel)[2][first:last].any(axis=1).sum())
     assert n >= 5
