@@ -14,8 +14,9 @@ with). Three kinds:
   tracked) replayed with linear interpolation; it has no joint state. Recorded glitches are kept
   on purpose (they are the real outliers a fusion filter must reject).
   :func:`replay_from_recording` is the hook to the recording readers of
-  ``safe_traj.human.recordings`` (written by another helper); it adapts whatever they return
-  that has ``times``/``points`` (or ``t``/``points``) attributes.
+  ``safe_traj.human.recordings``: it takes a ``Recording`` (``times``, ``points``; the raw points
+  are replayed, glitched samples included, missing ones as NaN), any object with ``times``/``t``
+  and ``points`` attributes, or a ``(times, points)`` tuple.
 """
 
 from __future__ import annotations
@@ -225,8 +226,9 @@ class ReplayMotion:
 
 
 def replay_from_recording(recording: Any, offset: np.ndarray | None = None) -> ReplayMotion:
-    """Hook for ``safe_traj.human.recordings``: adapt a recording object (attributes ``times`` or
-    ``t`` (T,) s and ``points`` (T, 9, 3) m in ``POINTS`` order) or a ``(times, points)`` tuple."""
+    """Hook for ``safe_traj.human.recordings``: adapt a ``Recording`` (or any object with attributes
+    ``times`` or ``t`` (T,) s and ``points`` (T, 9, 3) m in ``POINTS`` order) or a ``(times, points)``
+    tuple. The raw points are replayed (glitches kept: they are what a fusion filter must reject)."""
     if isinstance(recording, tuple) and len(recording) == 2:
         times, pts = recording
     else:

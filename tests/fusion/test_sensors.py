@@ -223,3 +223,14 @@ def test_replay_interpolates_and_keeps_gaps():
     frames = SensorRig([_spec()], seed=0).poll(0.2, ReplayMotion(ts, pts))
     f = [f for f in frames if abs(f.timestamp - 0.1) < 1e-9][0]
     assert f.confidences[PointIndex.L_WRIST] == 0.0
+
+
+def test_replay_hook_accepts_project_recordings():
+    from safe_traj.human.recordings import make_recording
+
+    hm = HumanModel()
+    ts = np.arange(0, 1.0, 0.01)
+    pts = np.stack([hm.points(MOTION.state(t)[0]) for t in ts])
+    rec = make_recording(pts, 100.0, "synthetic")
+    r = replay_from_recording(rec)
+    np.testing.assert_allclose(r.points(0.5), pts[50], atol=1e-12)
