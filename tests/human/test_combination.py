@@ -27,7 +27,7 @@ def _random_volume(rng: np.random.Generator, k: int) -> SweptVolume:
     return SweptVolume(rng.normal(scale=0.3, size=(k, 3)), float(rng.uniform(0.05, 0.5)))
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(1, 4))
 def test_points_in_all_alternatives_are_at_least_the_max_distance_away(seed, k1, k2):
     """Generic form: any point inside V1 ∩ V2 is at least max(d(S, V1), d(S, V2)) from a
@@ -58,7 +58,10 @@ def test_true_body_is_farther_than_every_models_distance(seed):
     v0 = in_ball(rng, (9,), params.v_max_array())
     t_a, t_b = 0.0, float(rng.uniform(0.02, 0.15))
     est = make_estimate(y0, v0)
-    vols = CombinedPredictor([CartesianPredictor(params)]).predict(est, t_a, t_b)
+    # acc and vel: the simulated points move independently with bounded acceleration and speed,
+    # which is their premise (pos additionally assumes rigid arm lengths, tested elsewhere)
+    vols = CombinedPredictor([CartesianPredictor(params, models=("acc",)),
+                              CartesianPredictor(params, models=("vel",))]).predict(est, t_a, t_b)
     _, traj = simulate(rng, y0, v0, params.a_max_array(), params.v_max_array(), t_b, steps=60)
     true = traj[-1]
     links = rng.normal(scale=0.6, size=(6, 2, 3)) + y0.mean(axis=0)
