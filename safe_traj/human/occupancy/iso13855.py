@@ -11,7 +11,7 @@ real arm motion violates (the paper's Table I, and the conformance command here)
 from __future__ import annotations
 
 from safe_traj.human.occupancy.cartesian import (
-    ISO13855_APPROACH_SPEED, CartesianParameters, CartesianPredictor,
+    ISO13855_APPROACH_SPEED, CartesianParameters, CartesianPredictor, PointLimits,
 )
 
 
@@ -20,9 +20,12 @@ class Iso13855Predictor(CartesianPredictor):
 
     def __init__(self, approach_speed: float = ISO13855_APPROACH_SPEED,
                  params: CartesianParameters | None = None) -> None:
-        base = params if params is not None else CartesianParameters.iso13855(approach_speed)
-        if params is not None:
-            base = base._replace(**{p: type(base.r_wrist)(approach_speed, getattr(base, p).a_max)
-                                    for p in base.point_limits()})
+        """``params`` supplies the body geometry and measurement errors (default pereira2017);
+        every point's speed bound is replaced by ``approach_speed``."""
+        if params is None:
+            base = CartesianParameters.iso13855(approach_speed)
+        else:
+            base = params._replace(**{p: PointLimits(approach_speed, lim.a_max)
+                                      for p, lim in params.point_limits().items()})
         super().__init__(base, models=("vel",), name="iso", labels={"vel": "iso"})
         self.approach_speed = float(approach_speed)
