@@ -7,7 +7,7 @@ Error bounds delta_y (m) and delta_y' (m/s) per skeleton point, used by the occu
 predictors as the measurement-error enlargements of Ragaglia / Pereira & Althoff:
 
     delta_y_j  = k * sqrt(c * tr(J_j P_pp J_j^T) + c * sum var(pi)) + e_model
-    delta_y'_j = k * sqrt(c * tr(J_j P_vv J_j^T)) + omega_max * delta_y_j + e_model_v
+    delta_y'_j = k * sqrt(c * tr(J_j P_vv J_j^T)) + omega_j * delta_y_j + e_model_v
 
 - P_pp, P_vv: the filter's marginal position / velocity covariances (diagonal across DOFs by the
   block structure of :mod:`safe_traj.human.fusion.kalman`), J_j the (3, 12) point Jacobian;
@@ -18,9 +18,10 @@ predictors as the measurement-error enlargements of Ragaglia / Pereira & Althoff
 - c = ``covariance_inflation`` compensates the optimism of the saw-tooth re-use of frames;
 - the length term bounds the effect of the segment-length uncertainty (a length moves a point
   at most one-for-one);
-- omega_max * delta_y_j, with omega_max = sum of |estimated angular joint rates|, bounds the
-  first-order velocity error caused by a position error delta_y on a rotating chain
-  (v = omega x r; the chain's angular velocity has magnitude <= the sum of its joint rates);
+- omega_j * delta_y_j, with omega_j = sum of |estimated rates| of the revolute DOFs that move point
+  j (non-zero Jacobian columns), bounds the first-order velocity error caused by a position error
+  delta_y on a rotating chain (v = omega x r; the chain's angular velocity has magnitude <= the
+  sum of its joint rates);
 - e_model, e_model_v (``model_error_m`` / ``head_model_error_m``, ``velocity_model_error_mps``) cover the unmodelled,
   varying mismatch between the person and the 12-DOF model; the *static* part, learnt per sensor
   and point by the tracker (see :mod:`safe_traj.human.fusion.gating`), is added to delta_y_j as
@@ -43,7 +44,7 @@ from safe_traj.human.fusion.kalman import N_DOF, FusionModel, TrackData, make_di
 from safe_traj.human.model import HumanModel
 from safe_traj.human.state import HumanEstimate
 
-#: DOFs that are angles (their rates contribute to omega_max)
+#: DOFs that are angles (their rates contribute to omega_j)
 _ANGULAR = np.arange(2, N_DOF)
 
 
@@ -68,7 +69,8 @@ def error_bounds(model: FusionModel, data: TrackData, J2: np.ndarray) -> tuple[n
     var_p = J2 @ P[:N_DOF, 0, 0] + float(P[N_DOF:, 0, 0].sum())
     var_v = J2 @ P[:N_DOF, 1, 1]
     dy = k * np.sqrt(c * np.maximum(var_p, 0.0)) + model.model_error
-    omega = float(np.abs(data.S[_ANGULAR, 1]).sum())
+    # angular speed bound of the chain carrying each point: the rates of the revolute DOFs that move it
+    omega = (J2[:, _ANGULAR] > 0.0) @ np.abs(data.S[_ANGULAR, 1])  # (9,)
     dv = k * np.sqrt(c * np.maximum(var_v, 0.0)) + omega * dy + prm.velocity_model_error_mps
     return dy, dv
 
