@@ -21,8 +21,11 @@ sensor's latest frame is held and *re-used* until a newer one arrives. With
 sigma_z^2 when the frame is fresh and grows by sigma_z^2 at every re-use, a saw tooth; with
 ``reuse="once"`` a frame is used once only (statistically cleaner, offered for comparison).
 Re-using one noisy frame n times counts its noise n times, so the saw-tooth filter's covariance
-is optimistic by up to ~H_n = 1 + 1/2 + ... + 1/n; the error bounds compensate with
-``FusionParams.covariance_inflation`` (see :func:`error_bounds`).
+is optimistic by up to ~H_n = 1 + 1/2 + ... + 1/n. The error bounds
+(:func:`safe_traj.human.fusion.bounds.error_bounds`) inflate the covariance by
+``FusionParams.covariance_inflation`` (1.5) and use k = 3: on the synthetic scenes of
+``tests/fusion`` the point errors of the saw-tooth filter reach 2.65 sqrt(trace) at the 99.9 %
+level (1.65 with ``reuse="once"``), and the stated bounds hold on >= 99.5 % of point-ticks.
 
 Latency (an extension of the paper). A frame captured at t_c and used at filter time t has
 age a = t - t_c. Instead of treating it as a measurement of p(t) (which lags by a * p'), the
