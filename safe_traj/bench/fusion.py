@@ -34,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _stats(x: list[float] | np.ndarray) -> dict[str, float]:
     a = np.asarray(x, dtype=float)
     return {
+        "min": float(np.min(a)),  # ~ the uncontended cost on a shared machine
         "median": float(np.median(a)),
         "p90": float(np.percentile(a, 90)),
         "p99": float(np.percentile(a, 99)),
@@ -123,9 +124,10 @@ def run(args: argparse.Namespace) -> int:
         "loadavg_1min": os.getloadavg()[0],  # the machine is shared: timings scale with the load
     }
     print(f"safe-traj bench fusion: {len(upd)} ticks, {result['frames']} frames")
-    print(f"{'part':<22}{'median us':>12}{'p99 us':>12}")
+    print(f"{'part':<22}{'median us':>12}{'p99 us':>12}{'min us':>12}")
     for key in ("update_us", "ingest_us_per_frame", "estimate_us", "tick_us"):
-        print(f"{key:<22}{result[key]['median']:>12.1f}{result[key]['p99']:>12.1f}")
+        r = result[key]
+        print(f"{key:<22}{r['median']:>12.1f}{r['p99']:>12.1f}{r['min']:>12.1f}")
     print(f"outliers injected {result['injected_outliers']}, glitch frames gated {dg.glitch_frames}")
     print(f"1-min load average {result['loadavg_1min']:.2f} (on a shared machine timings scale with it)")
     if args.json:
