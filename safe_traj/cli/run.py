@@ -61,7 +61,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"safe-traj run: meshcat at {observer.url}", file=sys.stderr)
     print(f"safe-traj run: {sc.controller.name} / {sc.predictor.name} / {sc.behaviour_label()} / "
           f"sensing {sc.sensing.mode} / seed {args.seed} -> {out}")
-    res = run_simulation(sc, args.seed, out, observer=observer, max_duration_s=args.duration)
+    import signal
+
+    def _term(_sig, _frame):  # a terminated run still writes its files, marked partial
+        raise KeyboardInterrupt
+
+    try:
+        signal.signal(signal.SIGTERM, _term)
+    except ValueError:  # not in the main thread
+        pass
+    res = run_simulation(sc, args.seed, out, observer=observer, max_duration_s=args.duration,
+                         progress=sys.stderr.isatty())
     m = res.metrics
     if not args.no_plots:
         try:

@@ -69,8 +69,9 @@ TICK_COLUMNS: tuple[str, ...] = (
 
 #: a robot joint speed below this (rad/s, every joint) counts as at rest (contacts_robot_moving).
 STOP_SPEED = 1e-3
-#: "stopped" for the time fractions: TCP slower than this (m/s), i.e. a null velocity for a task
-#: that moves at up to 0.8 m/s (a speed-scaled robot crawling at < 1 cm/s does no work).
+#: "stopped" for the time fractions: TCP slower than this (m/s) while the nominal timing law at the
+#: current path time is faster than it (a null velocity where the task wants motion; the slow
+#: starts and ends of the quintic segments do not count; a robot crawling at < 1 cm/s does no work).
 STOP_TCP_SPEED = 0.01
 #: the paper's headline distance (m): fraction of time stopped while the occupancy is this close.
 NEAR_DISTANCE = 0.5

@@ -82,6 +82,8 @@ name = "qp"
 braking_time = 0.377     # T_s, Ragaglia et al. eq. (70)
 safety_margin = 0.02
 shield_chunk_ticks = 8   # failsafe steps merged into one swept robot volume by the shield
+lag_free_m = 0.10        # qp: the path clock runs at full rate while the TCP is this close to it ...
+lag_stop_m = 0.30        # ... and stops when the TCP lags this far (deviation room for evasion)
 
 [predictor]
 name = "ragaglia"
@@ -89,15 +91,21 @@ period_s = 0.02          # occupancy recomputed at 50 Hz, valid until the next o
 backward_speed = 0.0     # m/s of backward walking allowed on top of Table 1
 
 [sensing]
-mode = "fusion"          # "fusion": depth sensors + Kalman filter; "truth": ground truth + bounded noise
+# "fusion": simulated depth sensors + the Kalman fusion of Ragaglia et al. section 4; "truth": the
+# ground truth delayed by latency_s with bounded noise and exactly those bounds (see the report in
+# simulation.py: the fusion's current 3-sigma bounds, ~0.25 m and ~2 m/s, make every predicted
+# volume engulf the cell, so the default demonstrates the controllers with the bounded-noise model)
+mode = "truth"
 sensors = 2
 rate_hz = 30.0
 latency_s = 0.03
 noise_m = 0.02
 dropout_prob = 0.0
 outlier_prob = 0.0
-truth_position_error_m = 0.01
-truth_velocity_error_mps = 0.02
+truth_position_error_m = 0.03    # truth mode: noise bound on the points (m) ...
+truth_velocity_error_mps = 0.10  # ... and on their velocities (m/s), also the estimate's bounds
+fusion_bound_sigma = 3.0         # fusion mode: k of the filter's k-sigma error bounds
+fusion_covariance_inflation = 3.0
 
 [[human]]
 behaviour = "scripted"
@@ -235,6 +243,8 @@ class ControllerConfig:
     braking_time: float = 0.377
     safety_margin: float = 0.02
     shield_chunk_ticks: int = 8
+    lag_free_m: float = 0.10
+    lag_stop_m: float = 0.30
 
 
 @dataclass(frozen=True)
@@ -246,15 +256,17 @@ class PredictorConfig:
 
 @dataclass(frozen=True)
 class SensingConfig:
-    mode: str = "fusion"
+    mode: str = "truth"
     sensors: int = 2
     rate_hz: float = 30.0
     latency_s: float = 0.03
     noise_m: float = 0.02
     dropout_prob: float = 0.0
     outlier_prob: float = 0.0
-    truth_position_error_m: float = 0.01
-    truth_velocity_error_mps: float = 0.02
+    truth_position_error_m: float = 0.03
+    truth_velocity_error_mps: float = 0.10
+    fusion_bound_sigma: float = 3.0
+    fusion_covariance_inflation: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -434,7 +446,11 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     ctrl = ControllerConfig(name=t.choice("name", "qp", CONTROLLERS),
                             braking_time=t.number("braking_time", 0.377, 0.0, 5.0, lo_open=True, unit="s"),
                             safety_margin=t.number("safety_margin", 0.02, 0.0, 0.5, unit="m"),
-                            shield_chunk_ticks=t.integer("shield_chunk_ticks", 8, 1, 200))
+                            shield_chunk_ticks=t.integer("shield_chunk_ticks", 8, 1, 200),
+                            lag_free_m=t.number("lag_free_m", 0.10, 0.0, 1.0, unit="m"),
+                            lag_stop_m=t.number("lag_stop_m", 0.30, 0.0, 2.0, lo_open=True, unit="m"))
+    if not ctrl.lag_free_m < ctrl.lag_stop_m:
+        raise ConfigurationError(f"{source}: [controller].lag_stop_m: must be > lag_free_m ({ctrl.lag_free_m}), got {ctrl.lag_stop_m}")
     t.done()
 
     t = root.table("predictor")
@@ -444,15 +460,17 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     t.done()
 
     t = root.table("sensing")
-    sens = SensingConfig(mode=t.choice("mode", "fusion", SENSING_MODES),
+    sens = SensingConfig(mode=t.choice("mode", "truth", SENSING_MODES),
                          sensors=t.integer("sensors", 2, 1, 8),
                          rate_hz=t.number("rate_hz", 30.0, 1.0, 1000.0, unit="Hz"),
                          latency_s=t.number("latency_s", 0.03, 0.0, 0.5, unit="s"),
                          noise_m=t.number("noise_m", 0.02, 0.0, 0.2, unit="m"),
                          dropout_prob=t.number("dropout_prob", 0.0, 0.0, 0.9),
                          outlier_prob=t.number("outlier_prob", 0.0, 0.0, 0.5),
-                         truth_position_error_m=t.number("truth_position_error_m", 0.01, 0.0, 0.3, unit="m"),
-                         truth_velocity_error_mps=t.number("truth_velocity_error_mps", 0.02, 0.0, 1.0, unit="m/s"))
+                         truth_position_error_m=t.number("truth_position_error_m", 0.03, 0.0, 0.3, unit="m"),
+                         truth_velocity_error_mps=t.number("truth_velocity_error_mps", 0.10, 0.0, 2.0, unit="m/s"),
+                         fusion_bound_sigma=t.number("fusion_bound_sigma", 3.0, 0.0, 10.0, lo_open=True),
+                         fusion_covariance_inflation=t.number("fusion_covariance_inflation", 3.0, 0.0, 10.0, lo_open=True))
     t.done()
 
     raw_h = root.raw("human", None)

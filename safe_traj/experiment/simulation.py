@@ -21,6 +21,13 @@ One tick at time ``t = k Δt``:
    (:mod:`safe_traj.robot.controller.shield`);
 5. **robot**: ideal tracking of the references of eqs. (68)-(69): the next state is the command's.
 
+**Default sensing.** The embedded scenario uses ``mode = "truth"``: with the fusion's current
+3-sigma bounds (about 0.25 m on the points and 2 m/s on their velocities at steady state, 7 m/s
+at track start; ``fusion_bound_sigma`` x sqrt(``fusion_covariance_inflation``) x sigma + model
+errors) every predicted volume grows by 1-3 m over the 0.43 s horizon, engulfs the robot, and the
+QP then carries thousands of rows per tick while the robot stays stopped. ``--sensing fusion``
+runs the full chain; the two fusion knobs are exposed in ``[sensing]``.
+
 A run is a pure function of ``(scenario, seed)``: every random draw comes from generators
 seeded from ``seed`` (sensors, truth noise), nothing reads the clock except the tick timers,
 which are measurements, not inputs. Metrics and files: :mod:`safe_traj.experiment.metrics`.
@@ -297,7 +304,7 @@ class _Controller:
             self.scaling = ScalingController(model, path, ScalingParameters(dt=dt, safety=safety))
         else:
             self.qp = SafeTrajectoryController(model, ControllerParameters(dt=dt, safety=safety))
-            self.clock = ProgressClock(path)
+            self.clock = ProgressClock(path, lag_free=c.lag_free_m, lag_stop=c.lag_stop_m)
             if name == "qp+shield":
                 self.shield = ShieldedController(self.qp, ShieldParameters(dt=dt, chunk_ticks=c.shield_chunk_ticks))
 
@@ -341,7 +348,7 @@ def polyline_distance(path: PickAndPlacePath, x: np.ndarray) -> float:
 
 def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None = None,
                    observer: Callable[[dict[str, Any]], None] | None = None, observe_every: int = 10,
-                   max_duration_s: float | None = None) -> RunResult:
+                   max_duration_s: float | None = None, progress: bool = False) -> RunResult:
     """Simulate one run (module docstring); write the run folder if ``out_dir`` is given.
 
     Raises ConfigurationError for a scenario that cannot be built (unknown predictor, replay
@@ -375,7 +382,9 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
         from safe_traj.human.fusion.tracker import HumanTracker
 
         rig = SensorRig(default_sensor_specs(scenario), seed=int(rng_sensors.generate_state(1)[0]))
-        fm = FusionModel(HumanModel(), limits, FusionParams(dt=dt, point_noise_m=max(sens.noise_m, 1e-3)),
+        fm = FusionModel(HumanModel(), limits, FusionParams(dt=dt, point_noise_m=max(sens.noise_m, 1e-3),
+                                                       bound_sigma=sens.fusion_bound_sigma,
+                                                       covariance_inflation=sens.fusion_covariance_inflation),
                          n_sensors=sens.sensors)
         tracker = HumanTracker(fm, max_tracks=len(agents))
     elif agents:
@@ -426,8 +435,19 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     finished = False
     gaps = [math.inf] * len(agents)
     k = 0
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round(t_end, 3), unit="s sim", desc="simulating", leave=False,
+                       bar_format="{desc}: {n:.1f}/{total:.1f} s simulated [{elapsed}<{remaining}]")
+        except ImportError:  # pragma: no cover
+            bar = None
     try:
         while k * dt < t_end - 1e-12:
+            if bar is not None and k % 50 == 0 and k:
+                bar.update(50 * dt)
             t = k * dt
             # ---- 1. ground truth
             truth_pts = [a.points(t) for a in agents]
@@ -517,9 +537,12 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
                 if picked[i] and not placed[i] and si in (pl, pl + 1) and np.linalg.norm(tcp - slots[i]) <= tol:
                     placed[i] = True
             dev = polyline_distance(path, tcp)
+            # stopped: null TCP velocity while the nominal timing law asks for motion here
+            nominal_speed = float(np.linalg.norm(path.position_velocity(pt)[1]))
+            stopped = float(np.linalg.norm(data.tcp_velocity[:3])) < M.STOP_TCP_SPEED <= nominal_speed
             done = pt >= path.duration
             row = [t, pt, *q, *v, *tcp, float(np.linalg.norm(data.tcp_velocity[:3])), dev,
-                   float(np.linalg.norm(data.tcp_velocity[:3])) < M.STOP_TCP_SPEED, in_dwell, done, dg.min_distance, true_d, contact, dg.brake, dg.status, dg.retried,
+                   stopped, in_dwell, done, dg.min_distance, true_d, contact, dg.brake, dg.status, dg.retried,
                    dg.status in QP_FAILURE_STATUSES, violation, viol if math.isfinite(viol) else float("nan"), override,
                    scale, dg.rows_after, len(volumes), len(ests), oob, tick_ms[-1], occ_ms[-1], fus_ms[-1]]
             for pts, (pj, pdj) in zip(truth_pts, joint_rows):
@@ -550,6 +573,8 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
                 break
         finished = True
     finally:
+        if bar is not None:
+            bar.close()
         cols = {h: np.array([r[j] for r in rows]) for j, h in enumerate(header) if h != "status"}
         for key in ("stopped", "in_dwell", "done", "contact", "brake", "qp_retried", "qp_failure", "violation",
                     "shield_override", "out_of_bounds"):

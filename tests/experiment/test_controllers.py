@@ -49,23 +49,16 @@ def test_short_run_is_safe(controller, behaviour):
 
 
 @pytest.mark.slow
-def test_scaling_slows_down_more_than_the_qp_with_a_worker_nearby():
+def test_scaling_stops_more_than_the_qp_with_a_worker_nearby():
     sc = near_worker()
-    runs = {c: run_simulation(sc.with_overrides(controller=c), seed=0, max_duration_s=6.0) for c in ("qp", "scaling")}
-    for r in runs.values():
-        assert r.metrics["contacts"] == 0 and r.metrics["violations"] == 0
-        assert r.metrics["near_ticks"] > 0  # the worker does come within 0.5 m of the robot
-    # the scaling robot keeps the path (tiny deviation) but makes less progress along it ...
-    assert runs["scaling"].metrics["path_deviation_max_m"] < runs["qp"].metrics["path_deviation_max_m"]
-    assert runs["scaling"].columns["path_time"][-1] < runs["qp"].columns["path_time"][-1]
-
-    def slow_fraction(r):
-        c = r.columns
-        active = (c["in_dwell"] == 0) & (c["done"] == 0) & (c["min_volume_distance"] <= 0.5)
-        return float(np.mean(c["scale"][active] < 0.25))
-
-    # ... because it runs (nearly) stopped more often while the occupancy is near
-    assert slow_fraction(runs["scaling"]) > slow_fraction(runs["qp"])
+    runs = {c: run_simulation(sc.with_overrides(controller=c), seed=0, max_duration_s=6.0).metrics for c in ("qp", "scaling")}
+    for m in runs.values():
+        assert m["contacts"] == 0 and m["violations"] == 0
+        assert m["near_ticks"] > 0  # the worker does come within 0.5 m of the robot's occupancy checks
+    # the paper's headline (86 % vs 30 %): stopped while the occupancy is within 0.5 m
+    assert runs["scaling"]["stopped_within_0p5m_fraction"] > runs["qp"]["stopped_within_0p5m_fraction"] + 0.1
+    # scaling keeps the path geometry; the QP deviates instead of stopping
+    assert runs["scaling"]["path_deviation_max_m"] < 0.01 < runs["qp"]["path_deviation_max_m"]
 
 
 # ------------------------------------------------------------------ the shield
