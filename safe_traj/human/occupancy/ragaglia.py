@@ -48,11 +48,11 @@ from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import (
-    BODY_PARTS, L1, L2, L3, L4, PART_POINTS, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel,
+    BODY_PARTS, L1, L2, L3, L4, PART_POINTS, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel, PointIndex,
 )
 from safe_traj.human.occupancy.base import check_interval, group_name
 from safe_traj.human.occupancy.sweep import (
-    DEFAULT_MAX_ARC, SweptSet, hull_vertices, segment_enclosure, sweep_rot_labeled,
+    DEFAULT_MAX_ARC, hull_vertices, rotation_levels, segment_enclosure,
 )
 from safe_traj.human.reachability.joint import acceleration_bounded_intervals, velocity_bounded_intervals
 from safe_traj.human.reachability.walking import base_displacement_polygon
@@ -95,6 +95,7 @@ class RagagliaParams:
     tail_hull_threshold: int = 48
     sagitta_tol: float = 0.005
     base_capsule_tol: float = 0.02
+    output_hull_threshold: int = 24
 
     def __post_init__(self) -> None:
         if not isinstance(self.limits, HumanLimits):
@@ -156,6 +157,54 @@ class RagagliaPredictor:
         return base_displacement_polygon(p[THETA], pd[X], pd[Y], pd[THETA], self.params.limits, t_a, t_b,
                                          self.params.max_arc, velocity_only=self.params.velocity_only, hull=hull)
 
+    def _levels(self, axis: np.ndarray, lo: float, hi: float, r_max: float) -> tuple[np.ndarray, float]:
+        return rotation_levels(axis, lo, hi, r_max, self.params.max_arc, self.params.sagitta_tol)
+
+    def _reduce(self, X: np.ndarray) -> tuple[np.ndarray, float]:
+        """Intermediate hull of a relative point set when it exceeds ``hull_threshold``."""
+        if len(X) > self.params.hull_threshold:
+            return hull_vertices(X)
+        return X, 0.0
+
+    def _arm(self, sh: np.ndarray, el: np.ndarray, wr: np.ndarray, axes: np.ndarray, dlo: np.ndarray,
+             dhi: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Arm chain alpha4, alpha3, alpha2, alpha1 (``axes``, ``dlo``, ``dhi`` in that DOF order
+        alpha1..alpha4). Returns the elbow and wrist vertex sets relative to the shoulder and the
+        slack (m) of the upper arm and of the forearm."""
+        e0 = el - sh
+        w = (wr - el)[None, :]
+        u = axes[3]
+        r = float(np.linalg.norm(w[0] - (w[0] @ u) * u))
+        A, f = self._levels(u, dlo[3], dhi[3], r)
+        s_fore = r * f
+        w = A @ w[0]  # alpha4 about the elbow
+        u = axes[2]  # alpha3: about the upper-arm line, which contains the elbow (and the shoulder)
+        pr = w - np.outer(w @ u, u)
+        r = float(np.sqrt(np.einsum("ij,ij->i", pr, pr).max()))
+        A, f = self._levels(u, dlo[2], dhi[2], r)
+        s_fore += r * f
+        w = (w @ A.transpose(0, 2, 1)).reshape(-1, 3)
+        w, hs = self._reduce(w)
+        s_fore += hs
+        E = e0[None, :]
+        W = e0 + w  # wrist relative to the shoulder
+        s_up = 0.0
+        for k in (1, 0):  # alpha2, alpha1 about the shoulder
+            u = axes[k]
+            pe = E - np.outer(E @ u, u)
+            pw = W - np.outer(W @ u, u)
+            re = float(np.sqrt(np.einsum("ij,ij->i", pe, pe).max()))
+            rw = float(np.sqrt(np.einsum("ij,ij->i", pw, pw).max()))
+            A, f = self._levels(u, dlo[k], dhi[k], max(re, rw))
+            s_up += re * f
+            s_fore += max(re, rw) * f
+            At = A.transpose(0, 2, 1)
+            E = (E @ At).reshape(-1, 3)
+            W = (W @ At).reshape(-1, 3)
+            W, hs = self._reduce(W)
+            s_fore += hs
+        return E, W, s_up, s_fore
+
     def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
         t_a, t_b = check_interval(t_a, t_b)
         prm = self.params
@@ -167,23 +216,37 @@ class RagagliaPredictor:
         pts, axes, origins = fr.points[0], fr.axes[0], fr.origins[0]
         err = estimate.position_error()
         verr = estimate.velocity_error()
-        # limb-specific joints first (arms), then the chain shared by all limbs (rho, theta, base)
-        # swept for all six limbs in one numpy pass per DOF; one hull per limb at the end.
-        sets, slack = [], np.zeros(len(BODY_PARTS))
-        for k, part in enumerate(BODY_PARTS):
-            s = SweptSet(pts[list(PART_POINTS[part])], hull_threshold=prm.hull_threshold)
-            for j in LIMB_CHAINS[part][:-2]:
-                s.rot(axes[j], origins[j], dlo[j], dhi[j], prm.max_arc, prm.sagitta_tol)
-            if len(s.vertices) > prm.tail_hull_threshold:  # the tail multiplies the count by >= 8
-                s.finish()
-            sets.append(s.vertices)
-            slack[k] = s.slack
-        V = np.concatenate(sets)
-        lab = np.repeat(np.arange(len(sets)), [len(x) for x in sets])
+        hip = pts[PointIndex.HIP]
+        slack = np.zeros(len(BODY_PARTS))
+        # limb point sets relative to the hip (the rho and theta axes pass through it). The thorax
+        # core conv(hip, neck, shoulders) = conv(hip, shoulders): the neck is the shoulders'
+        # midpoint and every level map is affine. The hip is on both tail axes: base only.
+        sets: list[np.ndarray] = [pts[[PointIndex.NECK, PointIndex.HEAD]] - hip,
+                                  pts[[PointIndex.R_SHOULDER, PointIndex.L_SHOULDER]] - hip]
+        for k, (sh_i, el_i, wr_i, dofs) in enumerate(_ARM_POINTS):
+            sh = pts[sh_i]
+            E, W, s_up, s_fore = self._arm(sh, pts[el_i], pts[wr_i], axes[list(dofs)], dlo[list(dofs)],
+                                           dhi[list(dofs)])
+            off = sh - hip
+            sets.append(np.concatenate([off[None, :], E + off]))
+            sets.append(np.concatenate([E + off, W + off]))
+            slack[2 + 2 * k] = s_up
+            slack[3 + 2 * k] = s_fore
+        counts = np.array([len(s) for s in sets])
+        starts = np.r_[0, np.cumsum(counts)[:-1]]
+        P = np.concatenate(sets)
+        # shared tail: rho then theta about axes through the hip, all limbs in one pass
+        T = None
         for j in (RHO, THETA):
-            V, lab, extra = sweep_rot_labeled(V, lab, len(sets), axes[j], origins[j], dlo[j], dhi[j], prm.max_arc,
-                                              prm.sagitta_tol)
-            slack += extra
+            u = axes[j]
+            Q = P if T is None else np.einsum("lij,nj->lni", T, P).reshape(-1, len(P), 3)
+            pr = Q - (Q @ u)[..., None] * u
+            rr = np.einsum("...i,...i->...", pr, pr).reshape(-1, len(P)).max(axis=0)
+            r_limb = np.sqrt(np.maximum.reduceat(rr, starts))
+            A, f = self._levels(u, dlo[j], dhi[j], float(r_limb.max()))
+            slack += r_limb * f
+            T = A if T is None else (A[:, None] @ T[None]).reshape(-1, 3, 3)
+        X = np.einsum("lij,nj->lni", T, P)  # (levels, n, 3) relative to the hip
         a, b, rb = segment_enclosure(base)
         if rb <= prm.base_capsule_tol:
             offsets = np.stack([a, b])
@@ -191,15 +254,27 @@ class RagagliaPredictor:
         else:
             offsets, bs = hull_vertices(base)  # planar: 2-D hull (slack > 0 only if nearly collinear)
             slack += bs
-        V = (V[:, None, :] + offsets[None, :, :]).reshape(-1, 3)
-        lab = np.repeat(lab, len(offsets))
+        offsets = offsets + hip
         out = []
         for k, part in enumerate(BODY_PARTS):
-            v, hs = hull_vertices(V[lab == k])
+            Xk = X[:, starts[k]:starts[k] + counts[k]]
+            V = (offsets[:, None, None, :] + Xk[None]).reshape(-1, 3)
+            if part == "thorax":
+                V = np.concatenate([offsets, V])
+            hs = 0.0
+            if len(V) > prm.output_hull_threshold:
+                V, hs = hull_vertices(V)
             idx = list(PART_POINTS[part])
             r = prm.radius(part) + slack[k] + hs + float(err[idx].max()) + float(verr[idx].max()) * t_b
-            out.append(SweptVolume(v, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))
+            out.append(SweptVolume(V, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))
         return out
+
+
+#: per arm: shoulder, elbow, wrist point indices and the DOFs alpha1..alpha4
+_ARM_POINTS = (
+    (PointIndex.R_SHOULDER, PointIndex.R_ELBOW, PointIndex.R_WRIST, (R1, R2, R3, R4)),
+    (PointIndex.L_SHOULDER, PointIndex.L_ELBOW, PointIndex.L_WRIST, (L1, L2, L3, L4)),
+)
 
 
 def ragaglia_predictor(velocity_only: bool = False) -> RagagliaPredictor:

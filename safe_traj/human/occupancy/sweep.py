@@ -31,6 +31,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+try:  # scipy's low-level Qhull wrapper (private): see _qhull_vertex_indices
+    from scipy.spatial._qhull import _Qhull as _QHULL
+except ImportError:  # pragma: no cover - depends on the scipy build
+    _QHULL = None
+
 from safe_traj.errors import InputError
 
 #: largest sub-arc (rad) enclosed by one triangle; the apex overshoots the arc radius by
@@ -242,6 +247,56 @@ def sweep_rot_labeled(
     return out, out_lab, extra
 
 
+def rotation_levels(
+    axis: np.ndarray,
+    lo: float,
+    hi: float,
+    r_max: float,
+    max_arc: float = DEFAULT_MAX_ARC,
+    sagitta_tol: float = 0.0,
+) -> tuple[np.ndarray, float]:
+    """The linear maps ``A (L, 3, 3)`` of one revolute sweep, as used by :func:`sweep_rot_labeled`.
+
+    For every vector ``x`` (relative to a point on the axis) at most ``r_max`` (m) from the axis,
+    ``{R(axis, phi) x : phi in [lo, hi]}`` lies in ``conv{A_l x} (+) B(r_perp(x) * f)`` with the
+    returned sagitta factor ``f`` (0 for triangles). The levels are the arc points
+    ``R(phi_k)`` and, for tangent triangles, the apex maps ``u u^T + R(phi_mid) (I - u u^T) / cos h``
+    (linear in ``x``: the apex of module-doc triangle). Because every map is linear, the sweep of
+    ``conv(V)`` is enclosed by ``conv{A_l v}`` for the vertices ``v`` (same argument as
+    :func:`sweep_rot`), and a chain of sweeps is the product of the level maps (product of
+    exponentials, module docstring). Same choice of chords / triangles as :func:`sweep_rot_labeled`.
+    """
+    u = np.asarray(axis, dtype=np.float64).reshape(3)
+    span = float(hi) - float(lo)
+    if span < 0.0:
+        raise InputError(f"sweep_rot needs lo <= hi, got [{lo}, {hi}]")
+    f = 0.0
+    if span == 0.0 or r_max * r_max <= _ON_AXIS2:
+        ang, scale = np.array([float(lo)]), np.ones(1)
+    else:
+        n_tri = arc_subdivision(span, max_arc)
+        chords = sagitta_tol > 0.0
+        if chords:
+            if r_max <= sagitta_tol:
+                m = 1
+            else:
+                m = max(1, int(np.ceil(0.5 * span / float(np.arccos(1.0 - sagitta_tol / r_max)) - 1e-12)))
+            chords = m <= 2 * n_tri
+        if chords:
+            h = 0.5 * span / m
+            ang, scale = lo + 2.0 * h * np.arange(m + 1), np.ones(m + 1)
+            f = 1.0 - float(np.cos(h))
+        else:
+            h = 0.5 * span / n_tri
+            ang = np.concatenate([lo + 2.0 * h * np.arange(n_tri + 1), lo + 2.0 * h * (np.arange(n_tri) + 0.5)])
+            scale = np.concatenate([np.ones(n_tri + 1), np.full(n_tri, 1.0 / np.cos(h))])
+    uu = np.outer(u, u)
+    K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    c = (np.cos(ang) * scale)[:, None, None]
+    s = (np.sin(ang) * scale)[:, None, None]
+    return uu + c * (np.eye(3) - uu) + s * K, f
+
+
 def segment_enclosure(points2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """A segment ``(a, b)`` and radius ``r`` with ``conv(points) ⊂ [a, b] (+) B(r)`` (points ``(k, 3)``).
 
@@ -273,10 +328,7 @@ def hull_vertices(points: np.ndarray) -> tuple[np.ndarray, float]:
     if len(P) <= 4:
         return _unique_rows(P), 0.0
     try:
-        # "Qt" alone (no Qc/Qz bookkeeping for coplanar points) halves the cost on our
-        # structured point sets; the vertices are the same.
-        hull = ConvexHull(P, qhull_options="Qt")
-        return P[hull.vertices], QHULL_SLACK_M
+        return P[_qhull_vertex_indices(P)], QHULL_SLACK_M
     except QhullError:
         pass
     c = P.mean(axis=0)
@@ -299,6 +351,24 @@ def hull_vertices(points: np.ndarray) -> tuple[np.ndarray, float]:
         return P[h2.vertices], slack
     except QhullError:  # pragma: no cover - rank test makes this unreachable in practice
         return P, slack
+
+
+def _qhull_vertex_indices(P: np.ndarray) -> np.ndarray:
+    """Indices of the hull vertices of a full-dimensional ``(k, 3)`` set (raises ``QhullError``).
+
+    Calls scipy's Qhull wrapper directly with "Qt" (no Qc/Qz bookkeeping of coplanar points):
+    the same vertices as ``ConvexHull(P, qhull_options="Qt").vertices`` without building the
+    ``ConvexHull`` object (neighbours, equations, area): ~25 us instead of ~45 us for our small
+    sets. Falls back to ``ConvexHull`` if the private wrapper is not there (other scipy).
+    """
+    if _QHULL is None:  # pragma: no cover - depends on the scipy build
+        return ConvexHull(P, qhull_options="Qt").vertices
+    h = _QHULL(b"i", np.ascontiguousarray(P), b"Qt", required_options=None, incremental=False)
+    try:
+        simplices = h.get_simplex_facet_array()[0]
+    finally:
+        h.close()
+    return np.unique(simplices)
 
 
 def _unique_rows(P: np.ndarray) -> np.ndarray:

@@ -31,7 +31,7 @@ def _check_times(t_a: float, t_b: float) -> tuple[float, float]:
     return a, b
 
 
-def extreme_position(q0: np.ndarray, v0: np.ndarray, t: float, acc: np.ndarray, vel_limit: np.ndarray) -> np.ndarray:
+def extreme_position(q0: np.ndarray, v0: np.ndarray, t: float | np.ndarray, acc: np.ndarray, vel_limit: np.ndarray) -> np.ndarray:
     """Algorithm 1, lines 2-7 (``acc > 0``, upper extreme) or 8-13 (``acc < 0``, lower extreme).
 
     Apply ``acc`` until the velocity reaches ``vel_limit`` (instant ``T*``), then coast. If the
@@ -40,7 +40,7 @@ def extreme_position(q0: np.ndarray, v0: np.ndarray, t: float, acc: np.ndarray, 
     coasting speed is ``v0`` -- conservative. Every admissible trajectory stays on the inner
     side of this extreme at every instant (its velocity is dominated pointwise).
     """
-    q0, v0, acc, vel_limit = (np.asarray(a, dtype=np.float64) for a in (q0, v0, acc, vel_limit))
+    q0, v0, acc, vel_limit, t = (np.asarray(a, dtype=np.float64) for a in (q0, v0, acc, vel_limit, t))
     sign = np.where(acc < 0.0, -1.0, 1.0)
     a = np.abs(acc)
     vlim = np.maximum(sign * vel_limit, sign * v0)  # in the direction of motion
@@ -113,10 +113,12 @@ def acceleration_bounded_intervals(
     q0 = np.asarray(q0, dtype=np.float64)
     v0 = np.asarray(v0, dtype=np.float64)
     a = limits.arrays()
-    up = [extreme_position(q0, v0, t, a["acc_max"], a["vel_max"]) for t in (t_a, t_b)]
-    dn = [extreme_position(q0, v0, t, a["acc_min"], a["vel_min"]) for t in (t_a, t_b)]
-    lo = np.minimum(dn[0], dn[1])
-    hi = np.maximum(up[0], up[1])
+    # the four extremes (upper/lower at t_a/t_b) in one vectorised call
+    ext = extreme_position(q0, v0, np.array([[t_a], [t_b], [t_a], [t_b]]),
+                           np.stack([a["acc_max"], a["acc_max"], a["acc_min"], a["acc_min"]]),
+                           np.stack([a["vel_max"], a["vel_max"], a["vel_min"], a["vel_min"]]))
+    lo = np.minimum(ext[2], ext[3])
+    hi = np.maximum(ext[0], ext[1])
     return _finish(q0, lo, hi, limits, t_a, _periodic_mask(limits, len(q0)))
 
 

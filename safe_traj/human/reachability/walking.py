@@ -50,11 +50,22 @@ def velocity_interval(v0: float, vel_min: float, vel_max: float, acc_min: float,
     return lo, hi
 
 
+def _extreme_scalar(q0: float, v0: float, t: float, acc: float, vel_limit: float) -> float:
+    """:func:`~safe_traj.human.reachability.joint.extreme_position` for one DOF in scalar
+    arithmetic (same formula, ~20x cheaper than the numpy version for one value)."""
+    sign = -1.0 if acc < 0.0 else 1.0
+    a = abs(acc)
+    sv0 = sign * v0
+    vlim = max(sign * vel_limit, sv0)
+    tstar = min(max((vlim - sv0) / a, 0.0), t) if a > 0.0 else t
+    return float(q0 + sign * (sv0 * tstar + 0.5 * a * tstar * tstar + vlim * (t - tstar)))
+
+
 def heading_interval(theta0: float, omega0: float, limits: HumanLimits, t_a: float, t_b: float) -> tuple[float, float]:
     """Heading over ``[t_a, t_b]`` by Algorithm 1 applied to ``theta`` (never clipped: periodic)."""
     b = limits.theta
-    hi = max(float(extreme_position(theta0, omega0, t, b.acc_max, b.vel_max)) for t in (t_a, t_b))
-    lo = min(float(extreme_position(theta0, omega0, t, b.acc_min, b.vel_min)) for t in (t_a, t_b))
+    hi = max(_extreme_scalar(theta0, omega0, t, b.acc_max, b.vel_max) for t in (t_a, t_b))
+    lo = min(_extreme_scalar(theta0, omega0, t, b.acc_min, b.vel_min) for t in (t_a, t_b))
     if t_a == 0.0:
         lo, hi = min(lo, theta0), max(hi, theta0)
     return lo, hi
