@@ -160,3 +160,63 @@ def test_inline_eq34_coefficients_match_limits_module(a1, a2):
     assert math.isclose(sat._A2_HI0 - a1 / 6.0, float(h2), abs_tol=1e-12)
     assert math.isclose(sat._A3_LO0 + 7 * a1 / 9 - a2 / 9 + sat._A3_LO_K * a1 * a2, float(l3), abs_tol=1e-12)
     assert math.isclose(sat._A3_HI0 + 4 * a1 / 9 - 5 * a2 / 9 + sat._A3_HI_K * a1 * a2, float(h3), abs_tol=1e-12)
+
+
+near = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    u=arrays(float, (N_DOF, 3), elements=st.floats(0.0, 1.0)),
+    scale=st.sampled_from([0.98, 1.0, 1.02]),
+)
+def test_fast_path_is_exact(u, scale):
+    """Whenever the fast path says "nothing to saturate", the full eqs. (62)-(65) change nothing;
+    states are drawn across (and just beyond) the limit boxes, where the step rules bind."""
+    from safe_traj.human.fusion import saturation as sat
+
+    arr = LIMITS.arrays()
+    lo = np.stack([np.where(np.isfinite(arr["pos_min"]), arr["pos_min"], -3.0), arr["vel_min"], arr["acc_min"]], 1)
+    hi = np.stack([np.where(np.isfinite(arr["pos_max"]), arr["pos_max"], 3.0), arr["vel_max"], arr["acc_max"]], 1)
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
+    X = mid + (2 * u - 1) * half
+    S = _state(X[:, 0], X[:, 1], X[:, 2], np.zeros(N_DOF), HumanDimensions.default().as_vector())
+    if sat._unchanged(BOUNDS, S, DT):
+        S2 = S.copy()
+        assert sat._saturate_full(BOUNDS, S2, DT) == 0
+        np.testing.assert_array_equal(S2, S)
+    S3 = S.copy()
+    saturate(BOUNDS, S3, DT)
+    assert satisfies_limits(BOUNDS, S3[:N_DOF, 0], S3[:N_DOF, 1], S3[:N_DOF, 2])
+
+
+def test_fast_path_taken_for_an_ordinary_state():
+    from safe_traj.human.fusion import saturation as sat
+
+    p = np.zeros(N_DOF)
+    p[2], p[3] = 0.5, 0.2
+    p[4:8] = p[8:12] = (0.4, 0.5, 0.2, 1.5)
+    S = _state(p, np.full(N_DOF, 0.05), np.full(N_DOF, 0.01), np.ones(N_DOF), HumanDimensions.default().as_vector())
+    assert sat._unchanged(BOUNDS, S, DT)
+
+
+def test_fast_path_exact_on_many_random_states():
+    """Deterministic companion of the property test: thousands of states inside and around the
+    limit boxes; the fast path must agree exactly with the full saturation whenever it is taken."""
+    from safe_traj.human.fusion import saturation as sat
+
+    rng = np.random.default_rng(1)
+    arr = LIMITS.arrays()
+    lo = np.stack([np.where(np.isfinite(arr["pos_min"]), arr["pos_min"], -3.0), arr["vel_min"], arr["acc_min"]], 1)
+    hi = np.stack([np.where(np.isfinite(arr["pos_max"]), arr["pos_max"], 3.0), arr["vel_max"], arr["acc_max"]], 1)
+    taken = 0
+    for i in range(3000):
+        scale = (0.6, 0.9, 1.0, 1.05)[i % 4]
+        X = 0.5 * (lo + hi) + (2 * rng.random((N_DOF, 3)) - 1) * 0.5 * (hi - lo) * scale
+        S = _state(X[:, 0], X[:, 1], X[:, 2], rng.normal(size=N_DOF), HumanDimensions.default().as_vector())
+        if sat._unchanged(BOUNDS, S, DT):
+            taken += 1
+            S2 = S.copy()
+            assert sat._saturate_full(BOUNDS, S2, DT) == 0
+            np.testing.assert_array_equal(S2, S)
+    assert taken > 200

@@ -205,9 +205,71 @@ def _walk_clip(vx: float, vy: float, theta: float, lim: tuple[float, float, floa
     return c * v - s * vp, s * v + c * vp
 
 
+def _margin_boxes(b: SaturationBounds, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(18, 3) lower/upper boxes on S[:, :3] inside which eqs. (62)-(65) change nothing: positions
+    at least one velocity step from their bounds, velocities at least one acceleration step from
+    theirs (so the step rules of eqs. 63-64 do not bind); lengths in their range."""
+    cache = b.__dict__.setdefault("_margin_cache", {})
+    got = cache.get(dt)
+    if got is not None:
+        return got
+    plo, phi, vlo, vhi, alo, ahi = _boxes(b)
+    lo = np.full((N_DOF + 6, 3), -math.inf)
+    hi = np.full((N_DOF + 6, 3), math.inf)
+    with np.errstate(invalid="ignore"):
+        lo[:N_DOF, 0] = plo - np.minimum(vlo, 0.0) * dt
+        hi[:N_DOF, 0] = phi - np.maximum(vhi, 0.0) * dt
+        lo[:N_DOF, 1] = vlo - np.minimum(alo, 0.0) * dt
+        hi[:N_DOF, 1] = vhi - np.maximum(ahi, 0.0) * dt
+    lo[:N_DOF, 2], hi[:N_DOF, 2] = alo, ahi
+    lo[N_DOF:, 0], hi[N_DOF:, 0] = b.lengths_min, b.lengths_max
+    lo[N_DOF:, 1:], hi[N_DOF:, 1:] = 0.0, 0.0  # the length channels carry no derivatives
+    lo[np.isnan(lo)] = -math.inf
+    hi[np.isnan(hi)] = math.inf
+    cache[dt] = (lo, hi)
+    return lo, hi
+
+
+def _unchanged(b: SaturationBounds, S: np.ndarray, dt: float) -> bool:
+    """Fast path: True only if :func:`saturate` would leave ``S`` exactly as it is (the common case)."""
+    lo, hi = _margin_boxes(b, dt)
+    X = S[:, :3]
+    if not ((X >= lo) & (X <= hi)).all():
+        return False
+    th = float(S[2, 0])
+    if b.theta_periodic and not (-math.pi <= th < math.pi):
+        return False
+    c, s = math.cos(th), math.sin(th)
+    for col, lim in ((1, b.walk_vel), (2, b.walk_acc)):
+        x, y = float(S[0, col]), float(S[1, col])
+        f, lat = c * x + s * y, -s * x + c * y
+        if not (lim[0] <= f <= lim[1] and lim[2] <= lat <= lim[3]):
+            return False
+    if b.coupled_shoulder:
+        plo, phi, vlo, vhi = _boxes(b)[:4]
+        for k in ARM_STARTS:
+            a1, a2, a3 = float(S[k, 0]), float(S[k + 1, 0]), float(S[k + 2, 0])
+            lo2 = max(float(plo[k + 1]), _A2_LO0 + a1 / 3.0 + _EPS)
+            hi2 = min(float(phi[k + 1]), _A2_HI0 - a1 / 6.0 - _EPS)
+            if not (lo2 - min(float(vlo[k + 1]), 0.0) * dt <= a2 <= hi2 - max(float(vhi[k + 1]), 0.0) * dt):
+                return False
+            lo3 = max(float(plo[k + 2]), _A3_LO0 + 7.0 * a1 / 9.0 - a2 / 9.0 + _A3_LO_K * a1 * a2 + _EPS)
+            hi3 = min(float(phi[k + 2]), _A3_HI0 + 4.0 * a1 / 9.0 - 5.0 * a2 / 9.0 + _A3_HI_K * a1 * a2 - _EPS)
+            if not (lo3 - min(float(vlo[k + 2]), 0.0) * dt <= a3 <= hi3 - max(float(vhi[k + 2]), 0.0) * dt):
+                return False
+    return True
+
+
 def saturate(b: SaturationBounds, S: np.ndarray, dt: float) -> int:
     """Algorithm 3 lines 8-10 in place on the filter state ``S`` (18, 4) (columns p, p', p'', p''';
     rows 12 DOFs then 6 lengths). Returns how many values were changed (diagnostics)."""
+    if _unchanged(b, S, dt):
+        return 0
+    return _saturate_full(b, S, dt)
+
+
+def _saturate_full(b: SaturationBounds, S: np.ndarray, dt: float) -> int:
+    """The saturation of :func:`saturate` without the fast path."""
     _, _, vlo_box, vhi_box, alo_box, ahi_box = _boxes(b)
     before = S[:, :3].copy()
     p = S[:N_DOF, 0]
