@@ -8,7 +8,10 @@ of every later frame whose time offset lies in ``[t_a, t_b]`` are inside the uni
 model's volumes (Pereira checks the markers at ``t_f = t_b``; at 100 Hz not every ``t_b`` is a
 whole number of frames, so every recorded frame in the interval is checked, which includes
 ``t_f`` whenever it is one). A frame is *contained* when all its checked points are inside;
-a recording is *accounted for* when all its checked frames are. Pairs (frame, later frame) are
+a recording is *accounted for* when all its checked frames are. Two checks are reported: the
+paper's (points inside the body volumes, which include the body thickness: arm 0.1 m, hand
+0.205 m) and a strict one (points inside the volumes shrunk by that thickness, i.e. each
+skeleton point inside the motion model's own reachable set). Pairs (frame, later frame) are
 only checked when both are usable and no point lost tracking or jumped (a reported
 discontinuity) in between.
 
@@ -169,6 +172,18 @@ def contained_volumes(vols: Sequence[SweptVolume], pts: np.ndarray) -> tuple[np.
     return inside, ex
 
 
+def _part_thickness(pred: Any, part: str) -> float:
+    """Body thickness (m) a joint-space predictor adds around the skeleton of ``part``."""
+    prm = pred.params
+    if hasattr(prm, "radius"):  # Ragaglia: Table 2 radii
+        return float(prm.radius(part))
+    if part == "head":
+        return float(prm.head_radius)
+    if part == "thorax":
+        return float(prm.thorax_radius)
+    return float(prm.hand_radius if part.endswith("hand") else prm.arm_radius)
+
+
 # ---------------------------------------------------------------------------- joint state
 
 
@@ -215,6 +230,9 @@ class Tally:
     points_checked: int = 0
     points_outside: int = 0
     worst_excess: float = 0.0
+    frames_contained_strict: int = 0
+    points_outside_strict: int = 0
+    worst_excess_strict: float = 0.0
     volume_sum_arms: float = 0.0
     volume_sum_body: float = 0.0
     volume_frames: int = 0
@@ -280,28 +298,38 @@ def check_recording(rec: Recording, cfg: ConformanceConfig,
         ok = _pairs(track, rec.valid, frames, offs)  # (F, J)
         has = ok.any(axis=1)
         vol_frames = frames[::cfg.volume_stride]
-        cs_contained = None
+        cs_contained = cs_strict = None
         for m in cart:
             tl = tallies.setdefault((m, ii), Tally())
             out = preds[m].predict_arrays(track.positions[frames], track.velocities[frames], t_a, t_b,
                                           track.sigma * track.position_std[frames],
                                           track.sigma * track.velocity_std[frames])
             verts, radii = out[m]
+            thick = preds[m]._thick[:len(PARTS)]  # body thickness per part (m)
             frame_ok = np.ones(frames.size, dtype=bool)
+            frame_ok_s = np.ones(frames.size, dtype=bool)
             for jj, j in enumerate(offs):
                 sel = np.flatnonzero(ok[:, jj])
                 if sel.size == 0:
                     continue
                 pts = real[frames[sel] + j]
-                inside, ex = contained_arrays(np.ascontiguousarray(verts[sel]), np.ascontiguousarray(radii[sel]), pts)
+                V = np.ascontiguousarray(verts[sel])
+                Rr = np.ascontiguousarray(radii[sel])
+                inside, ex = contained_arrays(V, Rr, pts)
                 frame_ok[sel] &= inside.all(axis=1)
                 tl.points_checked += inside.size
                 tl.points_outside += int((~inside).sum())
                 tl.worst_excess = max(tl.worst_excess, float(ex.max()))
+                inside_s, ex_s = contained_arrays(V, np.maximum(Rr - thick, 0.0), pts)
+                frame_ok_s[sel] &= inside_s.all(axis=1)
+                tl.points_outside_strict += int((~inside_s).sum())
+                tl.worst_excess_strict = max(tl.worst_excess_strict, float(ex_s.max()))
             tl.frames_checked += int(has.sum())
             tl.frames_contained += int((frame_ok & has).sum())
+            tl.frames_contained_strict += int((frame_ok_s & has).sum())
             if m in ("acc", "vel", "pos"):
                 cs_contained = frame_ok if cs_contained is None else cs_contained & frame_ok
+                cs_strict = frame_ok_s if cs_strict is None else cs_strict & frame_ok_s
             # Table II volumes on a subsample
             vsel = np.searchsorted(frames, vol_frames)
             arm_idx = [PARTS.index(p) for p in ARM_PARTS]
@@ -318,6 +346,7 @@ def check_recording(rec: Recording, cfg: ConformanceConfig,
             tl = tallies.setdefault(("cs", ii), Tally())
             tl.frames_checked = int(has.sum())
             tl.frames_contained = int((cs_contained & has).sum())
+            tl.frames_contained_strict = int((cs_strict & has).sum())
         for m in exp:
             tl = tallies.setdefault((m, ii), Tally())
             pred = exp_preds[m]
@@ -348,6 +377,11 @@ def check_recording(rec: Recording, cfg: ConformanceConfig,
                 tl.points_checked += inside.size
                 tl.points_outside += int((~inside).sum())
                 tl.worst_excess = max(tl.worst_excess, float(ex.max()))
+                shrunk = [SweptVolume(v.vertices, max(v.radius - _part_thickness(pred, v.part), 0.0)) for v in vols]
+                inside_s, ex_s = contained_volumes(shrunk, pts)
+                tl.frames_contained_strict += int(inside_s.all())
+                tl.points_outside_strict += int((~inside_s).sum())
+                tl.worst_excess_strict = max(tl.worst_excess_strict, float(ex_s.max()))
                 if fi % max(cfg.volume_stride, cfg.expensive_stride) == 0:  # Table II subsample
                     arms = [i for i, v in enumerate(vols) if v.part in ARM_PARTS]
                     vb, va = union_volume(vols, cfg.volume_samples, cfg.volume_confidence, rng, subset=arms)
@@ -395,6 +429,7 @@ class ConformanceResult:
                 with_frames = [t for t in ts if t.frames_checked > 0]
                 fc = sum(t.frames_checked for t in ts)
                 fk = sum(t.frames_contained for t in ts)
+                fs = sum(t.frames_contained_strict for t in ts)
                 rows.append({
                     "model": m, "t_a_ms": round(t_a * 1000, 1), "t_b_ms": round(t_b * 1000, 1),
                     "recordings": len(with_frames),
@@ -403,6 +438,10 @@ class ConformanceResult:
                     "fraction_contained": (fk / fc) if fc else float("nan"),
                     "points_outside": sum(t.points_outside for t in ts),
                     "worst_excess_m": max((t.worst_excess for t in ts), default=0.0),
+                    "recordings_accounted_strict": sum(t.frames_contained_strict == t.frames_checked for t in with_frames),
+                    "fraction_contained_strict": (fs / fc) if fc else float("nan"),
+                    "points_outside_strict": sum(t.points_outside_strict for t in ts),
+                    "worst_excess_strict_m": max((t.worst_excess_strict for t in ts), default=0.0),
                     "errors": sum(t.errors for t in ts),
                 })
         return rows
@@ -502,6 +541,21 @@ def table1_markdown(res: ConformanceResult) -> str:
             cells.append(f"{r['recordings_accounted']}/{r['recordings']} rec, "
                          + (f"{100 * frac:.3f} % of {r['frames_checked']} frames" if r["frames_checked"] else "no frames")
                          + (f", worst {1000 * r['worst_excess_m']:.0f} mm outside" if r["points_outside"] else ""))
+        out.append(f"| {m} | " + " | ".join(cells) + " |")
+    out += ["", "## Strict: skeleton points inside the volumes shrunk by the body thickness", "",
+            "(each point against the motion model's own reachable set; the table above, like Pereira, lets a",
+            "point lie anywhere in the inflated body volumes, which hides up to the arm/hand radius of error)", "",
+            "| model | " + " | ".join(f"{_intervals_label(a, b)} ms" for a, b in ivs) + " |",
+            "|---|" + "---|" * len(ivs)]
+    for m in res.models():
+        cells = []
+        for a, b in ivs:
+            r = next(x for x in rows if x["model"] == m and (x["t_a_ms"], x["t_b_ms"]) == (a, b))
+            frac = r["fraction_contained_strict"]
+            cells.append(f"{r['recordings_accounted_strict']}/{r['recordings']} rec, "
+                         + (f"{100 * frac:.3f} %" if r["frames_checked"] else "no frames")
+                         + (f", worst {1000 * r['worst_excess_strict_m']:.0f} mm outside"
+                            if r["points_outside_strict"] else ""))
         out.append(f"| {m} | " + " | ".join(cells) + " |")
     if res.unavailable:
         out += ["", "Unavailable models: " + "; ".join(f"{k}: {v}" for k, v in res.unavailable.items())]

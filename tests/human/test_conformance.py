@@ -109,3 +109,16 @@ def test_cli(recording, tmp_path, capsys):
     assert "Table I" in capsys.readouterr().out
     assert main(["conformance", str(recording), "--models", "acc,warp", "--out", str(out), "--quiet"]) == 2
     assert main(["conformance", str(tmp_path / "nope.csv"), "--out", str(out), "--quiet"]) == 2
+
+
+def test_strict_check_is_stricter(recording):
+    """Shrinking the volumes by the body thickness can only lose containment, and for bounds a
+    little too small it does while the paper-style check (inflated volumes) still passes."""
+    seen_gap = False
+    for v in (0.5, 1.0, 2.0):
+        cfg = C.ConformanceConfig(models=("vel",), intervals=((0.0, 0.1),), cartesian=CartesianParameters.uniform(v, 2.0),
+                                  **FAST)
+        r = _rows(C.run_conformance([recording], cfg, show_progress=False), "vel")[0]
+        assert r["fraction_contained_strict"] <= r["fraction_contained"]
+        seen_gap |= r["fraction_contained_strict"] < r["fraction_contained"]
+    assert seen_gap
