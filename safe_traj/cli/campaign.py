@@ -16,7 +16,8 @@ from safe_traj.errors import ConfigurationError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", metavar="CONFIG", help="scenario TOML with an optional [campaign] table")
+    parser.add_argument("config", metavar="CONFIG",
+                        help="scenario TOML with an optional [campaign] table, or 'default' for the embedded example")
     parser.add_argument("--seeds", type=int, default=3, help="seeds per combination (default 3)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--out", metavar="DIR", help="output folder (default ./campaigns/<timestamp>)")

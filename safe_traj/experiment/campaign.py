@@ -73,13 +73,33 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     return row
 
 
+def example_campaign_toml() -> str:
+    """The embedded example campaign (``safe-traj campaign default``): the default scenario, the
+    three controllers, three worker behaviours, the Ragaglia occupancy."""
+    from safe_traj.experiment.scenario import DEFAULT_SCENARIO_TOML
+
+    return DEFAULT_SCENARIO_TOML + """
+[campaign]
+controllers = ["qp", "scaling", "qp+shield"]
+behaviours = ["scripted:reach", "scripted:lean", "adversarial"]
+predictors = ["ragaglia"]
+duration_s = 20.0
+"""
+
+
 def load_campaign(path: str | Path) -> tuple[str, dict[str, Any]]:
-    """Scenario text (without [campaign]) and the campaign table, validated."""
+    """Scenario text (without [campaign]) and the campaign table, validated. ``"default"`` is the
+    embedded example (:func:`example_campaign_toml`)."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError as exc:
-        raise ConfigurationError(f"campaign file not found: {str(p)!r}") from exc
+    if str(path) == "default" and not p.exists():
+        text = example_campaign_toml()
+    else:
+        try:
+            text = p.read_text()
+        except FileNotFoundError as exc:
+            raise ConfigurationError(f"campaign file not found: {str(p)!r}") from exc
+        except (IsADirectoryError, UnicodeDecodeError) as exc:
+            raise ConfigurationError(f"campaign file {str(p)!r} cannot be read: {exc}") from exc
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
