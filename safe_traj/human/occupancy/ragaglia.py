@@ -160,6 +160,31 @@ class RagagliaPredictor:
     def _levels(self, axis: np.ndarray, lo: float, hi: float, r_max: float) -> tuple[np.ndarray, float]:
         return rotation_levels(axis, lo, hi, r_max, self.params.max_arc, self.params.sagitta_tol)
 
+    def _base_offsets(self, base: np.ndarray) -> tuple[np.ndarray, float]:
+        """Translations (z = 0) whose hull, plus a ball of the returned radius (m), contains the
+        base displacement polygon ``conv(base)``:
+
+        - the enclosing segment + ball of :func:`~.sweep.segment_enclosure` when that ball is
+          ``<= base_capsule_tol`` (2 offsets);
+        - otherwise, if ``base_capsule_tol > 0``, the rectangle spanned by the extreme projections
+          on the polygon's principal axis and its in-plane normal (4 offsets, contains every
+          point, no ball): the tail multiplies every limb's count by the number of offsets, and a
+          polygon has 5-10;
+        - ``base_capsule_tol = 0``: the exact polygon (its 2-D hull).
+        """
+        tol = self.params.base_capsule_tol
+        a, b, rb = segment_enclosure(base)
+        if rb <= tol:
+            return np.stack([a, b]), rb
+        if tol > 0.0:
+            e = b - a
+            e = e / np.linalg.norm(e)  # rb > 0 implies a != b
+            n = np.array([-e[1], e[0], 0.0])
+            s, t = base @ e, base @ n
+            s0, s1, t0, t1 = s.min(), s.max(), t.min(), t.max()
+            return np.array([s0 * e + t0 * n, s1 * e + t0 * n, s1 * e + t1 * n, s0 * e + t1 * n]), 0.0
+        return hull_vertices(base)  # planar: 2-D hull (slack > 0 only if nearly collinear)
+
     def _reduce(self, X: np.ndarray) -> tuple[np.ndarray, float]:
         """Intermediate hull of a relative point set when it exceeds ``hull_threshold``."""
         if len(X) > self.params.hull_threshold:
@@ -232,6 +257,10 @@ class RagagliaPredictor:
             sets.append(np.concatenate([E + off, W + off]))
             slack[2 + 2 * k] = s_up
             slack[3 + 2 * k] = s_fore
+        for k, s in enumerate(sets):  # the tail multiplies the count by >= 4 x the base offsets
+            if len(s) > prm.tail_hull_threshold:
+                sets[k], hs = hull_vertices(s)
+                slack[k] += hs
         counts = np.array([len(s) for s in sets])
         starts = np.r_[0, np.cumsum(counts)[:-1]]
         P = np.concatenate(sets)
@@ -247,13 +276,8 @@ class RagagliaPredictor:
             slack += r_limb * f
             T = A if T is None else (A[:, None] @ T[None]).reshape(-1, 3, 3)
         X = np.einsum("lij,nj->lni", T, P)  # (levels, n, 3) relative to the hip
-        a, b, rb = segment_enclosure(base)
-        if rb <= prm.base_capsule_tol:
-            offsets = np.stack([a, b])
-            slack += rb
-        else:
-            offsets, bs = hull_vertices(base)  # planar: 2-D hull (slack > 0 only if nearly collinear)
-            slack += bs
+        offsets, bs = self._base_offsets(base)
+        slack += bs
         offsets = offsets + hip
         out = []
         for k, part in enumerate(BODY_PARTS):
