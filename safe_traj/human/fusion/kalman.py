@@ -335,6 +335,7 @@ class TrackData:
         self._P_flat = self.P.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)  # a view
         self._h = np.ones(N_DERIVATIVES)
         self.channel_last_valid = np.full(N_CHANNELS, -math.inf)  # last time a valid measurement entered
+        self.oldest_valid = -math.inf  # <= channel_last_valid.min() (lets predict skip the coasting test)
         # counters (diagnostics)
         self.n_ticks = 0
         self.n_measurement_updates = 0
@@ -366,6 +367,7 @@ def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: n
     data.P[:] = model.P0
     data.t = float(t)
     data.channel_last_valid[:] = t
+    data.oldest_valid = float(t)
     data.initialised = True
 
 
@@ -386,9 +388,10 @@ def predict(model: FusionModel, data: TrackData, t: float) -> None:
         F = taylor_transition(dt)
         FT, FFT, G = F.T, np.kron(F, F).T, model._g_flat(dt)
     data.S[...] = data.S @ FT
-    coasting = (data.t - data.channel_last_valid) > model.params.coast_after_s
-    if coasting.any():  # occluded channels: decay the derivative means (not the covariance)
-        data.S[coasting, 1:] *= math.exp(-dt / model.params.coast_time_constant_s)
+    if data.t - data.oldest_valid > model.params.coast_after_s:  # cheap test first (scalar)
+        coasting = (data.t - data.channel_last_valid) > model.params.coast_after_s
+        if coasting.any():  # occluded channels: decay the derivative means (not the covariance)
+            data.S[coasting, 1:] *= math.exp(-dt / model.params.coast_time_constant_s)
     Pf = data._P_flat
     Pf[...] = Pf @ FFT
     Pf += G
@@ -443,6 +446,7 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
     if used:
         data.n_measurement_updates += 1
         data.last_update_t = t
+        data.oldest_valid = float(data.channel_last_valid.min())
     data.n_ticks += 1
     return used
 
