@@ -32,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", help="run folder (default ./runs/<timestamp>)")
     parser.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
     parser.add_argument("--view", action="store_true", help="show the run live in meshcat (opens a local server)")
+    parser.add_argument("--print-config", action="store_true",
+                        help="print the embedded default scenario TOML (a starting point for --config) and exit")
 
 
 def build_scenario(args: argparse.Namespace):
@@ -45,6 +47,11 @@ def build_scenario(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "print_config", False):
+        from safe_traj.experiment.scenario import DEFAULT_SCENARIO_TOML
+
+        print(DEFAULT_SCENARIO_TOML, end="")
+        return 0
     if args.seed < 0:
         raise ConfigurationError(f"--seed must be >= 0, got {args.seed}")
     if args.duration is not None and not args.duration > 0:

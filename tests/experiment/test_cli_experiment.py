@@ -58,3 +58,11 @@ def test_campaign_collects_one_table(tmp_path):
     assert all(r["error"] == "" for r in rows)
     md = (tmp_path / "c" / "summary.md").read_text()
     assert "| qp |" in md and "| scaling |" in md
+
+
+def test_print_config_is_the_embedded_default(tmp_path, capsys):
+    assert main(["run", "--print-config"]) == 0
+    text = capsys.readouterr().out
+    from safe_traj.experiment.scenario import default_scenario, parse_scenario
+
+    assert parse_scenario(text).to_dict() | {"source": 0} == default_scenario().to_dict() | {"source": 0}
