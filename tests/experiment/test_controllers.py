@@ -135,3 +135,25 @@ def test_brake_trajectory_is_eq67_stepped():
         u = brake_command(vv, a, 0.004)
         qq, vv = qq + 0.004 * vv + 0.5 * 0.004**2 * u, vv + 0.004 * u
         assert np.allclose(qq, Q[k + 1]) and np.allclose(vv, V[k + 1])
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), chunk=st.sampled_from([1, 4, 8, 20]))
+def test_shield_verification_is_conservative(irb140, seed, chunk):
+    """Whatever the state, command and obstacle: 'verified' implies the dense check finds no contact."""
+    rng = np.random.default_rng(seed)
+    lim = irb140.limits
+    q = rng.uniform(0.5 * lim.position_min, 0.5 * lim.position_max)
+    v = rng.uniform(-0.6, 0.6, 6) * lim.velocity_max
+    u = rng.uniform(-1, 1, 6) * lim.accel_max
+    d = irb140.create_data()
+    irb140.forward(d, q, v)
+    c = d.r_b[-1] + rng.normal(0, 0.4, 3)
+    vols = [SweptVolume.ball(c, float(rng.uniform(0.02, 0.2)))]
+    sh = FailsafeShield(irb140, ShieldParameters(chunk_ticks=chunk))
+    if sh.verify(q, v, u, vols).verified:
+        assert _independent_failsafe_clear(irb140, q, v, u, vols, 0.004)
