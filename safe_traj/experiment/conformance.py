@@ -305,7 +305,7 @@ def check_recording(rec: Recording, cfg: ConformanceConfig,
                                           track.sigma * track.position_std[frames],
                                           track.sigma * track.velocity_std[frames])
             verts, radii = out[m]
-            thick = preds[m]._thick[:len(PARTS)]  # body thickness per part (m)
+            thick = preds[m].part_thickness  # body thickness per part (m)
             frame_ok = np.ones(frames.size, dtype=bool)
             frame_ok_s = np.ones(frames.size, dtype=bool)
             for jj, j in enumerate(offs):

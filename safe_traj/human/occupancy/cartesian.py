@@ -554,6 +554,12 @@ class CartesianPredictor:
         dv = _error_bounds(velocity_error_bound, self.params.velocity_error_bound, n)
         return y.transpose(2, 0, 1), v.transpose(2, 0, 1), ta, tb, dy, dv
 
+    @property
+    def part_thickness(self) -> np.ndarray:
+        """``(8,)`` body thickness (m) each part's volume adds around its skeleton, in
+        :data:`PARTS` order (head/thorax/arm/hand radii of the parameters)."""
+        return self._thick[:N_PARTS].copy()
+
     def point_balls(self, estimate: Any, t_a: float, t_b: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Reachable ball of every skeleton point, ``{set: (centres (9, 3) m, radii (9,) m)}``.
 
