@@ -66,7 +66,12 @@ class JointSpaceParams:
     Frame motion bounds: ``shoulder_acc_max`` ``a_S,max`` (m/s^2), ``frame_angular_acc_max``
     ``u_max`` (rad/s^2). Radii (m): ``arm_radius`` 0.1, ``hand_radius`` 0.205 (0 = no hand part),
     ``head_radius`` 0.12, ``thorax_radius`` 0.15. Sweep: ``max_arc`` (rad), ``sagitta_tol`` (m),
-    ``hull_threshold``.
+    ``sagitta_rel`` (-): each of a part's ``n`` rotational sweeps may enclose its arcs by chords
+    plus a sagitta ball of up to ``max(sagitta_tol, sagitta_rel * r0 / n)``, ``r0`` the part's
+    radius before the sweeps (segment radius + error ball + position error), so the sagitta
+    balls add at most ``max(n sagitta_tol, sagitta_rel r0)`` to the radius: at long horizons
+    the error ball is metres, and a 5 mm sagitta there only multiplies vertices (0 = absolute
+    ``sagitta_tol`` only); ``hull_threshold``.
 
     Default (:meth:`default`): positions of eq. (34) (Table 1); velocity/acceleration bounds are
     literature-scale magnitudes of fast reflex-like arm motion (shoulder 10 rad/s, 200 rad/s^2;
@@ -93,6 +98,7 @@ class JointSpaceParams:
     thorax_radius: float = 0.15
     max_arc: float = DEFAULT_MAX_ARC
     sagitta_tol: float = 0.005
+    sagitta_rel: float = 0.05
     hull_threshold: int = 400
 
     def __post_init__(self) -> None:
@@ -156,14 +162,21 @@ class JointSpacePredictor:
             out[side] = (lo, hi)
         return out
 
-    def _frame_motion(self, s: SweptSet, origin: np.ndarray, w: np.ndarray, v: np.ndarray, t_a: float, t_b: float) -> None:
+    def _frame_motion(self, s: SweptSet, origin: np.ndarray, w: np.ndarray, v: np.ndarray, t_a: float, t_b: float,
+                      tol: float) -> None:
         prm = self.params
         wn = float(np.linalg.norm(w))
         if wn > 0.0:
-            s.rot(w / wn, origin, wn * t_a, wn * t_b, prm.max_arc, prm.sagitta_tol)
+            s.rot(w / wn, origin, wn * t_a, wn * t_b, prm.max_arc, tol)
         vn = float(np.linalg.norm(v))
         if vn > 0.0:
             s.lin(v / vn, vn * t_a, vn * t_b)
+
+    def _tol(self, r0: float, n_sweeps: int) -> float:
+        """Sagitta tolerance (m) per sweep for a part of radius ``r0`` (m) before ``n_sweeps`` sweeps."""
+        if self.params.sagitta_tol <= 0.0:
+            return 0.0  # the paper's triangles only
+        return max(self.params.sagitta_tol, self.params.sagitta_rel * r0 / n_sweeps)
 
     def _error_radius(self, r_max: float, t_b: float) -> float:
         prm = self.params
@@ -198,8 +211,9 @@ class JointSpacePredictor:
                                 prm.thorax_radius)):
             s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
             r_max = float(np.sqrt(((pts[idx] - neck) ** 2).sum(axis=1)).max())
-            self._frame_motion(s, neck, w, vel[PointIndex.NECK], t_a, t_b)
-            emit(part, s, rad + self._error_radius(r_max, t_b) + float(err[idx].max()))
+            r0 = rad + self._error_radius(r_max, t_b) + float(err[idx].max())
+            self._frame_motion(s, neck, w, vel[PointIndex.NECK], t_a, t_b, self._tol(r0, 1))
+            emit(part, s, r0)
         for side, dofs, ish, iel, iwr in _ARMS:
             lo, hi = ivals[side]
             d_lo, d_hi = lo - p[list(dofs)], hi - p[list(dofs)]
@@ -210,9 +224,11 @@ class JointSpacePredictor:
                 specs.append((f"{side}_hand", [iwr], (3, 2, 1, 0), dims.arm_length, prm.hand_radius))
             for part, idx, chain, r_max, rad in specs:
                 s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
+                r0 = rad + self._error_radius(r_max, t_b) + float(err[idx].max())
+                tol = self._tol(r0, len(chain) + 1)
                 for k in chain:
                     j = dofs[k]
-                    s.rot(axes[j], origins[j], d_lo[k], d_hi[k], prm.max_arc, prm.sagitta_tol)
-                self._frame_motion(s, sh, w, vel[ish], t_a, t_b)
-                emit(part, s, rad + self._error_radius(r_max, t_b) + float(err[idx].max()))
+                    s.rot(axes[j], origins[j], d_lo[k], d_hi[k], prm.max_arc, tol)
+                self._frame_motion(s, sh, w, vel[ish], t_a, t_b, tol)
+                emit(part, s, r0)
         return out

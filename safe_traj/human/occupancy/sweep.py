@@ -28,6 +28,8 @@ the joint box, without the frame transforms ``A_{i-1}^i`` of Alg. 2.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
@@ -48,6 +50,7 @@ FLAT_TOLERANCE_M = 1e-9
 QHULL_SLACK_M = 1e-10
 #: squared distance (m^2) below which a point is on a rotation axis (it does not move).
 _ON_AXIS2 = 1e-24
+_EYE3 = np.eye(3)
 
 
 def _cross_axis(u: np.ndarray, V: np.ndarray) -> np.ndarray:
@@ -267,34 +270,30 @@ def rotation_levels(
     exponentials, module docstring). Same choice of chords / triangles as :func:`sweep_rot_labeled`.
     """
     u = np.asarray(axis, dtype=np.float64).reshape(3)
-    span = float(hi) - float(lo)
+    lo = float(lo)
+    span = float(hi) - lo
     if span < 0.0:
         raise InputError(f"sweep_rot needs lo <= hi, got [{lo}, {hi}]")
     f = 0.0
     if span == 0.0 or r_max * r_max <= _ON_AXIS2:
-        ang, scale = np.array([float(lo)]), np.ones(1)
+        ang, scale = [lo], [1.0]
     else:
         n_tri = arc_subdivision(span, max_arc)
-        chords = sagitta_tol > 0.0
-        if chords:
-            if r_max <= sagitta_tol:
-                m = 1
-            else:
-                m = max(1, int(np.ceil(0.5 * span / float(np.arccos(1.0 - sagitta_tol / r_max)) - 1e-12)))
-            chords = m <= 2 * n_tri
-        if chords:
+        m = 0
+        if sagitta_tol > 0.0:
+            m = 1 if r_max <= sagitta_tol else max(1, math.ceil(0.5 * span / math.acos(1.0 - sagitta_tol / r_max) - 1e-12))
+        if 0 < m <= 2 * n_tri:  # chords + sagitta ball
             h = 0.5 * span / m
-            ang, scale = lo + 2.0 * h * np.arange(m + 1), np.ones(m + 1)
-            f = 1.0 - float(np.cos(h))
-        else:
+            ang, scale = [lo + 2.0 * h * k for k in range(m + 1)], [1.0] * (m + 1)
+            f = 1.0 - math.cos(h)
+        else:  # tangent triangles
             h = 0.5 * span / n_tri
-            ang = np.concatenate([lo + 2.0 * h * np.arange(n_tri + 1), lo + 2.0 * h * (np.arange(n_tri) + 0.5)])
-            scale = np.concatenate([np.ones(n_tri + 1), np.full(n_tri, 1.0 / np.cos(h))])
+            ang = [lo + 2.0 * h * k for k in range(n_tri + 1)] + [lo + 2.0 * h * (k + 0.5) for k in range(n_tri)]
+            scale = [1.0] * (n_tri + 1) + [1.0 / math.cos(h)] * n_tri
     uu = np.outer(u, u)
     K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-    c = (np.cos(ang) * scale)[:, None, None]
-    s = (np.sin(ang) * scale)[:, None, None]
-    return uu + c * (np.eye(3) - uu) + s * K, f
+    cs = np.array([[math.cos(a) * s, math.sin(a) * s] for a, s in zip(ang, scale)])
+    return uu + cs[:, 0, None, None] * (_EYE3 - uu) + cs[:, 1, None, None] * K, f
 
 
 def segment_enclosure(points2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
