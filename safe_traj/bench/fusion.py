@@ -1,6 +1,6 @@
 """Kalman fusion update time per tick: one human, two unsynchronised 30 Hz depth sensors.
 
-Scene: the ``arm_waving`` motion seen by the default two-sensor rig (2 cm noise, phases 0 and
+Scene: a scripted motion (``--motion``, default ``reach_and_turn``) seen by the default two-sensor rig (2 cm noise, phases 0 and
 17 ms) with 5 % dropouts and 2 % single-frame outliers; the filter runs at 250 Hz. The sensor
 simulation runs before the timed loop (frames are pre-generated), so only estimator work is timed:
 
@@ -28,6 +28,9 @@ import numpy as np
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ticks", type=int, default=10_000, help="number of 4 ms filter ticks (default 10000)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--motion", choices=("reach_and_turn", "walk_past", "arm_waving"), default="reach_and_turn",
+                        help="ground-truth motion (arm_waving runs at the Table 1 acceleration limits, "
+                             "so the saturation binds often)")
     parser.add_argument("--json", metavar="FILE", default=None, help="write results as JSON")
 
 
@@ -48,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from safe_traj.errors import ConfigurationError
-    from safe_traj.experiment.motion import arm_waving
+    from safe_traj.experiment import motion as motions
     from safe_traj.experiment.sensors import SensorRig, default_two_sensor_rig
     from safe_traj.human.fusion.bounds import make_estimate
     from safe_traj.human.fusion.kalman import FusionModel, FusionParams, predict, update
@@ -66,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     tracker = HumanTracker(fm)
     base = default_two_sensor_rig(args.seed)
     rig = SensorRig([dataclasses.replace(s, dropout_prob=0.05, outlier_prob=0.02) for s in base.specs], seed=args.seed)
-    motion = arm_waving(hm)
+    motion = getattr(motions, args.motion)(hm)
     warm = 250  # 1 s to initialise and converge, not timed
     n = args.ticks + warm
     frames_per_tick = [rig.poll(k * dt, motion) for k in range(n)]
@@ -91,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
         if t > data.t:
             predict(fm, data, t)
         update(fm, data, t)
-        saturate(tracker.bounds, data.S, dt)
+        dg_sat = saturate(tracker.bounds, data.S, dt)
+        tracker.diagnostics.saturated_values += dg_sat
         b = pc()
         e = make_estimate(fm, data, tr.models.get(data.S[12:, 0]), t, tr.human_id, tr.J2)
         c = pc()
@@ -107,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     dg = tracker.diagnostics
     result = {
         "benchmark": "fusion",
-        "scene": "1 human (arm_waving), 2 sensors at 30 Hz (phases 0 / 17 ms), 2 cm noise, 5 % dropouts, 2 % outliers",
+        "scene": f"1 human ({args.motion}), 2 sensors at 30 Hz (phases 0 / 17 ms), 2 cm noise, 5 % dropouts, 2 % outliers",
         "ticks": len(upd),
         "dt_s": dt,
         "update_us": _stats(upd),
@@ -117,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
         "frames": int(sum(len(f) for f in frames_per_tick)),
         "gated_points": dg.gated_points,
         "glitch_frames": dg.glitch_frames,
+        "saturated_values": dg.saturated_values,
         "injected_outliers": int(sum(s.n_outliers for s in rig.sensors)),
         "python": platform.python_version(),
         "numpy": np.__version__,

@@ -171,8 +171,8 @@ near = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False)
     scale=st.sampled_from([0.98, 1.0, 1.02]),
 )
 def test_fast_path_is_exact(u, scale):
-    """Whenever the fast path says "nothing to saturate", the full eqs. (62)-(65) change nothing;
-    states are drawn across (and just beyond) the limit boxes, where the step rules bind."""
+    """The shortcuts of saturate() give exactly the full eqs. (62)-(65); states are drawn across
+    (and just beyond) the limit boxes, where the step rules bind."""
     from safe_traj.human.fusion import saturation as sat
 
     arr = LIMITS.arrays()
@@ -181,13 +181,12 @@ def test_fast_path_is_exact(u, scale):
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
     X = mid + (2 * u - 1) * half
     S = _state(X[:, 0], X[:, 1], X[:, 2], np.zeros(N_DOF), HumanDimensions.default().as_vector())
-    if sat._unchanged(BOUNDS, S, DT):
-        S2 = S.copy()
-        assert sat._saturate_full(BOUNDS, S2, DT) == 0
-        np.testing.assert_array_equal(S2, S)
-    S3 = S.copy()
-    saturate(BOUNDS, S3, DT)
-    assert satisfies_limits(BOUNDS, S3[:N_DOF, 0], S3[:N_DOF, 1], S3[:N_DOF, 2])
+    S_fast, S_full = S.copy(), S.copy()
+    n_fast = saturate(BOUNDS, S_fast, DT)
+    n_full = sat._saturate_full(BOUNDS, S_full, DT)
+    np.testing.assert_array_equal(S_fast, S_full)
+    assert n_fast == n_full
+    assert satisfies_limits(BOUNDS, S_fast[:N_DOF, 0], S_fast[:N_DOF, 1], S_fast[:N_DOF, 2])
 
 
 def test_fast_path_taken_for_an_ordinary_state():
@@ -202,21 +201,22 @@ def test_fast_path_taken_for_an_ordinary_state():
 
 def test_fast_path_exact_on_many_random_states():
     """Deterministic companion of the property test: thousands of states inside and around the
-    limit boxes; the fast path must agree exactly with the full saturation whenever it is taken."""
+    limit boxes; every shortcut level is exercised and agrees exactly with the full saturation."""
     from safe_traj.human.fusion import saturation as sat
 
     rng = np.random.default_rng(1)
     arr = LIMITS.arrays()
     lo = np.stack([np.where(np.isfinite(arr["pos_min"]), arr["pos_min"], -3.0), arr["vel_min"], arr["acc_min"]], 1)
     hi = np.stack([np.where(np.isfinite(arr["pos_max"]), arr["pos_max"], 3.0), arr["vel_max"], arr["acc_max"]], 1)
-    taken = 0
+    levels = [0, 0, 0]
     for i in range(3000):
         scale = (0.6, 0.9, 1.0, 1.05)[i % 4]
         X = 0.5 * (lo + hi) + (2 * rng.random((N_DOF, 3)) - 1) * 0.5 * (hi - lo) * scale
+        if i % 3 == 0:
+            X[:, 2] *= 3.0  # accelerations beyond their box: the acceleration-only shortcut
         S = _state(X[:, 0], X[:, 1], X[:, 2], rng.normal(size=N_DOF), HumanDimensions.default().as_vector())
-        if sat._unchanged(BOUNDS, S, DT):
-            taken += 1
-            S2 = S.copy()
-            assert sat._saturate_full(BOUNDS, S2, DT) == 0
-            np.testing.assert_array_equal(S2, S)
-    assert taken > 200
+        levels[sat._fast_level(BOUNDS, S, DT)] += 1
+        S_fast, S_full = S.copy(), S.copy()
+        assert saturate(BOUNDS, S_fast, DT) == sat._saturate_full(BOUNDS, S_full, DT)
+        np.testing.assert_array_equal(S_fast, S_full)
+    assert min(levels) > 100, levels

@@ -230,21 +230,23 @@ def _margin_boxes(b: SaturationBounds, dt: float) -> tuple[np.ndarray, np.ndarra
     return lo, hi
 
 
-def _unchanged(b: SaturationBounds, S: np.ndarray, dt: float) -> bool:
-    """Fast path: True only if :func:`saturate` would leave ``S`` exactly as it is (the common case)."""
+def _fast_level(b: SaturationBounds, S: np.ndarray, dt: float) -> int:
+    """Fast-path classification: 2 if :func:`saturate` would leave ``S`` exactly as it is; 1 if
+    positions and velocities are far enough inside their bounds that the step rules of eqs. (63)-(64)
+    do not bind and only the accelerations may need clipping to their box; 0 otherwise."""
     lo, hi = _margin_boxes(b, dt)
-    X = S[:, :3]
-    if not ((X >= lo) & (X <= hi)).all():
-        return False
+    X = S[:, :2]
+    if not ((X >= lo[:, :2]) & (X <= hi[:, :2])).all():
+        return 0
     th = float(S[2, 0])
     if b.theta_periodic and not (-math.pi <= th < math.pi):
-        return False
+        return 0
     c, s = math.cos(th), math.sin(th)
-    for col, lim in ((1, b.walk_vel), (2, b.walk_acc)):
-        x, y = float(S[0, col]), float(S[1, col])
-        f, lat = c * x + s * y, -s * x + c * y
-        if not (lim[0] <= f <= lim[1] and lim[2] <= lat <= lim[3]):
-            return False
+    lim = b.walk_vel
+    x, y = float(S[0, 1]), float(S[1, 1])
+    f, lat = c * x + s * y, -s * x + c * y
+    if not (lim[0] <= f <= lim[1] and lim[2] <= lat <= lim[3]):
+        return 0
     if b.coupled_shoulder:
         plo, phi, vlo, vhi = _boxes(b)[:4]
         for k in ARM_STARTS:
@@ -252,19 +254,45 @@ def _unchanged(b: SaturationBounds, S: np.ndarray, dt: float) -> bool:
             lo2 = max(float(plo[k + 1]), _A2_LO0 + a1 / 3.0 + _EPS)
             hi2 = min(float(phi[k + 1]), _A2_HI0 - a1 / 6.0 - _EPS)
             if not (lo2 - min(float(vlo[k + 1]), 0.0) * dt <= a2 <= hi2 - max(float(vhi[k + 1]), 0.0) * dt):
-                return False
+                return 0
             lo3 = max(float(plo[k + 2]), _A3_LO0 + 7.0 * a1 / 9.0 - a2 / 9.0 + _A3_LO_K * a1 * a2 + _EPS)
             hi3 = min(float(phi[k + 2]), _A3_HI0 + 4.0 * a1 / 9.0 - 5.0 * a2 / 9.0 + _A3_HI_K * a1 * a2 - _EPS)
             if not (lo3 - min(float(vlo[k + 2]), 0.0) * dt <= a3 <= hi3 - max(float(vhi[k + 2]), 0.0) * dt):
-                return False
-    return True
+                return 0
+    A = S[:, 2]
+    if not ((A >= lo[:, 2]) & (A <= hi[:, 2])).all():
+        return 1
+    lim = b.walk_acc
+    x, y = float(S[0, 2]), float(S[1, 2])
+    f, lat = c * x + s * y, -s * x + c * y
+    if not (lim[0] <= f <= lim[1] and lim[2] <= lat <= lim[3]):
+        return 1
+    return 2
+
+
+def _unchanged(b: SaturationBounds, S: np.ndarray, dt: float) -> bool:
+    """True only if :func:`saturate` would leave ``S`` exactly as it is."""
+    return _fast_level(b, S, dt) == 2
 
 
 def saturate(b: SaturationBounds, S: np.ndarray, dt: float) -> int:
-    """Algorithm 3 lines 8-10 in place on the filter state ``S`` (18, 4) (columns p, p', p'', p''';
-    rows 12 DOFs then 6 lengths). Returns how many values were changed (diagnostics)."""
-    if _unchanged(b, S, dt):
+    """Algorithm 3 lines 8-10 in place on the filter state ``S`` (18, 4) (columns: position,
+    velocity, acceleration, jerk; rows 12 DOFs then 6 lengths). Returns how many values were
+    changed (diagnostics).
+
+    Two exact shortcuts of the full computation (:func:`_saturate_full`): nothing to do, or only the
+    acceleration box of step 3 binding (positions and velocities inside with a one-step margin, so
+    the step rules of eqs. 63-64 give the plain boxes)."""
+    level = _fast_level(b, S, dt)
+    if level == 2:
         return 0
+    if level == 1:
+        a = S[:N_DOF, 2]
+        before = a.copy()
+        alo_box, ahi_box = _boxes(b)[4:]
+        a[0], a[1] = _walk_clip(float(a[0]), float(a[1]), float(S[2, 0]), b.walk_acc)
+        np.minimum(np.maximum(a, alo_box, out=a), ahi_box, out=a)
+        return int(np.count_nonzero(a != before))
     return _saturate_full(b, S, dt)
 
 
