@@ -183,7 +183,29 @@ def run_campaign(specs: Sequence[RunSpec], workers: int, out_dir: Path, progress
 
     write_csv_atomic(out_dir / "results.csv", RESULT_COLUMNS, [[r.get(k, "") for k in RESULT_COLUMNS] for r in rows])
     _atomic_write_text(out_dir / "summary.md", summary_markdown(rows))
+    plot_comparisons(rows, out_dir)
     return rows
+
+
+def plot_comparisons(rows: Sequence[dict[str, Any]], out_dir: Path) -> list[Path]:
+    """One side-by-side figure of the controllers per (behaviour, predictor), first seed."""
+    try:
+        from safe_traj.experiment.plots import plot_comparison
+    except ImportError:  # pragma: no cover - matplotlib missing
+        return []
+    groups: dict[tuple[str, str], list[str]] = {}
+    first_seed = min((r["seed"] for r in rows), default=0)
+    for r in rows:
+        if r["seed"] == first_seed and not r.get("error") and r.get("run_dir"):
+            groups.setdefault((r["behaviour"], r["predictor"]), []).append(r["run_dir"])
+    out = []
+    for (b, p), dirs in sorted(groups.items()):
+        if len(dirs) >= 2:
+            try:
+                out.append(plot_comparison(dirs, out_dir / f"compare_{b.replace(':', '-')}_{p}.png"))
+            except Exception:  # noqa: BLE001 - a figure must not lose the table
+                continue
+    return out
 
 
 def _mean(vals: list[Any]) -> float | None:

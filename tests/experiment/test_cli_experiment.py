@@ -58,6 +58,7 @@ def test_campaign_collects_one_table(tmp_path):
     assert all(r["error"] == "" for r in rows)
     md = (tmp_path / "c" / "summary.md").read_text()
     assert "| qp |" in md and "| scaling |" in md
+    assert list((tmp_path / "c").glob("compare_*.png"))
 
 
 def test_print_config_is_the_embedded_default(tmp_path, capsys):
