@@ -181,3 +181,42 @@ def test_velocity_error_bound_enlarges_radius_with_t_b() -> None:
     r0 = [v.radius for v in RagagliaPredictor().predict(e0, 0.1, 0.2)]
     r1 = [v.radius for v in RagagliaPredictor().predict(e1, 0.1, 0.2)]
     assert np.allclose(np.array(r1) - np.array(r0), 0.1 * 0.2)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), velocity_only=st.booleans(), t_b=st.floats(0.01, 0.6))
+def test_base_offsets_enclose_the_base_polygon(seed: int, velocity_only: bool, t_b: float) -> None:
+    """Capsule or rectangle replacing the walking polygon: conv(offsets) + B(r) contains it."""
+    rng = np.random.default_rng(seed)
+    pred = RagagliaPredictor(RagagliaParams(limits=BOX, velocity_only=velocity_only))
+    p0, pd0 = random_state(rng, BOX)
+    est = HumanEstimate.from_joint_state(MODEL, p0, pd0)
+    poly = pred.base_polygon(est, 0.0, t_b)
+    offsets, r = pred._base_offsets(pred.base_polygon(est, 0.0, t_b, hull=False))
+    assert len(offsets) <= 4 and np.allclose(offsets[:, 2], 0.0)
+    assert point_hull_distance(poly, offsets).max() <= r + 1e-12
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_arm_chain_structure_used_by_the_sweep(seed: int) -> None:
+    """The arm sweep relies on: alpha1..alpha3 axes through the shoulder, the alpha3 axis along
+    the upper arm (through the elbow), alpha4 through the elbow; rho, theta axes through the hip;
+    the neck is the shoulders' midpoint (dropped from the thorax core)."""
+    rng = np.random.default_rng(seed)
+    p, _ = random_state(rng, BOX)
+    fr = MODEL.frames_single(p)
+    pts, axes, orig = fr.points[0], fr.axes[0], fr.origins[0]
+
+    def on_line(x, o, u):
+        r = x - o
+        return np.linalg.norm(r - (r @ u) * u) <= 1e-12
+
+    for (sh, el, _wr), dofs in (((3, 4, 5), (4, 5, 6, 7)), ((6, 7, 8), (8, 9, 10, 11))):
+        for j in dofs[:3]:
+            assert on_line(pts[sh], orig[j], axes[j])
+        assert on_line(pts[el], orig[dofs[2]], axes[dofs[2]])
+        assert on_line(pts[el], orig[dofs[3]], axes[dofs[3]])
+    for j in (3, 2):  # RHO, THETA
+        assert on_line(pts[2], orig[j], axes[j])
+    assert np.allclose(pts[1], 0.5 * (pts[3] + pts[6]), atol=1e-12)

@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 from safe_traj.errors import InputError
 from safe_traj.geometry.distance import point_hull_distance
 from safe_traj.human.occupancy.sweep import (
-    SweptSet, arc_subdivision, hull_vertices, segment_enclosure, sweep_lin, sweep_rot, sweep_rot_enclosure,
+    SweptSet, arc_subdivision, hull_vertices, rotation_levels, segment_enclosure, sweep_lin, sweep_rot,
+    sweep_rot_enclosure, sweep_rot_labeled,
 )
 
 
@@ -65,8 +66,9 @@ def test_sweep_lin_exact() -> None:
     assert point_hull_distance(np.array([[0.5, 2.1, 0]]), V)[0] == pytest.approx(0.1)
 
 
-@pytest.mark.parametrize("kind", ["point", "repeated", "collinear", "coplanar", "thin", "full"])
-def test_hull_vertices_degenerate_sets(kind: str) -> None:
+@pytest.mark.parametrize("jitter", [False, True])
+@pytest.mark.parametrize("kind", ["point", "repeated", "collinear", "coplanar", "thin", "full", "arcs"])
+def test_hull_vertices_degenerate_sets(kind: str, jitter: bool) -> None:
     rng = np.random.default_rng(1)
     if kind == "point":
         P = np.tile([[1.0, 2, 3]], (7, 1))
@@ -78,9 +80,12 @@ def test_hull_vertices_degenerate_sets(kind: str) -> None:
         P = np.column_stack([rng.normal(size=(30, 2)), np.zeros(30)]) @ _rot(np.array([1.0, 1, 0]), 0.7).T
     elif kind == "thin":
         P = np.column_stack([rng.normal(size=(30, 2)), 1e-12 * rng.normal(size=30)])
+    elif kind == "arcs":  # co-circular, structured: what the sweeps produce
+        P = sweep_rot(rng.normal(size=(3, 3)), np.array([0, 0, 1.0]), np.zeros(3), 0.0, 2.0, np.pi / 8)
+        P = sweep_rot(P, np.array([1.0, 0, 0]), np.ones(3), -0.3, 0.4, np.pi / 8)
     else:
         P = rng.normal(size=(40, 3))
-    V, slack = hull_vertices(P)
+    V, slack = hull_vertices(P, jitter=jitter)
     assert len(V) <= len(P) and slack < 1e-9
     assert np.all(point_hull_distance(P, V) <= slack + 1e-12)
     # vertices are input points
@@ -124,3 +129,32 @@ def test_labeled_sweep_encloses_each_set(seed: int, span: float, sag: float) -> 
         for phi in np.linspace(lo, lo + span, 21):
             Q = origin + (samples - origin) @ _rot(axis, phi).T
             assert np.all(point_hull_distance(Q, V[vl == k]) <= extra[k] + 1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.just(0.0) | st.floats(1e-3, 2 * np.pi), st.floats(-np.pi, np.pi),
+       st.sampled_from([np.pi / 8, np.pi / 4, 3.0]), st.sampled_from([0.0, 1e-3, 5e-3, 5e-2]))
+def test_rotation_levels_enclose_and_match_the_labeled_sweep(seed: int, span: float, lo: float, max_arc: float,
+                                                              sag: float) -> None:
+    """The level maps of a rotational sweep: applied to the points they give the same points as
+    :func:`sweep_rot_labeled`, and their hull plus ``r_perp * f`` encloses every rotated point
+    of the convex hull."""
+    rng = np.random.default_rng(seed)
+    P = rng.normal(size=(int(rng.integers(1, 6)), 3))
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    origin = rng.normal(size=3)
+    r = P - origin
+    perp = r - np.outer(r @ axis, axis)
+    r_max = float(np.sqrt((perp**2).sum(axis=1).max()))
+    A, f = rotation_levels(axis, lo, lo + span, r_max, max_arc, sag)
+    assert 0.0 <= f and r_max * f <= sag + 1e-15
+    V = (origin + np.einsum("lij,nj->nli", A, r)).reshape(-1, 3)
+    W, _, extra = sweep_rot_labeled(P, np.zeros(len(P), dtype=int), 1, axis, origin, lo, lo + span, max_arc, sag)
+    if not (span == 0.0 and lo == 0.0):  # the labeled sweep skips the identity
+        assert V.shape == W.shape and np.allclose(np.sort(V, axis=0), np.sort(W, axis=0))
+        assert extra[0] == pytest.approx(r_max * f, abs=1e-15)
+    samples = _random_convex_samples(rng, P, 30)
+    for phi in np.linspace(lo, lo + span, 41):
+        Q = origin + (samples - origin) @ _rot(axis, phi).T
+        assert np.all(point_hull_distance(Q, V) <= r_max * f + 1e-9)

@@ -259,7 +259,7 @@ class RagagliaPredictor:
             slack[3 + 2 * k] = s_fore
         for k, s in enumerate(sets):  # the tail multiplies the count by >= 4 x the base offsets
             if len(s) > prm.tail_hull_threshold:
-                sets[k], hs = hull_vertices(s)
+                sets[k], hs = hull_vertices(s, jitter=True)
                 slack[k] += hs
         counts = np.array([len(s) for s in sets])
         starts = np.r_[0, np.cumsum(counts)[:-1]]
@@ -287,7 +287,7 @@ class RagagliaPredictor:
                 V = np.concatenate([offsets, V])
             hs = 0.0
             if len(V) > prm.output_hull_threshold:
-                V, hs = hull_vertices(V)
+                V, hs = hull_vertices(V, jitter=True)
             idx = list(PART_POINTS[part])
             r = prm.radius(part) + slack[k] + hs + float(err[idx].max()) + float(verr[idx].max()) * t_b
             out.append(SweptVolume(V, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))

@@ -48,6 +48,11 @@ FLAT_TOLERANCE_M = 1e-9
 #: Qhull merges facets within its floating-point precision, so a point can end up ~1e-12 m
 #: outside the returned hull of nearly flat sets; this slack (m) covers it.
 QHULL_SLACK_M = 1e-10
+#: largest per-coordinate move (m) of :func:`hull_vertices`' ``jitter`` mode, and the slack it
+#: costs (2 sqrt(3) JITTER_M, see there). Deterministic offsets (fixed seed): results repeat.
+JITTER_M = 2e-10
+_JITTER_SLACK_M = 2.0 * math.sqrt(3.0) * JITTER_M
+_JITTER = np.random.default_rng(20181).uniform(-1.0, 1.0, size=(8192, 3))
 #: squared distance (m^2) below which a point is on a rotation axis (it does not move).
 _ON_AXIS2 = 1e-24
 _EYE3 = np.eye(3)
@@ -315,7 +320,7 @@ def segment_enclosure(points2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, flo
     return c + t.min() * e, c + t.max() * e, r
 
 
-def hull_vertices(points: np.ndarray) -> tuple[np.ndarray, float]:
+def hull_vertices(points: np.ndarray, jitter: bool = False) -> tuple[np.ndarray, float]:
     """Vertices of ``conv(points)`` and a slack radius (m) such that
     ``conv(points) ⊂ conv(vertices) (+) B(slack)``.
 
@@ -326,6 +331,20 @@ def hull_vertices(points: np.ndarray) -> tuple[np.ndarray, float]:
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(P) <= 4:
         return _unique_rows(P), 0.0
+    if jitter and len(P) <= len(_JITTER):
+        # Swept point sets are highly structured (co-circular, coplanar): Qhull spends most of
+        # its time merging facets. Moving every point by at most JITTER_M per coordinate puts
+        # the set in general position, so Qhull can run without merging ("Q0"; ~40 % faster).
+        # The returned vertices are the ORIGINAL points at the selected indices: every original
+        # point p is within sqrt(3) JITTER_M of its moved copy, which is in the hull of the moved
+        # selection, which is within sqrt(3) JITTER_M of the hull of the original selection, so
+        # the slack 2 sqrt(3) JITTER_M (+ Qhull's precision) keeps the enclosure. Flat sets come
+        # back with extra (harmless) vertices; a precision error falls back to the normal path.
+        try:
+            idx = _qhull_vertex_indices(P - P[0] + JITTER_M * _JITTER[: len(P)], b"Qt Q0")
+            return P[idx], QHULL_SLACK_M + _JITTER_SLACK_M
+        except QhullError:
+            pass
     try:
         return P[_qhull_vertex_indices(P)], QHULL_SLACK_M
     except QhullError:
@@ -352,7 +371,7 @@ def hull_vertices(points: np.ndarray) -> tuple[np.ndarray, float]:
         return P, slack
 
 
-def _qhull_vertex_indices(P: np.ndarray) -> np.ndarray:
+def _qhull_vertex_indices(P: np.ndarray, options: bytes = b"Qt") -> np.ndarray:
     """Indices of the hull vertices of a full-dimensional ``(k, 3)`` set (raises ``QhullError``).
 
     Calls scipy's Qhull wrapper directly with "Qt" (no Qc/Qz bookkeeping of coplanar points):
@@ -361,8 +380,8 @@ def _qhull_vertex_indices(P: np.ndarray) -> np.ndarray:
     sets. Falls back to ``ConvexHull`` if the private wrapper is not there (other scipy).
     """
     if _QHULL is None:  # pragma: no cover - depends on the scipy build
-        return ConvexHull(P, qhull_options="Qt").vertices
-    h = _QHULL(b"i", np.ascontiguousarray(P), b"Qt", required_options=None, incremental=False)
+        return ConvexHull(P, qhull_options=options.decode()).vertices
+    h = _QHULL(b"i", np.ascontiguousarray(P), options, required_options=None, incremental=False)
     try:
         simplices = h.get_simplex_facet_array()[0]
     finally:
