@@ -417,7 +417,7 @@ class SweptSet:
 
     def _reduce(self, force: bool = False) -> "SweptSet":
         if (force and not self._is_hull) or len(self.vertices) > self.hull_threshold:
-            v, s = hull_vertices(self.vertices)
+            v, s = hull_vertices(self.vertices, jitter=True)
             self.vertices = v
             self.slack += s
             self._is_hull = True
