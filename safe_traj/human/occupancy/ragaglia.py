@@ -40,6 +40,7 @@ Arc triangles are exact-or-larger because every sub-arc is < pi (``max_arc``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -52,7 +53,7 @@ from safe_traj.human.model import (
 )
 from safe_traj.human.occupancy.base import check_interval, group_name
 from safe_traj.human.occupancy.sweep import (
-    DEFAULT_MAX_ARC, hull_vertices, rotation_levels, segment_enclosure,
+    DEFAULT_MAX_ARC, hull_vertices, rotation_levels,
 )
 from safe_traj.human.reachability.joint import acceleration_bounded_intervals, velocity_bounded_intervals
 from safe_traj.human.reachability.walking import base_displacement_polygon
@@ -164,8 +165,9 @@ class RagagliaPredictor:
         """Translations (z = 0) whose hull, plus a ball of the returned radius (m), contains the
         base displacement polygon ``conv(base)``:
 
-        - the enclosing segment + ball of :func:`~.sweep.segment_enclosure` when that ball is
-          ``<= base_capsule_tol`` (2 offsets);
+        - a segment along the polygon's principal axis, centred in the extent across it, plus a
+          ball of half that extent, when that ball is ``<= base_capsule_tol`` (2 offsets; every
+          point is within the half extent of the segment);
         - otherwise, if ``base_capsule_tol > 0``, the rectangle spanned by the extreme projections
           on the polygon's principal axis and its in-plane normal (4 offsets, contains every
           point, no ball): the tail multiplies every limb's count by the number of offsets, and a
@@ -173,17 +175,23 @@ class RagagliaPredictor:
         - ``base_capsule_tol = 0``: the exact polygon (its 2-D hull).
         """
         tol = self.params.base_capsule_tol
-        a, b, rb = segment_enclosure(base)
-        if rb <= tol:
-            return np.stack([a, b]), rb
-        if tol > 0.0:
-            e = b - a
-            e = e / np.linalg.norm(e)  # rb > 0 implies a != b
-            n = np.array([-e[1], e[0], 0.0])
-            s, t = base @ e, base @ n
-            s0, s1, t0, t1 = s.min(), s.max(), t.min(), t.max()
-            return np.array([s0 * e + t0 * n, s1 * e + t0 * n, s1 * e + t1 * n, s0 * e + t1 * n]), 0.0
-        return hull_vertices(base)  # planar: 2-D hull (slack > 0 only if nearly collinear)
+        if tol <= 0.0:
+            return hull_vertices(base)  # planar: 2-D hull (slack > 0 only if nearly collinear)
+        # principal axis of the (z = 0) points in closed form (2x2 covariance); any axis would be
+        # sound, the principal one keeps the capsule thin
+        xy = base[:, :2]
+        X = xy - xy.mean(axis=0)
+        sxx, syy, sxy = float(X[:, 0] @ X[:, 0]), float(X[:, 1] @ X[:, 1]), float(X[:, 0] @ X[:, 1])
+        ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+        e = np.array([math.cos(ang), math.sin(ang), 0.0])
+        n = np.array([-e[1], e[0], 0.0])
+        s, t = base @ e, base @ n
+        s0, s1, t0, t1 = float(s.min()), float(s.max()), float(t.min()), float(t.max())
+        rb = 0.5 * (t1 - t0)
+        if rb <= tol:  # segment along e through the middle of the extent across it
+            tm = 0.5 * (t0 + t1)
+            return np.array([s0 * e + tm * n, s1 * e + tm * n]), rb
+        return np.array([s0 * e + t0 * n, s1 * e + t0 * n, s1 * e + t1 * n, s0 * e + t1 * n]), 0.0
 
     def _reduce(self, X: np.ndarray) -> tuple[np.ndarray, float]:
         """Intermediate hull of a relative point set when it exceeds ``hull_threshold``."""
