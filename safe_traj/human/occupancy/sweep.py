@@ -55,7 +55,6 @@ _JITTER_SLACK_M = 2.0 * math.sqrt(3.0) * JITTER_M
 _JITTER = np.random.default_rng(20181).uniform(-1.0, 1.0, size=(8192, 3))
 #: squared distance (m^2) below which a point is on a rotation axis (it does not move).
 _ON_AXIS2 = 1e-24
-_EYE3 = np.eye(3)
 
 
 def _cross_axis(u: np.ndarray, V: np.ndarray) -> np.ndarray:
@@ -295,10 +294,14 @@ def rotation_levels(
             h = 0.5 * span / n_tri
             ang = [lo + 2.0 * h * k for k in range(n_tri + 1)] + [lo + 2.0 * h * (k + 0.5) for k in range(n_tri)]
             scale = [1.0] * (n_tri + 1) + [1.0 / math.cos(h)] * n_tri
-    uu = np.outer(u, u)
-    K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-    cs = np.array([[math.cos(a) * s, math.sin(a) * s] for a, s in zip(ang, scale)])
-    return uu + cs[:, 0, None, None] * (_EYE3 - uu) + cs[:, 1, None, None] * K, f
+    # A_l = u u^T + c_l (I - u u^T) + s_l [u]x as one (L, 3) @ (3, 9) product (few numpy calls:
+    # this runs ~10 times per prediction)
+    x, y, z = u.tolist()
+    B = np.array([[x * x, x * y, x * z, x * y, y * y, y * z, x * z, y * z, z * z],
+                  [1.0 - x * x, -x * y, -x * z, -x * y, 1.0 - y * y, -y * z, -x * z, -y * z, 1.0 - z * z],
+                  [0.0, -z, y, z, 0.0, -x, -y, x, 0.0]])
+    C = np.array([[1.0, math.cos(a) * sc, math.sin(a) * sc] for a, sc in zip(ang, scale)])
+    return (C @ B).reshape(-1, 3, 3), f
 
 
 def segment_enclosure(points2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
