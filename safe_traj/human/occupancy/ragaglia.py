@@ -203,40 +203,44 @@ class RagagliaPredictor:
              dhi: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
         """Arm chain alpha4, alpha3, alpha2, alpha1 (``axes``, ``dlo``, ``dhi`` in that DOF order
         alpha1..alpha4). Returns the elbow and wrist vertex sets relative to the shoulder and the
-        slack (m) of the upper arm and of the forearm."""
-        e0 = el - sh
-        w = (wr - el)[None, :]
+        slack (m) of the upper arm and of the forearm. The elbow is on the alpha4 and alpha3 axes
+        and the shoulder on the alpha1..alpha3 axes, so they are not swept by those."""
+        w0 = wr - el
         u = axes[3]
-        r = float(np.linalg.norm(w[0] - (w[0] @ u) * u))
+        d = float(w0 @ u)
+        r = math.sqrt(max(float(w0 @ w0) - d * d, 0.0))
         A, f = self._levels(u, dlo[3], dhi[3], r)
         s_fore = r * f
-        w = A @ w[0]  # alpha4 about the elbow
-        u = axes[2]  # alpha3: about the upper-arm line, which contains the elbow (and the shoulder)
-        pr = w - np.outer(w @ u, u)
-        r = float(np.sqrt(np.einsum("ij,ij->i", pr, pr).max()))
+        W = A @ w0  # alpha4 about the elbow, (L4, 3)
+        u = axes[2]  # alpha3: about the upper-arm line, which contains the elbow
+        d = W @ u
+        r = math.sqrt(max(float((np.einsum("ij,ij->i", W, W) - d * d).max()), 0.0))
         A, f = self._levels(u, dlo[2], dhi[2], r)
         s_fore += r * f
-        w = (w @ A.transpose(0, 2, 1)).reshape(-1, 3)
-        w, hs = self._reduce(w)
+        W, hs = self._reduce((W @ A.transpose(0, 2, 1)).reshape(-1, 3))
         s_fore += hs
-        E = e0[None, :]
-        W = e0 + w  # wrist relative to the shoulder
+        # alpha2, alpha1 about the shoulder: elbow (row block 0) and wrist rows in one array
+        Y = np.concatenate([(el - sh)[None, :], (el - sh) + W])
+        ne = 1
         s_up = 0.0
-        for k in (1, 0):  # alpha2, alpha1 about the shoulder
+        for k in (1, 0):
             u = axes[k]
-            pe = E - np.outer(E @ u, u)
-            pw = W - np.outer(W @ u, u)
-            re = float(np.sqrt(np.einsum("ij,ij->i", pe, pe).max()))
-            rw = float(np.sqrt(np.einsum("ij,ij->i", pw, pw).max()))
+            d = Y @ u
+            rr = np.einsum("ij,ij->i", Y, Y) - d * d
+            re = math.sqrt(max(float(rr[:ne].max()), 0.0))
+            rw = math.sqrt(max(float(rr[ne:].max()), 0.0))
             A, f = self._levels(u, dlo[k], dhi[k], max(re, rw))
             s_up += re * f
             s_fore += max(re, rw) * f
-            At = A.transpose(0, 2, 1)
-            E = (E @ At).reshape(-1, 3)
-            W = (W @ At).reshape(-1, 3)
-            W, hs = self._reduce(W)
-            s_fore += hs
-        return E, W, s_up, s_fore
+            Z = Y @ A.transpose(0, 2, 1)  # (L, n, 3)
+            L = len(A)
+            Y = np.concatenate([Z[:, :ne].reshape(-1, 3), Z[:, ne:].reshape(-1, 3)])
+            ne *= L
+            if len(Y) - ne > self.params.hull_threshold:
+                Wr, hs = self._reduce(Y[ne:])
+                s_fore += hs
+                Y = np.concatenate([Y[:ne], Wr])
+        return Y[:ne], Y[ne:], s_up, s_fore
 
     def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
         t_a, t_b = check_interval(t_a, t_b)
