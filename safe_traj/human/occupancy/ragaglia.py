@@ -23,11 +23,32 @@ Table 2 radius + the sweep slack (sagitta balls, base capsule radius, hull preci
 estimate's Cartesian position error bound of the part's points + its velocity error bound times
 ``t_b`` (first order: exact while the Jacobian is constant over the horizon).
 
-Implementation: the limb-specific joints are swept per limb; the chain shared by all limbs
-(rho, theta, base) is swept for all six limbs in one numpy pass per DOF (current world axes,
-product-of-exponentials order, see :mod:`.sweep`); one Qhull call per limb at the end. Measured
-~3 ms per human and frame on the shared 2-core machine (Qhull is ~1.2 ms of it), i.e. the 0.5 ms
-target of the issue is not met in pure Python.
+Implementation (what makes it fast, each step exact or a proven enlargement):
+
+- every revolute sweep is a stack of linear maps about a point of its axis
+  (:func:`~.sweep.rotation_levels`: arc points, tangent-triangle apexes, or chords + sagitta
+  ball), so a chain of sweeps is a product of small matrices applied to a handful of skeleton
+  vectors -- no intermediate point clouds or hulls (product of exponentials with the current
+  world axes, see :mod:`.sweep`). The arm chains (alpha4, alpha3, then alpha2, alpha1 on elbow
+  and wrist together) are shared by upper arm and forearm; the tail (rho, theta about axes
+  through the hip) is one ``(levels, 3, 3)`` product applied to all limbs at once;
+- structure removes points exactly: the shoulder is on the alpha1-3 axes, the elbow on the
+  alpha3-4 axes, the hip on the rho/theta axes (tested), and the neck (the shoulders' midpoint;
+  every level map is affine) is dropped from the thorax core;
+- the walking polygon is replaced by a centred capsule (2 offsets, ball <= ``base_capsule_tol``)
+  or else by its enclosing rectangle on the principal axes (4 offsets, no ball): the tail
+  multiplies every limb by the number of offsets;
+- one Qhull call per volume with more than ``output_hull_threshold`` points, on a jittered copy
+  without facet merging (:func:`~.sweep.hull_vertices`, proven slack < 1 nm).
+
+Measured cost (``ragaglia`` on [0, 0.377] s, 200 Kalman-filtered frames of the HRC Vicon data,
+shared 2-core machine at load ~2.5, interleaved with the previous implementation): median
+1.5 ms (p99 3.9 ms) vs 2.4 ms (p99 8.0 ms) before, 194 vertices per human (195 before);
+``ragaglia_pos`` 5.7 -> ~2.5x faster, 865 -> 737 vertices. Breakdown: Qhull ~1/3, building the six
+:class:`SweptVolume` ~1/8, arm chains ~1/5, Algorithm 1 with the coupled shoulder clip ~1/12.
+The issue's 0.5 ms target is NOT met in numpy/scipy: four Qhull calls and six volume
+constructions alone cost ~0.3 ms. Command: ``safe-traj bench occupancy --json FILE``
+(``ragaglia_single_ms``) or a loop over ``RagagliaPredictor().predict(est, 0.0, 0.377)``.
 
 Conservative if (each assumption is the caller's to guarantee): every DOF's velocity and
 acceleration stay within its own bounds independently (Alg. 1), the walking speeds/rates within
@@ -78,11 +99,13 @@ class RagagliaParams:
     forearm_radius`` (m): Table 2; ``max_arc`` (rad, < pi): largest arc per enclosing triangle;
     ``velocity_only``: positions-only variant of ref. [26]; ``hull_threshold``: recompute the
     hull after a limb-specific sweep only when more vertices than this, and before the shared
-    rho/theta/base tail when more than ``tail_hull_threshold`` (speed/vertex-count trade-off; the
-    final volume is always hulled); ``sagitta_tol`` (m): an arc may be enclosed by chords plus a
+    rho/theta/base tail when more than ``tail_hull_threshold``, and the output volume when more
+    than ``output_hull_threshold`` (speed/vertex-count trade-off; interior points are harmless);
+    ``sagitta_tol`` (m): an arc may be enclosed by chords plus a
     ball of its sagitta up to this size instead of tangent triangles (fewer vertices; 0 = the
     paper's triangles only); ``base_capsule_tol`` (m): the base displacement polygon is replaced
-    by an enclosing segment + ball when that ball is at most this (0 = exact polygon).
+    by an enclosing segment + ball when that ball is at most this, else by its enclosing
+    rectangle (0 = exact polygon).
     """
 
     limits: HumanLimits = field(default_factory=HumanLimits.ragaglia2018)
@@ -114,8 +137,9 @@ class RagagliaParams:
                 raise ConfigurationError(f"RagagliaParams.{n} must be within 0..0.1 m, got {getattr(self, n)!r}")
         if int(self.tail_hull_threshold) < 4:
             raise ConfigurationError(f"RagagliaParams.tail_hull_threshold must be >= 4, got {self.tail_hull_threshold!r}")
-        if int(self.hull_threshold) < 4:
-            raise ConfigurationError(f"RagagliaParams.hull_threshold must be >= 4, got {self.hull_threshold!r}")
+        for n in ("hull_threshold", "output_hull_threshold"):
+            if int(getattr(self, n)) < 4:
+                raise ConfigurationError(f"RagagliaParams.{n} must be >= 4, got {getattr(self, n)!r}")
 
     @classmethod
     def ragaglia2018(cls, velocity_only: bool = False) -> "RagagliaParams":
