@@ -217,54 +217,10 @@ class RagagliaPredictor:
             return np.array([s0 * e + tm * n, s1 * e + tm * n]), rb
         return np.array([s0 * e + t0 * n, s1 * e + t0 * n, s1 * e + t1 * n, s0 * e + t1 * n]), 0.0
 
-    def _reduce(self, X: np.ndarray) -> tuple[np.ndarray, float]:
-        """Intermediate hull of a relative point set when it exceeds ``hull_threshold``."""
-        if len(X) > self.params.hull_threshold:
-            return hull_vertices(X)
-        return X, 0.0
-
     def _arm(self, sh: np.ndarray, el: np.ndarray, wr: np.ndarray, axes: np.ndarray, dlo: np.ndarray,
              dhi: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """Arm chain alpha4, alpha3, alpha2, alpha1 (``axes``, ``dlo``, ``dhi`` in that DOF order
-        alpha1..alpha4). Returns the elbow and wrist vertex sets relative to the shoulder and the
-        slack (m) of the upper arm and of the forearm. The elbow is on the alpha4 and alpha3 axes
-        and the shoulder on the alpha1..alpha3 axes, so they are not swept by those."""
-        w0 = wr - el
-        u = axes[3]
-        d = float(w0 @ u)
-        r = math.sqrt(max(float(w0 @ w0) - d * d, 0.0))
-        A, f = self._levels(u, dlo[3], dhi[3], r)
-        s_fore = r * f
-        W = A @ w0  # alpha4 about the elbow, (L4, 3)
-        u = axes[2]  # alpha3: about the upper-arm line, which contains the elbow
-        d = W @ u
-        r = math.sqrt(max(float((np.einsum("ij,ij->i", W, W) - d * d).max()), 0.0))
-        A, f = self._levels(u, dlo[2], dhi[2], r)
-        s_fore += r * f
-        W, hs = self._reduce((W @ A.transpose(0, 2, 1)).reshape(-1, 3))
-        s_fore += hs
-        # alpha2, alpha1 about the shoulder: elbow (row block 0) and wrist rows in one array
-        Y = np.concatenate([(el - sh)[None, :], (el - sh) + W])
-        ne = 1
-        s_up = 0.0
-        for k in (1, 0):
-            u = axes[k]
-            d = Y @ u
-            rr = np.einsum("ij,ij->i", Y, Y) - d * d
-            re = math.sqrt(max(float(rr[:ne].max()), 0.0))
-            rw = math.sqrt(max(float(rr[ne:].max()), 0.0))
-            A, f = self._levels(u, dlo[k], dhi[k], max(re, rw))
-            s_up += re * f
-            s_fore += max(re, rw) * f
-            Z = Y @ A.transpose(0, 2, 1)  # (L, n, 3)
-            L = len(A)
-            Y = np.concatenate([Z[:, :ne].reshape(-1, 3), Z[:, ne:].reshape(-1, 3)])
-            ne *= L
-            if len(Y) - ne > self.params.hull_threshold:
-                Wr, hs = self._reduce(Y[ne:])
-                s_fore += hs
-                Y = np.concatenate([Y[:ne], Wr])
-        return Y[:ne], Y[ne:], s_up, s_fore
+        prm = self.params
+        return arm_chain(sh, el, wr, axes, dlo, dhi, prm.max_arc, prm.sagitta_tol, prm.hull_threshold)
 
     def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
         t_a, t_b = check_interval(t_a, t_b)
@@ -286,8 +242,9 @@ class RagagliaPredictor:
                                   pts[[PointIndex.R_SHOULDER, PointIndex.L_SHOULDER]] - hip]
         for k, (sh_i, el_i, wr_i, dofs) in enumerate(_ARM_POINTS):
             sh = pts[sh_i]
-            E, W, s_up, s_fore = self._arm(sh, pts[el_i], pts[wr_i], axes[list(dofs)], dlo[list(dofs)],
-                                           dhi[list(dofs)])
+            E, W, s_up, s_wr = self._arm(sh, pts[el_i], pts[wr_i], axes[list(dofs)], dlo[list(dofs)],
+                                         dhi[list(dofs)])
+            s_fore = max(s_up, s_wr)
             off = sh - hip
             sets.append(np.concatenate([off[None, :], E + off]))
             sets.append(np.concatenate([E + off, W + off]))
@@ -335,6 +292,59 @@ _ARM_POINTS = (
     (PointIndex.R_SHOULDER, PointIndex.R_ELBOW, PointIndex.R_WRIST, (R1, R2, R3, R4)),
     (PointIndex.L_SHOULDER, PointIndex.L_ELBOW, PointIndex.L_WRIST, (L1, L2, L3, L4)),
 )
+
+
+def arm_chain(sh: np.ndarray, el: np.ndarray, wr: np.ndarray, axes: np.ndarray, dlo: np.ndarray, dhi: np.ndarray,
+              max_arc: float = DEFAULT_MAX_ARC, sagitta_tol: float = 0.0, hull_threshold: int = 400,
+              ) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Sweep of one arm through alpha4, alpha3, alpha2, alpha1 (Alg. 2, innermost first).
+
+    ``sh, el, wr``: shoulder, elbow, wrist (m); ``axes (4, 3)``: the world axes of alpha1..alpha4
+    at the current configuration, ``dlo, dhi (4,)``: the joint box relative to the current values
+    (rad). Returns ``(E, W, s_el, s_wr)``: elbow and wrist vertex sets relative to the shoulder,
+    and slack radii (m) such that every reachable elbow lies in ``conv(E) (+) B(s_el)`` and every
+    reachable wrist in ``conv(W) (+) B(s_wr)`` (relative to the shoulder), so a segment between
+    them lies in ``conv(E u W) (+) B(max(s_el, s_wr))``. The shoulder is on the alpha1..alpha3
+    axes and the elbow on the alpha3 (upper-arm line) and alpha4 axes, so they are not swept by
+    those. Each sweep is a stack of level maps (:func:`~.sweep.rotation_levels`).
+    """
+    w0 = wr - el
+    u = axes[3]
+    d = float(w0 @ u)
+    r = math.sqrt(max(float(w0 @ w0) - d * d, 0.0))
+    A, f = rotation_levels(u, dlo[3], dhi[3], r, max_arc, sagitta_tol)
+    s_wr = r * f
+    W = A @ w0  # alpha4 about the elbow, (L4, 3)
+    u = axes[2]  # alpha3: about the upper-arm line, which contains the elbow
+    d = W @ u
+    r = math.sqrt(max(float((np.einsum("ij,ij->i", W, W) - d * d).max()), 0.0))
+    A, f = rotation_levels(u, dlo[2], dhi[2], r, max_arc, sagitta_tol)
+    s_wr += r * f
+    W = (W @ A.transpose(0, 2, 1)).reshape(-1, 3)
+    if len(W) > hull_threshold:
+        W, hs = hull_vertices(W, jitter=True)
+        s_wr += hs
+    # alpha2, alpha1 about the shoulder: elbow rows [:ne] and wrist rows in one array
+    Y = np.concatenate([(el - sh)[None, :], (el - sh) + W])
+    ne = 1
+    s_el = 0.0
+    for k in (1, 0):
+        u = axes[k]
+        d = Y @ u
+        rr = np.einsum("ij,ij->i", Y, Y) - d * d
+        re = math.sqrt(max(float(rr[:ne].max()), 0.0))
+        rw = math.sqrt(max(float(rr[ne:].max()), 0.0))
+        A, f = rotation_levels(u, dlo[k], dhi[k], max(re, rw), max_arc, sagitta_tol)
+        s_el += re * f
+        s_wr += rw * f
+        Z = Y @ A.transpose(0, 2, 1)  # (L, n, 3)
+        Y = np.concatenate([Z[:, :ne].reshape(-1, 3), Z[:, ne:].reshape(-1, 3)])
+        ne *= len(A)
+        if len(Y) - ne > hull_threshold:
+            Wr, hs = hull_vertices(Y[ne:], jitter=True)
+            s_wr += hs
+            Y = np.concatenate([Y[:ne], Wr])
+    return Y[:ne], Y[ne:], s_el, s_wr
 
 
 def ragaglia_predictor(velocity_only: bool = False) -> RagagliaPredictor:
