@@ -209,7 +209,8 @@ class JointSpacePredictor:
         for part, idx, rad in (("head", [PointIndex.NECK, PointIndex.HEAD], prm.head_radius),
                                ("thorax", [PointIndex.HIP, PointIndex.NECK, PointIndex.R_SHOULDER, PointIndex.L_SHOULDER],
                                 prm.thorax_radius)):
-            s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
+            # the thorax core's neck is the shoulders' midpoint (the frame motions are affine)
+            s = SweptSet(pts[idx if part == "head" else idx[:1] + idx[2:]], hull_threshold=prm.hull_threshold)
             r_max = float(np.sqrt(((pts[idx] - neck) ** 2).sum(axis=1)).max())
             r0 = rad + self._error_radius(r_max, t_b) + float(err[idx].max())
             self._frame_motion(s, neck, w, vel[PointIndex.NECK], t_a, t_b, self._tol(r0, 1))
