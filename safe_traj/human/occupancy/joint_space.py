@@ -42,6 +42,7 @@ from safe_traj.human.model import (
     L1, L2, L3, L4, R1, R2, R3, R4, RHO, THETA, HumanDimensions, HumanModel, PointIndex,
 )
 from safe_traj.human.occupancy.base import check_interval, group_name
+from safe_traj.human.occupancy.ragaglia import arm_chain
 from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, SweptSet
 from safe_traj.human.reachability.joint import pereira_intervals
 from safe_traj.human.state import HumanEstimate
@@ -217,19 +218,25 @@ class JointSpacePredictor:
             emit(part, s, r0)
         for side, dofs, ish, iel, iwr in _ARMS:
             lo, hi = ivals[side]
-            d_lo, d_hi = lo - p[list(dofs)], hi - p[list(dofs)]
+            dl = list(dofs)
             sh = pts[ish]
-            specs = [(f"{side}_upper_arm", [ish, iel], (1, 0), dims.upper_arm_length, prm.arm_radius),
-                     (f"{side}_forearm", [iel, iwr], (3, 2, 1, 0), dims.arm_length, prm.arm_radius)]
+            # (part, points, r_max, radius, sweeps incl. the frame rotation)
+            specs = [(f"{side}_upper_arm", [ish, iel], dims.upper_arm_length, prm.arm_radius, 3),
+                     (f"{side}_forearm", [iel, iwr], dims.arm_length, prm.arm_radius, 5)]
             if prm.hand_radius > 0.0:
-                specs.append((f"{side}_hand", [iwr], (3, 2, 1, 0), dims.arm_length, prm.hand_radius))
-            for part, idx, chain, r_max, rad in specs:
-                s = SweptSet(pts[idx], hull_threshold=prm.hull_threshold)
-                r0 = rad + self._error_radius(r_max, t_b) + float(err[idx].max())
-                tol = self._tol(r0, len(chain) + 1)
-                for k in chain:
-                    j = dofs[k]
-                    s.rot(axes[j], origins[j], d_lo[k], d_hi[k], prm.max_arc, tol)
+                specs.append((f"{side}_hand", [iwr], dims.arm_length, prm.hand_radius, 5))
+            r0s = [rad + self._error_radius(r_max, t_b) + float(err[idx].max()) for _, idx, r_max, rad, _ in specs]
+            tols = [self._tol(r0, n) for r0, (*_, n) in zip(r0s, specs)]
+            # the arm chain (:func:`arm_chain`) once for forearm and hand, at the smaller of their
+            # sagitta tolerances, and for the upper arm's elbow alone at its own
+            chain = (sh, pts[iel], pts[iwr], axes[dl], lo - p[dl], hi - p[dl], prm.max_arc)
+            E, W, s_el, s_wr = arm_chain(*chain, min(tols[1:]), prm.hull_threshold)
+            sets = {"forearm": (np.concatenate([E, W]), max(s_el, s_wr)), "hand": (W, s_wr)}
+            E, _, s_el, _ = arm_chain(*chain, tols[0], prm.hull_threshold, wrist=False)
+            sets["upper_arm"] = (np.concatenate([np.zeros((1, 3)), E]), s_el)
+            for (part, *_), r0, tol in zip(specs, r0s, tols):
+                V, sl = sets[part[2:]]
+                s = SweptSet(sh + V, slack=sl, hull_threshold=prm.hull_threshold)
                 self._frame_motion(s, sh, w, vel[ish], t_a, t_b, tol)
                 emit(part, s, r0)
         return out

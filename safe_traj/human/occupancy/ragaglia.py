@@ -296,7 +296,7 @@ _ARM_POINTS = (
 
 def arm_chain(sh: np.ndarray, el: np.ndarray, wr: np.ndarray, axes: np.ndarray, dlo: np.ndarray, dhi: np.ndarray,
               max_arc: float = DEFAULT_MAX_ARC, sagitta_tol: float = 0.0, hull_threshold: int = 400,
-              ) -> tuple[np.ndarray, np.ndarray, float, float]:
+              wrist: bool = True) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Sweep of one arm through alpha4, alpha3, alpha2, alpha1 (Alg. 2, innermost first).
 
     ``sh, el, wr``: shoulder, elbow, wrist (m); ``axes (4, 3)``: the world axes of alpha1..alpha4
@@ -307,7 +307,18 @@ def arm_chain(sh: np.ndarray, el: np.ndarray, wr: np.ndarray, axes: np.ndarray, 
     them lies in ``conv(E u W) (+) B(max(s_el, s_wr))``. The shoulder is on the alpha1..alpha3
     axes and the elbow on the alpha3 (upper-arm line) and alpha4 axes, so they are not swept by
     those. Each sweep is a stack of level maps (:func:`~.sweep.rotation_levels`).
+    ``wrist=False``: the elbow only (``W`` empty, ``s_wr = 0``; levels chosen for the elbow).
     """
+    if not wrist:
+        Y = (el - sh)[None, :]
+        s_el = 0.0
+        for k in (1, 0):
+            u = axes[k]
+            re = math.sqrt(max(float((np.einsum("ij,ij->i", Y, Y) - (Y @ u) ** 2).max()), 0.0))
+            A, f = rotation_levels(u, dlo[k], dhi[k], re, max_arc, sagitta_tol)
+            s_el += re * f
+            Y = (Y @ A.transpose(0, 2, 1)).reshape(-1, 3)
+        return Y, np.empty((0, 3)), s_el, 0.0
     w0 = wr - el
     u = axes[3]
     d = float(w0 @ u)
