@@ -220,3 +220,32 @@ def test_arm_chain_structure_used_by_the_sweep(seed: int) -> None:
     for j in (3, 2):  # RHO, THETA
         assert on_line(pts[2], orig[j], axes[j])
     assert np.allclose(pts[1], 0.5 * (pts[3] + pts[6]), atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), half_span=st.floats(1e-3, 1.2), sag=st.sampled_from([0.0, 0.005, 0.05]),
+       wrist=st.booleans())
+def test_arm_chain_encloses_every_joint_box_sample(seed: int, half_span: float, sag: float, wrist: bool) -> None:
+    """Elbow and wrist for configurations in (and on the corners of) the alpha1..alpha4 box lie in
+    conv(E) + B(s_el), conv(W) + B(s_wr) (relative to the shoulder)."""
+    from safe_traj.human.occupancy.ragaglia import arm_chain
+
+    rng = np.random.default_rng(seed)
+    p0, _ = random_state(rng, BOX)
+    dofs = [4, 5, 6, 7] if rng.uniform() < 0.5 else [8, 9, 10, 11]
+    sh_i, el_i, wr_i = (3, 4, 5) if dofs[0] == 4 else (6, 7, 8)
+    fr = MODEL.frames_single(p0)
+    pts, axes = fr.points[0], fr.axes[0]
+    dlo = -rng.uniform(0, half_span, 4)
+    dhi = rng.uniform(0, half_span, 4)
+    E, W, s_el, s_wr = arm_chain(pts[sh_i], pts[el_i], pts[wr_i], axes[dofs], dlo, dhi, np.pi / 4, sag, 400, wrist=wrist)
+    corners = ((np.arange(16)[:, None] >> np.arange(4)) & 1).astype(float)
+    u = np.vstack([corners, rng.uniform(0, 1, size=(48, 4))])
+    P = np.tile(p0, (len(u), 1))
+    P[:, dofs] = p0[dofs] + dlo + u * (dhi - dlo)
+    q = MODEL.points(P)
+    assert point_hull_distance(q[:, el_i] - pts[sh_i], E).max() <= s_el + 1e-9
+    if wrist:
+        assert point_hull_distance(q[:, wr_i] - pts[sh_i], W).max() <= s_wr + 1e-9
+    else:
+        assert len(W) == 0 and s_wr == 0.0
