@@ -27,6 +27,8 @@ backward (``v >= 0``, eq. 18); see ``HumanLimits.ragaglia2018(backward_speed=...
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
@@ -35,6 +37,7 @@ from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, hull_vertices, swee
 from safe_traj.human.reachability.joint import _check_times, extreme_position
 
 _EZ = np.array([0.0, 0.0, 1.0])
+_ZERO3 = np.zeros(3)
 
 
 def body_velocity(theta: float, vx: float, vy: float) -> tuple[float, float]:
@@ -100,14 +103,14 @@ def base_displacement_polygon(
         l_lo, l_hi = by.vel_min, by.vel_max
         th_lo, th_hi = theta0 + min(0.0, bt.vel_min * t_b), theta0 + max(0.0, bt.vel_max * t_b)
     else:
-        v, vp = body_velocity(theta0, vx0, vy0)
+        c, s = math.cos(theta0), math.sin(theta0)  # eq. (33), scalar (body_velocity takes arrays)
+        v, vp = c * vx0 + s * vy0, -s * vx0 + c * vy0
         f_lo, f_hi = velocity_interval(v, bx.vel_min, bx.vel_max, bx.acc_min, bx.acc_max, t_b)
         l_lo, l_hi = velocity_interval(vp, by.vel_min, by.vel_max, by.acc_min, by.acc_max, t_b)
         th_lo, th_hi = heading_interval(theta0, omega0, limits, 0.0, t_b)
-    c, s = np.cos(theta0), np.sin(theta0)
-    fwd, left = np.array([c, s, 0.0]), np.array([-s, c, 0.0])
-    corners = np.array([f * fwd + l * left for f in (f_lo, f_hi) for l in (l_lo, l_hi)])
-    W = sweep_rot(corners, _EZ, np.zeros(3), th_lo - theta0, th_hi - theta0, max_arc)
+    c, s = math.cos(theta0), math.sin(theta0)
+    corners = np.array([[f * c - l * s, f * s + l * c, 0.0] for f in (f_lo, f_hi) for l in (l_lo, l_hi)])
+    W = sweep_rot(corners, _EZ, _ZERO3, th_lo - theta0, th_hi - theta0, max_arc)
     pts = np.concatenate([t_a * W, t_b * W]) if t_a > 0.0 else np.concatenate([np.zeros((1, 3)), t_b * W])
     if not hull:
         return pts
