@@ -221,7 +221,9 @@ def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2:
     b = np.sum(d1 * d2, axis=-1)
     eps = 1e-15
     denom = a * e - b * b
-    s = np.clip((b * f - c * e) / np.where(denom > eps, denom, np.inf), 0.0, 1.0)  # 0 if parallel
+    # parallel test relative to the lengths (an absolute threshold overestimates short segments)
+    par = denom <= 1e-12 * a * e + eps
+    s = np.clip((b * f - c * e) / np.where(par, np.inf, denom), 0.0, 1.0)  # 0 if parallel
     t = np.clip((b * s + f) / np.where(e > eps, e, np.inf), 0.0, 1.0)
     s = np.clip((b * t - c) / np.where(a > eps, a, np.inf), 0.0, 1.0)
     diff = r + s[..., None] * d1 - t[..., None] * d2

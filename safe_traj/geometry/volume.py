@@ -63,7 +63,8 @@ class SweptVolume:
     _checked: bool = field(default=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        v = np.asarray(self.vertices, dtype=np.float64)
+        # an owned copy: the caller may reuse its buffer, and shape caches key on identity
+        v = np.array(self.vertices, dtype=np.float64, copy=True)
         if v.ndim == 1 and v.shape[0] == 3:
             v = v.reshape(1, 3)
         if v.ndim != 2 or v.shape[1] != 3:

@@ -211,6 +211,29 @@ class RobotModel:
         #: capsules that can move (some joint supports an end point); static ones yield zero rows.
         m = len(self.capsules)
         self.moving_capsules = np.flatnonzero(support[:m].any(axis=1) | support[m:].any(axis=1))
+        self._check_rigid()
+
+    def _check_rigid(self, samples: int = 20, tol: float = 1e-9) -> None:
+        """Every capsule must be rigid (both ends on one body, or at least a constant length and
+        (r_b - r_a)ᵀ(v_b - v_a) = 0): the safety rows drop the s² term of eq. (5) on that basis."""
+        rng = np.random.default_rng(0)
+        lo = np.maximum(self.limits.position_min, -np.pi)
+        hi = np.minimum(self.limits.position_max, np.pi)
+        d = self.create_data()
+        lengths = None
+        for _ in range(samples):
+            q, v = rng.uniform(lo, hi), rng.normal(size=self.nq)
+            self.forward(d, q, v)
+            ab = d.r_b - d.r_a
+            L = np.linalg.norm(ab, axis=1)
+            if lengths is None:
+                lengths = L
+            rate = np.einsum("ij,ij->i", ab, (d.J_b - d.J_a) @ v)
+            bad = np.flatnonzero((np.abs(L - lengths) > tol * (1 + lengths)) | (np.abs(rate) > 1e-7 * (1 + L)))
+            if bad.size:
+                c = self.capsules[int(bad[0])]
+                raise ConfigurationError(f"{self.name}: capsule {c.name!r} is not rigid: its end points {c.a.frame!r} and "
+                                         f"{c.b.frame!r} move relative to each other (eq. 5 assumes a rigid link)")
 
     # ------------------------------------------------------------------ construction helpers
     def _frame_id(self, frame: str, what: str) -> int:
@@ -336,8 +359,12 @@ class RobotModel:
         pin.framesForwardKinematics(self.pin_model, d, np.asarray(q, float))
         return d.oMf[self.tcp_frame_id].copy()
 
-    def check_state(self, q: np.ndarray, v: np.ndarray, position_tolerance: float = 1e-9) -> str | None:
-        """``None`` if (q, v) is a usable state, else a one-line reason (for the tick's brake)."""
+    def check_state(self, q: np.ndarray, v: np.ndarray, position_tolerance: float = 1e-6) -> str | None:
+        """``None`` if (q, v) is a usable state, else a one-line reason (for the tick's brake).
+
+        A measured q up to ``position_tolerance`` (rad) outside a limit is usable: the joint box
+        then only allows motion back inside (or brakes), so the robot is never stuck forever.
+        """
         n = self.nq
         q = np.asarray(q)
         v = np.asarray(v)

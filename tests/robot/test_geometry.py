@@ -119,3 +119,20 @@ def test_volume_contains_is_exact_on_simple_shapes():
     inside = cube.contains(np.array([[0.5, 0.5, 0.5], [1.2, 0.5, 0.5], [1.0 + 0.2 / np.sqrt(2) - 1e-6, 1.0 + 0.2 / np.sqrt(2) - 1e-6, 0.5]]))
     assert inside.tolist() == [True, True, True]
     assert not cube.contains(np.array([[1.21, 0.5, 0.5]]))[0]
+
+
+def test_hull_with_more_than_32_extreme_vertices(rng):
+    """Above 32 points coal needs hull faces (neighbours); the faces path must stay exact."""
+    P = rng.normal(size=(100, 3))
+    P /= np.linalg.norm(P, axis=1, keepdims=True)  # every point is a hull vertex
+    vol = SweptVolume(P * 0.3 + [1.0, 0.0, 0.0], 0.05)
+    shape = VolumeShape(vol)
+    for _ in range(30):
+        a = rng.normal(size=3) * 1.5
+        b = a + rng.normal(size=3) * 0.3
+        tf, L = segment_transform(a, b)
+        links = LinkShapes(np.array([0.04]), np.array([L]))
+        d = capsule_volume_distance(links, 0, tf, shape)
+        exact = _brute_distance(a, b, 0.04, vol.vertices, 0.05, n=800)
+        if exact > 1e-3:
+            assert exact - 2e-3 <= d <= exact + 1e-6

@@ -129,3 +129,12 @@ def test_check_state_names_the_offending_value(irb140):
     assert "not finite" in irb140.check_state(np.array([0, np.nan, 0, 0, 0, 0.0]), np.zeros(6))
     msg = irb140.check_state(np.array([0, 2.5, 0, 0, 0, 0.0]), np.zeros(6))
     assert "joint_2" in msg and "2.5" in msg
+
+
+def test_non_rigid_capsule_is_rejected(irb140):
+    """Eq. (5) drops the s² term because links are rigid: a capsule spanning a joint that changes
+    its length must be refused at construction, naming the capsule."""
+    caps = list(irb140.capsules) + [LinkCapsule("elbow_to_wrist_side", CapsuleEndpoint("link_3"),
+                                                CapsuleEndpoint("link_5", (0.0, 0.0, 0.1)), 0.05)]
+    with pytest.raises(ConfigurationError, match="elbow_to_wrist_side"):
+        RobotModel.from_urdf(irb140.urdf_path, caps, "tcp", braking_time=0.377)

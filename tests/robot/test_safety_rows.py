@@ -128,24 +128,45 @@ def test_preprocessing_drops_only_inactive_rows(irb140, seed):
     assert kept.min_distance == pytest.approx(full.min_distance, abs=1e-9)
 
 
-def test_preprocessing_never_changes_the_solution(irb140):
-    """Randomised QPs (states, references, 5 obstacles near the TCP): identical solutions."""
-    compared = 0
-    for seed in range(60):
+def _binding_case(model, rng, with_groups: bool):
+    """A state whose safety rows bind: obstacles 10-30 cm ahead of a link along its velocity."""
+    q, v, d = _setup(model, rng)
+    v *= 0.02  # slow enough that the binding rows can be met within one tick's acceleration
+    model.forward(d, q, v)
+    vols = []
+    for l in rng.choice(model.moving_capsules, size=3):
+        p = d.r_b[l]
+        vel = d.J_b[l] @ v
+        ahead = vel / max(np.linalg.norm(vel), 1e-9)
+        c = p + ahead * (model.capsule_radii[l] + rng.uniform(0.1, 0.3)) + rng.normal(size=3) * 0.03
+        big = SweptVolume(c + rng.normal(size=(8, 3)) * 0.05, 0.05, part=f"p{l}", model="a",
+                          group=f"h0/p{l}" if with_groups else None)
+        vols.append(big)
+        if with_groups:  # an overlapping alternative of the same part
+            vols.append(SweptVolume(c + ahead * 0.05 + rng.normal(size=(5, 3)) * 0.08, 0.08, part=f"p{l}",
+                                    model="b", group=f"h0/p{l}"))
+    ref = TaskReference(d.tcp_position + rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.3, d.tcp_rotation, np.zeros(3))
+    return q, v, vols, ref
+
+
+@pytest.mark.parametrize("with_groups", [False, True])
+def test_preprocessing_never_changes_the_solution(irb140, with_groups):
+    """Randomised QPs whose safety rows bind (with and without alternative groups): the same
+    status, the same command and never more rows after pre-processing."""
+    compared = binding = 0
+    for seed in range(80):
         rng = np.random.default_rng(seed)
-        q, v, d = _setup(irb140, rng)
-        v *= 0.3
-        vols = [_random_volume(rng, d.tcp_position + rng.normal(size=3) * 0.6) for _ in range(5)]
-        ref = TaskReference(d.tcp_position + rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.2, d.tcp_rotation, np.zeros(3))
+        q, v, vols, ref = _binding_case(irb140, rng, with_groups)
         a, b = _controller_pair(irb140)
         ra = a.step(q, v, vols, ref)
         rb = b.step(q, v, vols, ref)
-        assert ra.diagnostics.status == rb.diagnostics.status
+        assert ra.diagnostics.status == rb.diagnostics.status, (seed, ra.diagnostics.reason, rb.diagnostics.reason)
+        np.testing.assert_allclose(ra.u, rb.u, atol=1e-5 * (1 + np.abs(rb.u).max()))
         if not ra.diagnostics.brake:
             compared += 1
+            binding += ra.diagnostics.active_safety_rows > 0
             assert ra.diagnostics.rows_after <= rb.diagnostics.rows_after
-            np.testing.assert_allclose(ra.u, rb.u, atol=1e-5 * (1 + np.abs(rb.u).max()))
-    assert compared >= 20  # the comparison really ran on many solved problems
+    assert compared >= 30 and binding >= 15, (compared, binding)  # the comparison really bit
 
 
 def test_alternatives_use_one_member_and_stay_sound(irb140, rng):
@@ -184,3 +205,31 @@ def test_closed_form_primitive_distances_equal_coal(irb140, seed):
         out.append((rows.f.copy(), rows.min_distance))
     np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-9)
     assert out[0][1] == pytest.approx(out[1][1], abs=1e-7)
+
+
+def test_far_obstacles_need_no_distance_query(irb140):
+    """Pair-level pre-processing: obstacles far beyond reach within T_s cost no coal query."""
+    d = irb140.create_data()
+    q = np.array([0.0, 0.2, -0.3, 0.0, 0.5, 0.0])
+    v = np.full(6, 0.05)
+    irb140.forward(d, q, v)
+    builder = SafetyConstraintBuilder(irb140, PARAMS)
+    ws, links = builder.create_workspace(), builder.link_shapes()
+    rng = np.random.default_rng(0)
+    far = [SweptVolume(np.array([6.0, 0, 1.0]) + rng.normal(size=(20, 3)) * 0.2, 0.1) for _ in range(3)]
+    far += [SweptVolume.capsule([0, 7.0, 0], [0, 7.0, 1.5], 0.1)]
+    lo, hi = joint_box(irb140.limits, q, v, 0.004)
+    rows = builder.build(ws, links, d, far, v + 0.004 * lo, v + 0.004 * hi)
+    assert rows.n_rows == 0 and rows.pairs_skipped == rows.pairs_total
+    # only the pairs that can hold the minimum distance are queried, not all of them
+    assert rows.distance_queries <= 5 < 3 * len(irb140.moving_capsules)
+    assert 4.0 < rows.min_distance < 6.5
+
+
+def test_reused_vertex_buffer_cannot_fool_the_distance_cache(irb140):
+    """SweptVolume owns a copy of its vertices: rewriting the caller's buffer changes nothing."""
+    buf = np.array([[2.0, 0.0, 0.5], [2.0, 0.2, 0.5], [2.0, 0.0, 0.7]])
+    vol = SweptVolume(buf, 0.05)
+    buf[:] = 0.0  # the caller reuses its buffer
+    assert np.all(vol.vertices[:, 0] == 2.0)
+    assert buf.flags.writeable

@@ -92,8 +92,9 @@ class SafetyRows:
     pairs_total: int = 0
     pairs_skipped: int = 0  # dropped at pair level (no distance query)
     distance_queries: int = 0
-    #: smallest separation (m) between a robot link capsule and an obstacle volume (both with
-    #: radii); exact whenever it is below the lower bounds of every skipped pair.
+    #: smallest separation (m) between a robot link capsule and the occupancy (radii included):
+    #: exact for mandatory volumes; for an alternatives group the largest member distance
+    #: (a lower bound on the distance to the true occupancy, which lies in every member).
     min_distance: float = float("inf")
     min_distance_link: int = -1
     min_distance_volume: int = -1
@@ -216,7 +217,8 @@ class SafetyConstraintBuilder:
         f_lb = np.maximum(sep_lb - margin, 0.0) ** 2
         # pair provably inactive if even its worst row is below the *lower bound* of f
         worst_pair = np.maximum.reduceat(np.maximum(worst1, worst2), starts, axis=1)
-        inactive = (worst_pair <= f_lb) if preprocess else np.zeros((L, nvol), dtype=bool)
+        provably_inactive = worst_pair <= f_lb  # decided the same way with or without pre-processing
+        inactive = provably_inactive if preprocess else np.zeros((L, nvol), dtype=bool)
 
         # ---- exact separations where needed -----------------------------------------------
         sep = np.full((L, nvol), np.inf)
@@ -225,33 +227,45 @@ class SafetyConstraintBuilder:
         queries = self._separations(ws, links, data, volumes, links_idx, A, B, r_link, vol_r, nverts, need, sep)
         dist_s = time.perf_counter() - t_d
 
+        # ---- exact f and the row-level test ------------------------------------------------
+        f_pair = np.where(np.isfinite(sep), np.maximum(sep - margin, 0.0) ** 2, 0.0)  # (L, V)
+        f_row = f_pair[:, vid]  # (L, K)
+        live1 = worst1 > f_row  # rows that can be active over the box
+        live2 = worst2 > f_row
+
         # ---- alternatives: per link and group keep the least restrictive member -------------
+        # Rule (identical with and without pre-processing): fewest rows that can be active, then
+        # the largest separation (its lower bound for members with no such row), then fewer
+        # vertices. Any member is sound (each encloses the true occupancy).
         chosen = np.ones((L, nvol), dtype=bool)
         rows_before = 0
         groups: dict[str, list[int]] = {}
         for j, v in enumerate(volumes):
             if v.group:
                 groups.setdefault(v.group, []).append(j)
+        if groups:
+            n_live = np.add.reduceat((live1 | live2).astype(np.int64), starts, axis=1)
+            n_live[provably_inactive] = 0
         mandatory = np.ones(nvol, dtype=bool)
         for members in groups.values():
             mandatory[members] = False
             m = np.array(members)
-            score = np.where(inactive[:, m], np.inf, sep[:, m])  # inactive member: no active row
-            # ties: fewer vertices
-            best = np.lexsort((np.broadcast_to(nverts[m], score.shape), -score), axis=1)[:, 0] if m.size > 1 else np.zeros(L, dtype=int)
+            if m.size > 1:
+                cnt = n_live[:, m]
+                tie = np.where(cnt == 0, sep_lb[:, m], sep[:, m])
+                best = np.lexsort((np.broadcast_to(nverts[m], cnt.shape), -tie, cnt), axis=1)[:, 0]
+            else:
+                best = np.zeros(L, dtype=int)
             chosen[:, m] = False
             chosen[np.arange(L), m[best]] = True
             rows_before += int(2 * nverts[m[best]].sum())
         rows_before += int(2 * L * nverts[mandatory].sum())
 
-        # ---- exact f and the row-level test ------------------------------------------------
         active = chosen & ~inactive
-        f_pair = np.where(np.isfinite(sep), np.maximum(sep - margin, 0.0) ** 2, 0.0)  # (L, V)
-        f_row = f_pair[:, vid]  # (L, K)
         act_row = active[:, vid]
         if preprocess:
-            keep1 = act_row & (worst1 > f_row)
-            keep2 = act_row & (worst2 > f_row)
+            keep1 = act_row & live1
+            keep2 = act_row & live2
         else:
             keep1 = keep2 = act_row
         C = np.concatenate([R1[keep1], R2[keep2]])
@@ -261,20 +275,39 @@ class SafetyConstraintBuilder:
         link = links_idx[np.concatenate([li1, li2])]
         volume = vid[np.concatenate([ki1, ki2])]
 
-        # ---- smallest separation (exact: query undecided pairs that could be closer) -------
-        masked = np.where(chosen | ~inactive, sep, np.inf)
+        # ---- smallest separation robot <-> occupancy -----------------------------------------
+        # Mandatory volumes: exact (undecided pairs are queried in order of their lower bound,
+        # stopping once the best found is below the next bound). Alternatives: the true
+        # occupancy lies in every member, so a group's distance is the LARGEST member distance
+        # (each member's exact value, or its lower bound where it was never queried).
+        known = np.where(np.isfinite(sep), sep, sep_lb)  # exact or a lower bound
+        per_vol = np.where(np.isfinite(sep), sep, np.inf)
+        mand_cols = np.flatnonzero(mandatory)
+        masked = np.full((L, nvol), np.inf)
+        masked[:, mand_cols] = per_vol[:, mand_cols]
+        for members in groups.values():
+            m = np.array(members)
+            gbest = known[:, m].max(axis=1)
+            masked[:, m[0]] = gbest  # one column stands for the group
         flat = int(np.argmin(masked))
         min_d = float(masked.flat[flat])
-        cand = np.argwhere(~np.isfinite(sep) & (sep_lb < min_d))
-        if cand.size:
-            extra = np.zeros((L, nvol), dtype=bool)
-            extra[cand[:, 0], cand[:, 1]] = True
+        und = np.zeros((L, nvol), dtype=bool)
+        und[:, mand_cols] = ~np.isfinite(sep[:, mand_cols])
+        undecided = np.flatnonzero(und.ravel() & (sep_lb.ravel() < min_d))
+        if undecided.size:
             t_d = time.perf_counter()
-            queries += self._separations(ws, links, data, volumes, links_idx, A, B, r_link, vol_r, nverts, extra, sep)
+            order = undecided[np.argsort(sep_lb.ravel()[undecided])]
+            one = np.zeros((L, nvol), dtype=bool)
+            for idx in order:
+                if sep_lb.flat[idx] >= min_d:
+                    break
+                li, j = divmod(int(idx), nvol)
+                one[li, j] = True
+                queries += self._separations(ws, links, data, volumes, links_idx, A, B, r_link, vol_r, nverts, one, sep)
+                one[li, j] = False
+                if sep[li, j] < min_d:
+                    min_d, flat = float(sep[li, j]), int(idx)
             dist_s += time.perf_counter() - t_d
-            masked = np.where(np.isfinite(sep), sep, np.inf)
-            flat = int(np.argmin(masked))
-            min_d = float(masked.flat[flat])
         li_min, vi_min = divmod(flat, nvol)
         return SafetyRows(C, f, link, volume, rows_before=rows_before, pairs_total=L * nvol,
                           pairs_skipped=int(inactive.sum()), distance_queries=queries, min_distance=min_d,

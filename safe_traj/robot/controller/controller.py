@@ -54,6 +54,7 @@ BRAKE_SOLVER_FAILURE = "brake_solver_failure"
 BRAKE_VERIFICATION = "brake_verification_failed"
 BRAKE_NONFINITE = "brake_nonfinite_output"
 BRAKE_EXCEPTION = "brake_exception"
+BRAKE_NO_STATE = "brake_no_state"
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,7 @@ class ControllerParameters:
     preprocess: drop provably inactive safety rows (exact; False only for tests/benchmarks).
     qp_eps_abs: ProxQP absolute tolerance; qp_max_iter: iteration cap.
     verify_tolerance: largest constraint violation accepted from the solver (constraint units).
+    max_safety_rows: a tick with more safety rows (after pre-processing) brakes instead of solving.
     """
 
     dt: float = 0.004
@@ -89,8 +91,9 @@ class ControllerParameters:
     position_lookahead: bool = True
     preprocess: bool = True
     qp_eps_abs: float = 1e-9
-    qp_max_iter: int = 200
+    qp_max_iter: int = 100
     verify_tolerance: float = 1e-6
+    max_safety_rows: int = 2048
 
     def __post_init__(self) -> None:
         positive = ("dt", "regularisation", "qp_eps_abs", "verify_tolerance")
@@ -103,6 +106,8 @@ class ControllerParameters:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ConfigurationError(f"ControllerParameters.{name} must be finite and >= 0, got {v!r}")
+        if not (isinstance(self.max_safety_rows, int) and self.max_safety_rows >= 1):
+            raise ConfigurationError(f"ControllerParameters.max_safety_rows must be an int >= 1, got {self.max_safety_rows!r}")
         if not (isinstance(self.qp_max_iter, int) and self.qp_max_iter >= 1):
             raise ConfigurationError(f"ControllerParameters.qp_max_iter must be an int >= 1, got {self.qp_max_iter!r}")
 
@@ -137,6 +142,9 @@ class StepResult:
     q_next: np.ndarray
     qdot_next: np.ndarray
     diagnostics: TickDiagnostics
+    #: False only when no usable robot state is known at all (status ``brake_no_state``): the
+    #: references are then a best-effort hold and the caller must trip the drive stop.
+    command_valid: bool = True
 
 
 class SafeTrajectoryController:
@@ -231,6 +239,14 @@ class SafeTrajectoryController:
         diag.distance_queries = rows.distance_queries
         diag.min_distance = rows.min_distance
 
+        if rows.n_rows > p.max_safety_rows:
+            # occupancy engulfing the robot: a dense QP this size does not fit the tick (and
+            # ProxQP aborts the process on ~30k rows); stopping is the safe answer
+            diag.stages_ms.update(kinematics=(t_kin - t) * 1e3, distances=rows.distance_ms,
+                                  constraints=(t_rows - t_kin) * 1e3 - rows.distance_ms)
+            return self._brake(q, qdot, diag, BRAKE_INFEASIBLE,
+                               f"{rows.n_rows} safety rows after pre-processing exceed max_safety_rows={p.max_safety_rows}")
+
         # 4. QP assembly
         self._assemble_cost(reference)
         J = d.tcp_jacobian
@@ -264,8 +280,13 @@ class SafeTrajectoryController:
         diag.qp_status = outcome.status
         diag.qp_iterations = outcome.iterations
         if not outcome.solved:
-            kind = BRAKE_INFEASIBLE if "INFEASIBLE" in outcome.status else BRAKE_SOLVER_FAILURE
-            return self._brake(q, qdot, diag, kind, f"QP {outcome.status} after {'cold retry' if outcome.retried else 'first solve'}")
+            # ProxQP cannot certify infeasibility of these (often degenerate) row sets quickly, so
+            # the label comes from an exact LP feasibility check, run only on failed ticks.
+            feasible = _feasible(C, lb, ub, lo, hi)
+            kind = BRAKE_SOLVER_FAILURE if feasible else BRAKE_INFEASIBLE
+            what = "feasible problem" if feasible else "infeasible problem (LP certificate)"
+            return self._brake(q, qdot, diag, kind,
+                               f"QP {outcome.status} after {'cold retry' if outcome.retried else 'first solve'}: {what}")
         u = self._u
         u[:] = self._qp.x
         if not np.all(np.isfinite(u)):
@@ -324,22 +345,29 @@ class SafeTrajectoryController:
         return StepResult(u, q_next, qdot_next, diag)
 
     def _brake(self, q, qdot, diag: TickDiagnostics, status: str, reason: str) -> StepResult:
-        """Eq. (67) from the measured state, or from the last commanded state if it is unusable."""
+        """Eq. (67) from the measured state, or from the last commanded state if it is unusable.
+
+        Never invents a position: with no usable state and no history the command holds what is
+        known (q if finite, velocity reference 0) and is flagged ``command_valid=False``.
+        """
         diag.status, diag.brake, diag.reason = status, True, reason
+        if diag.min_distance == float("inf") and not diag.stages_ms.get("constraints"):
+            diag.min_distance = float("nan")  # not evaluated this tick (not "no obstacle")
         n = self.model.nq
         amax = self.model.limits.accel_max
         qa = _as_vector(q, n)
         va = _as_vector(qdot, n)
         if qa is None or va is None:
-            # the measured state is unusable: brake from what we commanded last (ideal tracking)
             if self._last_q is not None and self._last_v is not None:
+                # the measured state is unusable: brake from what we commanded last (ideal tracking)
                 qa, va = self._last_q, self._last_v
                 diag.reason += "; braking from the last commanded state"
             else:
+                diag.status = BRAKE_NO_STATE
+                diag.reason += "; no valid state known: hold, command flagged invalid (trip the drive stop)"
                 z = np.zeros(n)
-                diag.reason += "; no valid state known: zero velocity reference"
-                res = StepResult(z.copy(), qa if qa is not None else z.copy(), z.copy(), diag)
-                return res
+                hold = qa.copy() if qa is not None else np.zeros(n)
+                return StepResult(z, hold, z.copy(), diag, command_valid=False)
         u = brake_command(va, amax, self.params.dt)
         return self._finish(qa, va, u, diag)
 
@@ -364,3 +392,14 @@ def _volumes_problem(volumes) -> str | None:
     except TypeError:
         return "obstacles are not a sequence of SweptVolume"
     return None
+
+
+def _feasible(C: np.ndarray, lb: np.ndarray, ub: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether ``lb <= C u <= ub, lo <= u <= hi`` has a solution (HiGHS LP; failed ticks only)."""
+    from scipy.optimize import linprog
+
+    fin = lb > -1e19
+    A = np.vstack([C, -C[fin]])
+    b = np.concatenate([ub, -lb[fin]])
+    res = linprog(np.zeros(C.shape[1]), A_ub=A, b_ub=b, bounds=list(zip(lo, hi)), method="highs")
+    return bool(res.status == 0)

@@ -34,4 +34,7 @@ class TaskReference:
                 return f"reference.{name} has shape {a.shape}, expected {shape}"
             if not np.all(np.isfinite(a)):
                 return f"reference.{name} is not finite"
+        R = np.asarray(self.rotation)
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0.0:
+            return "reference.rotation is not a rotation matrix"
         return None
