@@ -146,5 +146,6 @@ def run(args: argparse.Namespace) -> int:
         fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(args.json)) or ".", prefix=".occ.")
         with os.fdopen(fd, "w") as fh:
             json.dump(res, fh, indent=2)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600
         os.replace(tmp, args.json)
     return 0
