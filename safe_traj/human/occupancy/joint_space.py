@@ -22,6 +22,16 @@ torso segments (neck frame, no joints) carried by the same moving-frame extensio
 with ``r_max`` = their largest distance from the neck, which is sound under the same bounds and
 keeps ``js`` self-contained (combine with ``acc`` to reproduce the paper).
 
+Implementation and cost: the arm chain alpha4..alpha1 is :func:`~.ragaglia.arm_chain` (products
+of level maps), once for forearm and hand and once for the upper arm's elbow; the moving frame
+and the final hull per part use :class:`~.sweep.SweptSet` (merge-free jittered Qhull). The
+sagitta tolerance may grow with the part's radius (``sagitta_rel``): on [0, T_s = 0.377 s] the
+error ball is metres and a 5 mm sagitta only multiplied vertices. Measured on 40-200 filtered
+frames of the HRC Vicon data (shared 2-core machine, interleaved with the previous code, thread
+CPU time): [0, 0.377] s 48 -> ~5 ms median, 2901 -> ~640 vertices per human; [0, 16.7 ms]
+3.5 -> ~2.5 ms, 189 vertices (unchanged). Command: ``safe-traj bench occupancy --json FILE``
+(``js_single_ms``, interval [0, 0.377]).
+
 Conservative if: each arm joint independently respects its position, velocity and acceleration
 bounds; the true initial joint state is within ``δq, δq̇`` of the estimate; the shoulder (neck)
 point accelerates at most ``shoulder_acc_max``; the torso frame's angular acceleration is at

@@ -214,6 +214,8 @@ class RagagliaPredictor:
         rb = 0.5 * (t1 - t0)
         if rb <= tol:  # segment along e through the middle of the extent across it
             tm = 0.5 * (t0 + t1)
+            if s1 - s0 <= 1e-12:  # a point (e.g. t_b = 0): one offset, no duplicated vertices
+                return (0.5 * (s0 + s1) * e + tm * n)[None, :], rb + 0.5 * (s1 - s0)
             return np.array([s0 * e + tm * n, s1 * e + tm * n]), rb
         return np.array([s0 * e + t0 * n, s1 * e + t0 * n, s1 * e + t1 * n, s0 * e + t1 * n]), 0.0
 

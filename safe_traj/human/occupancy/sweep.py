@@ -19,6 +19,14 @@ volume of ``conv(V)``:
   discarded out-of-plane deviation is returned as a slack radius to add, so the result stays
   an enclosure.
 
+- :func:`rotation_levels` gives the same enclosure of one revolute sweep as a stack of linear
+  maps about a point of the axis (arc points, triangle apexes, or chords + a sagitta ball), so
+  a chain of sweeps is a product of small matrices (used by the Ragaglia predictors and the
+  arm chain of ``js``); :func:`hull_vertices` with ``jitter=True`` runs Qhull without facet
+  merging on a copy moved by at most ``JITTER_M`` (proven slack ``2 sqrt(3) JITTER_M`` < 1 nm;
+  ~40 % faster on these co-circular sets: 96 vs 167 us median over 200 real forearm/upper-arm
+  sets of ~180 points, ``scipy.spatial._qhull`` called directly, thread CPU time).
+
 Sweeping order (Alg. 2, product of exponentials): with every joint axis taken in the world
 frame at the *current* configuration ``q0``, FK is ``x(q) = e^{xi_1 d_1} ... e^{xi_n d_n} x(q0)``
 with ``d_i = q_i - q0_i``. Sweeping the innermost joint (closest to the limb) first and the
