@@ -1,4 +1,4 @@
-"""Human kinematic model of Ragaglia et al. section 3 (Figs. 4 and 6): FK, Jacobians, IK.
+r"""Human kinematic model of Ragaglia et al. section 3 (Figs. 4 and 6): FK, Jacobians, IK.
 
 The model is a kinematic tree with ``N_DOF = 12`` joints (Ragaglia et al. eq. 37)::
 
