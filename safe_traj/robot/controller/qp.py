@@ -11,7 +11,7 @@ Warm start from the previous tick's solution when the tier did not change (never
 tier's first successful solve: ProxQP 0.8 segfaults when asked to warm-start without a previous
 result). ProxQP 0.8 has been seen to report false primal infeasibility on warm starts (about 4 in
 1,000 ticks of a feasible problem), so on any status other than solved the tick retries once from
-a cold start before declaring failure.
+a cold start, and then once more with a freshly computed preconditioner, before declaring failure.
 
 Two more ProxQP 0.8 quirks handled here: passing ``A=None`` with zero equality constraints
 crashes ``init`` (we pass a 0 x n matrix), and the default primal-infeasibility threshold
@@ -123,6 +123,16 @@ class DenseQP:
         retried = False
         if info.status != _SOLVED and warm:
             retried = True
+            qp.settings.initial_guess = _COLD
+            qp.solve()
+            info = qp.results.info
+        if info.status != _SOLVED:
+            # last attempt: the tier keeps its first preconditioner for speed, which can be badly
+            # suited to this tick's rows (seen: "infeasible" after one iteration on a feasible
+            # problem); recompute it and solve cold
+            retried = True
+            qp.update(H=H, g=g, A=self._A0, b=self._b0, C=tier.C, l=tier.l, u=tier.u, l_box=lo, u_box=hi,
+                      update_preconditioner=True)
             qp.settings.initial_guess = _COLD
             qp.solve()
             info = qp.results.info
