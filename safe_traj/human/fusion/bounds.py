@@ -6,26 +6,36 @@ kinematics at the (saturated) joint estimate with the estimated segment lengths.
 Error bounds delta_y (m) and delta_y' (m/s) per skeleton point, used by the occupancy
 predictors as the measurement-error enlargements of Ragaglia / Pereira & Althoff:
 
-    delta_y_j  = k * sqrt(c * tr(J_j P_pp J_j^T) + c * sum var(pi)) + e_model
-    delta_y'_j = k * sqrt(c * tr(J_j P_vv J_j^T)) + omega_j * delta_y_j + e_model_v
+    delta_y_j  = k * sqrt(c * (tr(J_j P_pp J_j^T) + sum var(pi))) + e_model_j + mismatch_j
+    delta_y'_j = k * sqrt(c * tr(Sigma_v,j)) + e_model_v,
+    Sigma_v,j  = sum_d [J_jd  A_jd] [[P_vv, P_vp], [P_pv, P_pp]]_d [J_jd  A_jd]^T
 
-- P_pp, P_vv: the filter's marginal position / velocity covariances (diagonal across DOFs by the
-  block structure of :mod:`safe_traj.human.fusion.kalman`), J_j the (3, 12) point Jacobian;
-  sqrt(trace) >= the largest standard deviation of the point in any direction, so the ball of
-  radius k*sqrt(tr) contains the k-sigma ellipsoid;
-- J_j may be the Jacobian at the latest frame's predicted configuration (at most one sensor
-  period old), with its square enlarged by ``JACOBIAN_MARGIN2``;
+- P_pp, P_vv, P_vp: the filter's per-DOF position / velocity covariance blocks (the covariance
+  is block-diagonal across DOFs, :mod:`safe_traj.human.fusion.kalman`); J_j the (3, 12) point
+  Jacobian at the current estimate p (fresh, not a cached one);
+- A_j = dJ_j/dt evaluated with the estimated rate pdot (= d(J_j pdot)/dp, the Hessian is
+  symmetric), so the point velocity error J(p^) pdot^ - J(p) pdot is, to first order,
+  J_j dpdot + A_j dp: the velocity bound propagates the *joint* position/velocity covariance
+  (with the cross term P_vp) through the kinematics, instead of adding omega * delta_y. A_j is
+  the forward difference (J(p + h pdot) - J(p)) / h with h = ``JDOT_STEP_S`` (one batched
+  Jacobian evaluation);
+- k-sigma with the trace, statistically: for a Gaussian error e in R^3 with covariance Sigma,
+  P(|e| > k sqrt(tr Sigma)) <= P(|z| > k), z ~ N(0, 1), for every Sigma and every k >= 1.24
+  (Szekely & Bakirov 2003, "Extremal probabilities for Gaussian quadratic forms", Probab.
+  Theory Relat. Fields 126: the tail of a weighted chi-square with weights summing to one is
+  largest for a single weight, beyond x = 1.5365). Hence k = 3 is a <= 0.27 % per-point
+  exceedance bound, k = 3.29 a 0.1 % one, whatever the shape of the error ellipsoid (the 3-dof
+  chi quantile on the largest eigenvalue, 4.03 sqrt(lambda_max), is never smaller here: the
+  point covariances are elongated, lambda_max ~ 0.7 tr);
 - c = ``covariance_inflation`` compensates the optimism of the saw-tooth re-use of frames;
 - the length term bounds the effect of the segment-length uncertainty (a length moves a point
   at most one-for-one);
-- omega_j * delta_y_j, with omega_j = sum of |estimated rates| of the revolute DOFs that move point
-  j (non-zero Jacobian columns), bounds the first-order velocity error caused by a position error
-  delta_y on a rotating chain (v = omega x r; the chain's angular velocity has magnitude <= the
-  sum of its joint rates);
-- e_model, e_model_v (``model_error_m`` / ``head_model_error_m``, ``velocity_model_error_mps``) cover the unmodelled,
-  varying mismatch between the person and the 12-DOF model; the *static* part, learnt per sensor
-  and point by the tracker (see :mod:`safe_traj.human.fusion.gating`), is added to delta_y_j as
-  ``mismatch`` (the output points are the model's forward kinematics).
+- e_model, e_model_v (``model_error_m`` / ``head_model_error_m``, ``velocity_model_error_mps``)
+  cover the unmodelled, varying mismatch between the person and the 12-DOF model; the
+  *static* part, learnt per sensor and point by the tracker (see
+  :mod:`safe_traj.human.fusion.gating`), is added to delta_y_j as ``mismatch`` (the output
+  points are the model's forward kinematics). These are deterministic offsets of the output
+  (FK) from the person, not noise, so they add linearly to the statistical term.
 
 This is a *bound under assumptions, not a guarantee*: it holds with probability ~ the k-sigma
 level when the filter is consistent (linear-Gaussian model with noise levels not
@@ -44,13 +54,16 @@ from safe_traj.human.fusion.kalman import N_DOF, FusionModel, TrackData, make_di
 from safe_traj.human.model import HumanModel
 from safe_traj.human.state import HumanEstimate
 
-#: DOFs that are angles (their rates contribute to omega_j)
+#: DOFs that are angles
 _ANGULAR = np.arange(2, N_DOF)
 
-
 #: factor on the squared Jacobian when it is taken from a cached configuration (<= one sensor
-#: period old): covers a 20 % change of any Jacobian entry between two frames.
+#: period old): covers a 20 % change of any Jacobian entry between two frames. Kept for callers
+#: of :func:`error_bounds` with a cached Jacobian; :func:`make_estimate` uses fresh Jacobians.
 JACOBIAN_MARGIN2 = 1.2**2
+
+#: time step (s) of the forward difference giving dJ/dt along the estimated rates
+JDOT_STEP_S = 1e-4
 
 
 def squared_jacobian(jacobians: np.ndarray) -> np.ndarray:
@@ -58,21 +71,42 @@ def squared_jacobian(jacobians: np.ndarray) -> np.ndarray:
     return np.square(np.asarray(jacobians)).sum(axis=1)
 
 
-def error_bounds(model: FusionModel, data: TrackData, J2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(9,) position bounds (m) and (9,) velocity bounds (m/s) of the skeleton points
-    (formulas in the module docstring); ``J2`` from :func:`squared_jacobian`, possibly cached
-    and then already multiplied by ``JACOBIAN_MARGIN2``."""
+def position_bounds(model: FusionModel, data: TrackData, J2: np.ndarray) -> np.ndarray:
+    """(9,) position bounds (m), delta_y of the module docstring without the learnt mismatch;
+    ``J2`` (9, 12) from :func:`squared_jacobian`."""
     prm = model.params
-    c = prm.covariance_inflation
-    k = prm.bound_sigma
     P = data.P
     var_p = J2 @ P[:N_DOF, 0, 0] + float(P[N_DOF:, 0, 0].sum())
-    var_v = J2 @ P[:N_DOF, 1, 1]
-    dy = k * np.sqrt(c * np.maximum(var_p, 0.0)) + model.model_error
-    # angular speed bound of the chain carrying each point: the rates of the revolute DOFs that move it
-    omega = (J2[:, _ANGULAR] > 0.0) @ np.abs(data.S[_ANGULAR, 1])  # (9,)
-    dv = k * np.sqrt(c * np.maximum(var_v, 0.0)) + omega * dy + prm.velocity_model_error_mps
-    return dy, dv
+    return prm.bound_sigma * np.sqrt(prm.covariance_inflation * np.maximum(var_p, 0.0)) + model.model_error
+
+
+def velocity_variance(data: TrackData, J: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """(9,) tr(Sigma_v,j): the point velocity error variance (module docstring) from the point
+    Jacobians ``J`` and their time derivatives ``A`` along the estimated rates, (9, 3, 12) each."""
+    P = data.P
+    jj = np.einsum("pcd,pcd->pd", J, J)
+    ja = np.einsum("pcd,pcd->pd", J, A)
+    aa = np.einsum("pcd,pcd->pd", A, A)
+    var = jj @ P[:N_DOF, 1, 1] + 2.0 * (ja @ P[:N_DOF, 0, 1]) + aa @ P[:N_DOF, 0, 0]
+    return np.maximum(var, 0.0)
+
+
+def error_bounds(model: FusionModel, data: TrackData, J: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(9,) position bounds (m) and (9,) velocity bounds (m/s) of the skeleton points
+    (module docstring), from the point Jacobians ``J`` (9, 3, 12) at the estimate and their
+    time derivatives ``A`` (9, 3, 12) along the estimated rates (:func:`jacobian_and_rate`).
+    The learnt mismatch is added by :func:`make_estimate`."""
+    prm = model.params
+    dy = position_bounds(model, data, squared_jacobian(J))
+    dv = prm.bound_sigma * np.sqrt(prm.covariance_inflation * velocity_variance(data, J, A))
+    return dy, dv + prm.velocity_model_error_mps
+
+
+def jacobian_and_rate(human_model: HumanModel, p: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Point Jacobians J(p) (9, 3, 12) and A = dJ/dt along v, by one batched evaluation at p and
+    p + h v (forward difference, h = ``JDOT_STEP_S``; first-order exact, like the bound)."""
+    Jb = human_model.point_jacobians(np.stack([p, p + JDOT_STEP_S * v]))
+    return Jb[0], (Jb[1] - Jb[0]) / JDOT_STEP_S
 
 
 def make_estimate(
@@ -86,22 +120,18 @@ def make_estimate(
 ) -> HumanEstimate:
     """Build the tick's :class:`HumanEstimate` from the track's (saturated) state.
 
-    ``J2_cached``: squared Jacobians computed by the outlier gate at the latest frame's
-    predicted configuration; used (times ``JACOBIAN_MARGIN2``) instead of a fresh Jacobian to
-    save one forward-kinematics pass per tick. None computes it at the current estimate.
-    ``mismatch`` (9,) m: the learnt static model mismatch per point (the tracker's
-    ``Track.mismatch()``), added to the position bound: the output points are the model's FK,
-    and the person's real points are that far from it."""
+    The bounds use fresh Jacobians at the estimate and their rate (:func:`jacobian_and_rate`);
+    ``J2_cached`` is accepted for compatibility and ignored (a cached Jacobian needed the
+    ``JACOBIAN_MARGIN2`` enlargement). ``mismatch`` (9,) m: the learnt static model mismatch per
+    point (the tracker's ``Track.mismatch()``), added to the position bound: the output points
+    are the model's FK, and the person's real points are that far from it."""
     S = data.S
     p = S[:N_DOF, 0].copy()
     v = S[:N_DOF, 1].copy()
     a = S[:N_DOF, 2].copy()
     pos, vel, acc = human_model.point_kinematics(p, v, a)
-    if J2_cached is None:
-        J2 = squared_jacobian(human_model.point_jacobians(p))
-    else:
-        J2 = J2_cached * JACOBIAN_MARGIN2
-    dy, dv = error_bounds(model, data, J2)
+    J, A = jacobian_and_rate(human_model, p, v)
+    dy, dv = error_bounds(model, data, J, A)
     if mismatch is not None:
         dy = dy + mismatch
     return HumanEstimate(
