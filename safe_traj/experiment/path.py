@@ -53,6 +53,9 @@ class PickAndPlacePath:
         if not (np.isfinite(self.dwell) and self.dwell >= 0):
             raise ConfigurationError(f"path dwell must be >= 0 s, got {self.dwell!r}")
         object.__setattr__(self, "waypoints", w)
+        rot = np.array(self.rotation, dtype=float)
+        rot.setflags(write=False)  # shared by every sampled reference
+        object.__setattr__(self, "rotation", rot)
         segs = []
         t = self.dwell
         for i in range(len(w) - 1):

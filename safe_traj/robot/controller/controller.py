@@ -173,6 +173,7 @@ class SafeTrajectoryController:
                                                           self.params.weight_orientation))
         self._last_q: np.ndarray | None = None
         self._last_v: np.ndarray | None = None
+        self._trusted_rotation: np.ndarray | None = None
         #: the last tick's safety rows (for tests, shields and metrics)
         self.last_rows: SafetyRows | None = None
         #: set True to keep a copy of each tick's QP (H, g, C, l, u, lo, hi) in ``last_qp``
@@ -207,7 +208,10 @@ class SafeTrajectoryController:
         qdot = np.asarray(qdot, dtype=float)
         problem = model.check_state(q, qdot)
         if problem is None:
-            problem = reference.problem() if isinstance(reference, TaskReference) else "reference is not a TaskReference"
+            problem = (reference.problem(self._trusted_rotation) if isinstance(reference, TaskReference)
+                       else "reference is not a TaskReference")
+            if problem is None:
+                self._trusted_rotation = reference.rotation
         if problem is None:
             problem = _volumes_problem(volumes)
         if problem is not None:

@@ -26,8 +26,12 @@ class TaskReference:
         """A reference at rest at ``position`` with orientation ``rotation``."""
         return cls(np.asarray(position, float), np.zeros(3), np.asarray(rotation, float), np.zeros(3))
 
-    def problem(self) -> str | None:
-        """``None`` if usable, else the reason (shapes, non-finite values)."""
+    def problem(self, trusted_rotation: np.ndarray | None = None) -> str | None:
+        """``None`` if usable, else the reason (shapes, non-finite values, not a rotation).
+
+        ``trusted_rotation``: a read-only matrix already found valid (a path hands out the same
+        array every tick); the orthonormality check is skipped when ``rotation`` is that object.
+        """
         for name, shape in (("position", (3,)), ("velocity", (3,)), ("rotation", (3, 3)), ("angular_velocity", (3,))):
             a = np.asarray(getattr(self, name))
             if a.shape != shape:
@@ -35,6 +39,13 @@ class TaskReference:
             if not np.all(np.isfinite(a)):
                 return f"reference.{name} is not finite"
         R = np.asarray(self.rotation)
-        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0.0:
+        if R is trusted_rotation and not R.flags.writeable:
+            return None
+        r0, r1, r2 = R
+        det = r0[0] * (r1[1] * r2[2] - r1[2] * r2[1]) - r0[1] * (r1[0] * r2[2] - r1[2] * r2[0]) + r0[2] * (r1[0] * r2[1] - r1[1] * r2[0])
+        if det < 0.0 or np.abs(R.T @ R - _EYE).max() > 1e-6:
             return "reference.rotation is not a rotation matrix"
         return None
+
+
+_EYE = np.eye(3)
