@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import norm
@@ -102,3 +103,34 @@ def test_bounds_are_per_point_and_grow_with_covariance():
     data.P *= 4.0
     dy2, dv2 = error_bounds(fm, data, J, A)
     assert np.all(dy2 > dy) and np.all(dv2 > dv)
+
+
+def test_prior_rates_no_wider_than_the_limits_nor_than_configured():
+    lim = HumanLimits.ragaglia2018()
+    prm = FusionParams()
+    fm = FusionModel(HumanModel(), lim, prm, n_sensors=1)
+    a = lim.arrays()
+    vabs = np.maximum(np.abs(a["vel_min"]), np.abs(a["vel_max"]))
+    aabs = np.maximum(np.abs(a["acc_min"]), np.abs(a["acc_max"]))
+    sv, sa = np.sqrt(fm.P0[:N_DOF, 1, 1]), np.sqrt(fm.P0[:N_DOF, 2, 2])
+    ang = np.arange(2, N_DOF)
+    np.testing.assert_allclose(sv[ang], np.minimum(vabs[ang], prm.initial_sigma_angular[1]))
+    np.testing.assert_allclose(sa[ang], np.minimum(aabs[ang], prm.initial_sigma_angular[2]))
+    # x, y: world-frame speed <= norm of the body-frame forward/lateral limits
+    assert np.all(sv[:2] >= min(math.hypot(vabs[0], vabs[1]), prm.initial_sigma_linear[1]) - 1e-12)
+    assert np.all(sa[:2] == prm.initial_sigma_linear[2])
+
+
+@pytest.mark.parametrize("motion", ["arm_waving", "reach_and_turn"])
+def test_bounds_hold_from_track_start(motion):
+    """The track-start transient (prior from the limits) is honest: the truth, already moving
+    when the track starts, is inside the stated bounds on >= 99.5 % of point-ticks of the
+    first second."""
+    import fusion_sim_helpers as H
+    from safe_traj.experiment import motion as M
+    from safe_traj.experiment.sensors import default_two_sensor_rig
+
+    log = H.run(H.make_tracker(2), default_two_sensor_rig(5), getattr(M, motion)(), 1.0)
+    assert np.linalg.norm(log.true_vel[0], axis=-1).max() > 0.1  # moving at track start
+    assert (log.pos_err() <= log.pos_bound).mean() >= 0.995
+    assert (log.vel_err() <= log.vel_bound).mean() >= 0.995

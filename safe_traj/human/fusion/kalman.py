@@ -100,10 +100,16 @@ class FusionParams:
         from ``point_noise_m`` (angles: sqrt(2) * point noise / 0.25 m, a short segment).
     process_sigma_linear / process_sigma_angular: (sigma_p, sigma_v, sigma_a, sigma_j) of eq. (44)
         for x, y and for the angles; sigma_j (the jerk random walk, m/s^3/sqrt(s) or rad/...)
-        dominates.
+        dominates. The defaults (2 m/s^3/sqrt(s), 3 rad/s^3/sqrt(s)) suit motion within the
+        default limits (Ragaglia Table 1: |p''| <= 0.1 m/s^2, <= 0.79 rad/s^2): the random walk
+        lets the acceleration wander by 3 rad/s^2 in one second, ~4x that limit. They were
+        5 and 10 before; the smaller values cut the velocity bound by ~1/3 while the
+        truth stays inside the stated bounds in every ``tests/fusion`` scenario. Faster, real
+        motion needs larger values (the mocap replay test uses 200 rad/s^3/sqrt(s)).
     process_sigma_dimension: random walk of the segment lengths (m/sqrt(s)), small.
     initial_sigma_linear / initial_sigma_angular: prior std of (position, velocity, acceleration,
-        jerk) at track start; position ``None`` = sigma_z.
+        jerk) at track start; position ``None`` = sigma_z. The velocity (and, for the angles, the
+        acceleration) prior is further capped by the limits' largest |rate| (``FusionModel``).
     reuse: ``"sawtooth"`` (Ragaglia section 4.1.1) or ``"once"``.
     max_measurement_age_s: a held frame older than this is not used any more (a sensor that
         stopped delivering stops influencing the estimate).
@@ -140,8 +146,8 @@ class FusionParams:
     sigma_z_linear: float | None = None
     sigma_z_angular: float | None = None
     sigma_z_dimension: float | None = None
-    process_sigma_linear: tuple[float, float, float, float] = (0.5, 0.5, 1.0, 5.0)
-    process_sigma_angular: tuple[float, float, float, float] = (0.5, 0.5, 2.0, 10.0)
+    process_sigma_linear: tuple[float, float, float, float] = (0.5, 0.5, 1.0, 2.0)
+    process_sigma_angular: tuple[float, float, float, float] = (0.5, 0.5, 2.0, 3.0)
     process_sigma_dimension: float = 1e-3
     initial_sigma_linear: tuple[float | None, float, float, float] = (None, 1.0, 1.0, 2.0)
     initial_sigma_angular: tuple[float | None, float, float, float] = (None, 2.0, 5.0, 20.0)
@@ -255,6 +261,19 @@ class FusionModel:
             init = prm.initial_sigma_linear if c in LINEAR_DOFS else prm.initial_sigma_angular
             s0 = init[0] if init[0] is not None else sz[c]
             p0[c] = np.diag([s0 * s0, init[1] ** 2, init[2] ** 2, init[3] ** 2])
+        # Prior rates no wider than the model limits (the saturation step's assumption: the
+        # person moves within them): a Gaussian prior whose sigma is the largest admissible
+        # |rate| is over-dispersed w.r.t. any distribution on the admissible box, so the
+        # posterior stays conservative while the track-start transient of the bounds shrinks.
+        lim = self.limits.arrays()
+        vabs = np.maximum(np.abs(lim["vel_min"]), np.abs(lim["vel_max"]))
+        aabs = np.maximum(np.abs(lim["acc_min"]), np.abs(lim["acc_max"]))
+        # x, y limits are body-frame (forward / lateral) speeds: a world-frame rate is at most
+        # their norm; their accelerations add the turning terms, so x, y keep the configured prior
+        vabs[list(LINEAR_DOFS)] = math.hypot(vabs[LINEAR_DOFS[0]], vabs[LINEAR_DOFS[1]])
+        aabs[list(LINEAR_DOFS)] = math.inf
+        p0[:N_DOF, 1, 1] = np.minimum(p0[:N_DOF, 1, 1], np.square(vabs))
+        p0[:N_DOF, 2, 2] = np.minimum(p0[:N_DOF, 2, 2], np.square(aabs))
         from safe_traj.human.fusion.gating import ik_dependency  # local: gating imports this module
 
         dep = ik_dependency(self.human_model)
