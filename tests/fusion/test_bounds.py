@@ -134,3 +134,23 @@ def test_bounds_hold_from_track_start(motion):
     assert np.linalg.norm(log.true_vel[0], axis=-1).max() > 0.1  # moving at track start
     assert (log.pos_err() <= log.pos_bound).mean() >= 0.995
     assert (log.vel_err() <= log.vel_bound).mean() >= 0.995
+
+
+def test_estimate_kinematics_match_the_model():
+    """make_estimate's points/velocities are the model's FK exactly; accelerations (with the
+    forward-difference J') agree with the exact drift of ``point_kinematics`` to 1e-3 m/s^2."""
+    from safe_traj.human.fusion.bounds import make_estimate
+
+    hm = HumanModel()
+    fm = FusionModel(hm, HumanLimits.ragaglia2018(), FusionParams(), n_sensors=1)
+    data = TrackData(fm)
+    rng = np.random.default_rng(11)
+    p, v = _random_state(rng)
+    initialise(fm, data, p, np.asarray(hm.dimensions.as_vector()), 0.0)
+    data.S[:N_DOF, 1] = v
+    data.S[:N_DOF, 2] = rng.uniform(-1, 1, N_DOF)
+    e = make_estimate(fm, data, hm, 0.0, 0)
+    pos, vel, acc = hm.point_kinematics(p, v, data.S[:N_DOF, 2])
+    np.testing.assert_allclose(e.points, pos, atol=1e-12)
+    np.testing.assert_allclose(e.point_velocities, vel, atol=1e-12)
+    np.testing.assert_allclose(e.point_accelerations, acc, atol=1e-3)

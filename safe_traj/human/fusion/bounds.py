@@ -1,7 +1,8 @@
 """The fusion output: a :class:`~safe_traj.human.state.HumanEstimate` with error bounds.
 
 Cartesian skeleton points, velocities and accelerations come from the model's forward
-kinematics at the (saturated) joint estimate with the estimated segment lengths.
+kinematics at the (saturated) joint estimate with the estimated segment lengths
+(velocities J p', accelerations J p'' + J' p' with J' the forward difference below).
 
 Error bounds delta_y (m) and delta_y' (m/s) per skeleton point, used by the occupancy
 predictors as the measurement-error enlargements of Ragaglia / Pereira & Althoff:
@@ -102,11 +103,20 @@ def error_bounds(model: FusionModel, data: TrackData, J: np.ndarray, A: np.ndarr
     return dy, dv + prm.velocity_model_error_mps
 
 
+def kinematics_for_bounds(human_model: HumanModel, p: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (9, 3) at p, point Jacobians J(p) (9, 3, 12) and A = dJ/dt along v (9, 3, 12),
+    from ONE batched forward-kinematics pass at p and p + h v (forward difference,
+    h = ``JDOT_STEP_S``; first-order exact, like the bound). Uses the model's Jacobian of a
+    frames batch (``HumanModel._jacobians``, same package) to share the pass with the points."""
+    fr = human_model.frames(np.stack([p, p + JDOT_STEP_S * v]))
+    Jb = human_model._jacobians(fr)
+    return fr.points[0], Jb[0], (Jb[1] - Jb[0]) / JDOT_STEP_S
+
+
 def jacobian_and_rate(human_model: HumanModel, p: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Point Jacobians J(p) (9, 3, 12) and A = dJ/dt along v, by one batched evaluation at p and
-    p + h v (forward difference, h = ``JDOT_STEP_S``; first-order exact, like the bound)."""
-    Jb = human_model.point_jacobians(np.stack([p, p + JDOT_STEP_S * v]))
-    return Jb[0], (Jb[1] - Jb[0]) / JDOT_STEP_S
+    """J(p) and A = dJ/dt along v (see :func:`kinematics_for_bounds`)."""
+    _, J, A = kinematics_for_bounds(human_model, p, v)
+    return J, A
 
 
 def make_estimate(
@@ -129,8 +139,11 @@ def make_estimate(
     p = S[:N_DOF, 0].copy()
     v = S[:N_DOF, 1].copy()
     a = S[:N_DOF, 2].copy()
-    pos, vel, acc = human_model.point_kinematics(p, v, a)
-    J, A = jacobian_and_rate(human_model, p, v)
+    pos, J, A = kinematics_for_bounds(human_model, p, v)
+    vel = J @ v
+    # J p'' + J' p'; J' from the forward difference (error O(h |p'|^2 |r|) ~ 1e-4 m/s^2, far
+    # below the acceleration estimate's own error): avoids a third kinematics pass per tick
+    acc = J @ a + A @ v
     dy, dv = error_bounds(model, data, J, A)
     if mismatch is not None:
         dy = dy + mismatch
