@@ -24,8 +24,11 @@ Re-using one noisy frame n times counts its noise n times, so the saw-tooth filt
 is optimistic by up to ~H_n = 1 + 1/2 + ... + 1/n. The error bounds
 (:func:`safe_traj.human.fusion.bounds.error_bounds`) inflate the covariance by
 ``FusionParams.covariance_inflation`` (1.5) and use k = 3: on the synthetic scenes of
-``tests/fusion`` the point errors of the saw-tooth filter reach 2.65 sqrt(trace) at the 99.9 %
-level (1.65 with ``reuse="once"``), and the stated bounds hold on >= 99.5 % of point-ticks.
+``tests/fusion`` the point position errors of the saw-tooth filter reach 2.1-2.4 sqrt(trace)
+at the 99.9 % level (1.4-1.6 with ``reuse="once"``, whose covariance is ~2x larger), below the
+Gaussian worst case 3.29 (see :mod:`safe_traj.human.fusion.bounds`): the joint-space filter
+ignores the correlation of the IK errors of channels read from the same points, which makes
+its Cartesian covariance conservative; the stated bounds hold on >= 99.5 % of point-ticks.
 
 Latency (an extension of the paper). A frame captured at t_c and used at filter time t has
 age a = t - t_c. Instead of treating it as a measurement of p(t) (which lags by a * p'), the
