@@ -25,7 +25,7 @@ is optimistic by up to ~H_n = 1 + 1/2 + ... + 1/n. The error bounds
 (:func:`safe_traj.human.fusion.bounds.error_bounds`) inflate the covariance by
 ``FusionParams.covariance_inflation`` (1.5) and use k = 3: on the synthetic scenes of
 ``tests/fusion`` the point position errors of the saw-tooth filter reach 2.1-2.4 sqrt(trace)
-at the 99.9 % level (1.4-1.6 with ``reuse="once"``, whose covariance is ~2x larger), below the
+at the 99.9 % level (1.4-1.6 with ``reuse="once"``, whose covariance trace is ~3x larger), below the
 Gaussian worst case 3.29 (see :mod:`safe_traj.human.fusion.bounds`): the joint-space filter
 ignores the correlation of the IK errors of channels read from the same points, which makes
 its Cartesian covariance conservative; the stated bounds hold on >= 99.5 % of point-ticks.
