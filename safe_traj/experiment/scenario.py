@@ -92,9 +92,9 @@ backward_speed = 0.0     # m/s of backward walking allowed on top of Table 1
 
 [sensing]
 # "fusion": simulated depth sensors + the Kalman fusion of Ragaglia et al. section 4; "truth": the
-# ground truth delayed by latency_s with bounded noise and exactly those bounds (see the report in
-# simulation.py: the fusion's current 3-sigma bounds, ~0.25 m and ~2 m/s, make every predicted
-# volume engulf the cell, so the default demonstrates the controllers with the bounded-noise model)
+# ground truth delayed by latency_s with bounded noise and exactly those bounds (see simulation.py:
+# with the fusion's 3-sigma bounds, ~0.12 m and ~0.66 m/s, the predicted volumes still stop the
+# robot near the worker, so the default demonstrates the controllers with the bounded-noise model)
 mode = "truth"
 sensors = 2
 rate_hz = 30.0
@@ -105,7 +105,7 @@ outlier_prob = 0.0
 truth_position_error_m = 0.03    # truth mode: noise bound on the points (m) ...
 truth_velocity_error_mps = 0.10  # ... and on their velocities (m/s), also the estimate's bounds
 fusion_bound_sigma = 3.0         # fusion mode: k of the filter's k-sigma error bounds
-fusion_covariance_inflation = 3.0
+fusion_covariance_inflation = 1.5
 
 [[human]]
 behaviour = "scripted"
@@ -266,7 +266,7 @@ class SensingConfig:
     truth_position_error_m: float = 0.03
     truth_velocity_error_mps: float = 0.10
     fusion_bound_sigma: float = 3.0
-    fusion_covariance_inflation: float = 3.0
+    fusion_covariance_inflation: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -470,7 +470,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
                          truth_position_error_m=t.number("truth_position_error_m", 0.03, 0.0, 0.3, unit="m"),
                          truth_velocity_error_mps=t.number("truth_velocity_error_mps", 0.10, 0.0, 2.0, unit="m/s"),
                          fusion_bound_sigma=t.number("fusion_bound_sigma", 3.0, 0.0, 10.0, lo_open=True),
-                         fusion_covariance_inflation=t.number("fusion_covariance_inflation", 3.0, 0.0, 10.0, lo_open=True))
+                         fusion_covariance_inflation=t.number("fusion_covariance_inflation", 1.5, 0.0, 10.0, lo_open=True))
     t.done()
 
     raw_h = root.raw("human", None)
