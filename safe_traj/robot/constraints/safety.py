@@ -199,23 +199,15 @@ class SafetyConstraintBuilder:
 
         # ---- all rows, (L, K, n): eq. (12) evaluated at every vertex for every link -----------
         D = Vall[None, :, :] - A[:, None, :]  # (L, K, 3)
-        # both rows of eq. (12) in one product: D @ [J_a | J_b], then - (r_b - r_a)^T J_a on the second
-        Jab = np.concatenate((Ja, Jb), axis=2)  # (L, 3, 2n)
-        R = D @ Jab  # (L, K, 2n)
-        R *= Ts
-        R[:, :, n:] -= (Ts * (AB[:, None, :] @ Ja))  # broadcast over K
-        R1 = R[:, :, :n]
-        R2 = R[:, :, n:]
+        R1 = D @ Ja  # (L, K, n): (r - r_a)^T J_a
+        R2 = D @ Jb
+        R2 -= AB[:, None, :] @ Ja  # - (r_b - r_a)^T J_a
+        R1 *= Ts
+        R2 *= Ts
         w_mid = 0.5 * (w_lo + w_hi)
         w_rad = 0.5 * (w_hi - w_lo)
-        wm = np.concatenate((w_mid, w_mid))
-        wr = np.concatenate((w_rad, w_rad))
-        RW = R * wm
-        RA = np.abs(R)
-        RA *= wr
-        RW += RA  # per-element max of c_i w_i over the box; summed per row below
-        worst1 = RW[:, :, :n].sum(axis=2)  # (L, K): max of the row over the w box
-        worst2 = RW[:, :, n:].sum(axis=2)
+        worst1 = R1 @ w_mid + np.abs(R1) @ w_rad  # (L, K): max of the row over the w box
+        worst2 = R2 @ w_mid + np.abs(R2) @ w_rad
 
         # ---- lower bound on each pair's separation (bounding spheres) ------------------------
         AC = centres[None, :, :] - A[:, None, :]  # (L, V, 3)
