@@ -23,11 +23,10 @@ One tick at time ``t = k Δt``:
 
 **Default sensing.** The embedded scenario uses ``mode = "truth"`` (ground truth delayed by the
 latency, with bounded noise and exactly those bounds). With ``--sensing fusion`` the full chain of
-simulated depth sensors and the Kalman fusion runs: its 3-sigma bounds (median about 0.12 m on the
-points and 0.66 m/s on their velocities with ``fusion_covariance_inflation = 1.5``; 0.16 m and
-0.92 m/s at 3) still inflate the Ragaglia volumes over the 0.43 s horizon enough that the robot is
-stopped about 24 % of the time near the worker and does not finish the cycle in the default
-scenario (0 of 2 pieces, 0 contacts, 0 violations), against 2 of 2 with truth sensing. The two
+simulated depth sensors and the Kalman fusion runs: its 3-sigma bounds still inflate the Ragaglia
+volumes over the 0.43 s horizon enough that the robot is stopped about 24 % of the time near the
+worker and does not finish the cycle in the default scenario (0 of 2 pieces, 0 contacts,
+0 violations; ``safe-traj run --sensing fusion``), against 2 of 2 with truth sensing. The two
 fusion knobs are exposed in ``[sensing]``.
 
 A run is a pure function of ``(scenario, seed)``: every random draw comes from generators
