@@ -366,8 +366,11 @@ class RobotModel:
         then only allows motion back inside (or brakes), so the robot is never stuck forever.
         """
         n = self.nq
-        q = np.asarray(q)
-        v = np.asarray(v)
+        try:
+            q = np.asarray(q, dtype=float)
+            v = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            return "q and qdot must be numeric arrays"
         if q.shape != (n,):
             return f"q has shape {q.shape}, expected ({n},)"
         if v.shape != (n,):

@@ -107,32 +107,9 @@ class SafetyRows:
 
 
 @dataclass
-class _Buffers:
-    C: np.ndarray
-    f: np.ndarray
-    link: np.ndarray
-    volume: np.ndarray
-    count: int = 0
-
-    def ensure(self, extra: int) -> None:
-        need = self.count + extra
-        cap = self.f.shape[0]
-        if need <= cap:
-            return
-        new = max(need, 2 * cap)
-        n = self.C.shape[1]
-        for name, shape in (("C", (new, n)), ("f", (new,)), ("link", (new,)), ("volume", (new,))):
-            old = getattr(self, name)
-            arr = np.empty(shape, dtype=old.dtype)
-            arr[: self.count] = old[: self.count]
-            setattr(self, name, arr)
-
-
-@dataclass
 class SafetyWorkspace:
-    """Per-controller data of the builder (allocated once, grows only when needed)."""
+    """Per-controller data of the builder: the coal shapes cached across ticks."""
 
-    buffers: _Buffers
     cache: VolumeCollisionCache = field(default_factory=VolumeCollisionCache)
 
 
@@ -148,10 +125,8 @@ class SafetyConstraintBuilder:
         self._moving = model.moving_capsules
         self._radii = model.capsule_radii
 
-    def create_workspace(self, capacity: int = 512) -> SafetyWorkspace:
-        n = self.model.nq
-        return SafetyWorkspace(_Buffers(np.empty((capacity, n)), np.empty(capacity),
-                                        np.empty(capacity, dtype=np.int32), np.empty(capacity, dtype=np.int32)))
+    def create_workspace(self) -> SafetyWorkspace:
+        return SafetyWorkspace()
 
     def link_shapes(self) -> LinkShapes:
         return LinkShapes(self._radii, self._lengths)
@@ -172,9 +147,9 @@ class SafetyConstraintBuilder:
         ws.cache.begin_tick()
         links_idx = self._moving
         nvol = len(volumes)
-        empty = SafetyRows(ws.buffers.C[:0], ws.buffers.f[:0], ws.buffers.link[:0], ws.buffers.volume[:0])
         if nvol == 0 or links_idx.size == 0:
-            return empty
+            n0 = data.q.shape[0]
+            return SafetyRows(np.zeros((0, n0)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         n = data.q.shape[0]
         L = links_idx.size
         A = data.r_a[links_idx]  # (L, 3)

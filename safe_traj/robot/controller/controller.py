@@ -204,8 +204,6 @@ class SafeTrajectoryController:
         p = self.params
         model = self.model
         dt = p.dt
-        q = np.asarray(q, dtype=float) if isinstance(q, np.ndarray) or q is not None else q
-        qdot = np.asarray(qdot, dtype=float)
         problem = model.check_state(q, qdot)
         if problem is None:
             problem = (reference.problem(self._trusted_rotation) if isinstance(reference, TaskReference)
@@ -216,6 +214,8 @@ class SafeTrajectoryController:
             problem = _volumes_problem(volumes)
         if problem is not None:
             return self._brake(q, qdot, diag, BRAKE_INVALID_INPUT, problem)
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
 
         # 1. kinematics
         t = time.perf_counter()
