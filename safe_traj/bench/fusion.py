@@ -16,10 +16,8 @@ simulation runs before the timed loop (frames are pre-generated), so only estima
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import tempfile
 import time
 
 import numpy as np
@@ -136,9 +134,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"outliers injected {result['injected_outliers']}, glitch frames gated {dg.glitch_frames}")
     print(f"1-min load average {result['loadavg_1min']:.2f} (on a shared machine timings scale with it)")
     if args.json:
-        d = os.path.dirname(os.path.abspath(args.json))
-        fd, tmp = tempfile.mkstemp(dir=d, suffix=".json.tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump(result, f, indent=2)
-        os.replace(tmp, args.json)
+        from safe_traj.atomic_file import write_json_file_atomic
+
+        write_json_file_atomic(args.json, result)
     return 0

@@ -15,10 +15,7 @@ per-point Kalman filter, so the predictors see realistic states. Reported:
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import platform
-import tempfile
 import time
 from pathlib import Path
 
@@ -143,9 +140,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"  vertices: cartesian {res['cartesian_vertices']} in {res['cartesian_volumes']} volumes"
           + "".join(f", {n} {res.get(n + '_vertices_mean', 0):.0f} mean" for n in ("ragaglia", "js")))
     if args.json:
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(args.json)) or ".", prefix=".occ.")
-        with os.fdopen(fd, "w") as fh:
-            json.dump(res, fh, indent=2)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600
-        os.replace(tmp, args.json)
+        from safe_traj.atomic_file import write_json_file_atomic
+
+        write_json_file_atomic(args.json, res)
     return 0

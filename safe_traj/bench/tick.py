@@ -12,10 +12,8 @@ ProxQP, DAQP and quadprog for comparison (the tick itself uses ProxQP directly, 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import tempfile
 import time
 
 import numpy as np
@@ -170,8 +168,6 @@ def _print_table(out: dict) -> None:
 
 
 def _write_json(path: str, obj: dict) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, suffix=".json.tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(obj, f, indent=2)
-    os.replace(tmp, path)
+    from safe_traj.atomic_file import write_json_file_atomic
+
+    write_json_file_atomic(path, obj)

@@ -32,13 +32,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
+
+from safe_traj.atomic_file import atomic_path, write_text_atomic
 
 from safe_traj.errors import ConfigurationError, SafeTrajError
 from safe_traj.geometry.distance import point_hull_distance
@@ -507,11 +507,7 @@ def run_conformance(paths: Sequence[str | Path], cfg: ConformanceConfig, show_pr
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)  # mkstemp creates 0600
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
 
 
 def _csv(rows: list[dict[str, Any]]) -> str:
@@ -614,12 +610,11 @@ def plot(res: ConformanceResult, path: Path) -> None:
     ax2.set_yscale("log")
     ax2.grid(True, alpha=0.3)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.chmod(tmp, 0o644)  # mkstemp creates 0600
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=120)
+    finally:
+        plt.close(fig)
 
 
 def write_outputs(res: ConformanceResult, out_dir: Path, make_plot: bool = True) -> dict[str, Path]:

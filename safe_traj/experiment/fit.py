@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -189,14 +187,9 @@ def preset_toml(res: FitResult) -> str:
 
 def write_preset(res: FitResult, path: str | Path) -> Path:
     """Write :func:`preset_toml` atomically to ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(preset_toml(res))
-    os.chmod(tmp, 0o644)  # mkstemp creates 0600
-    os.replace(tmp, path)
-    return path
+    from safe_traj.atomic_file import write_text_atomic
+
+    return write_text_atomic(path, preset_toml(res))
 
 
 def load_joint_bounds(path: str | Path) -> dict[str, dict[str, float]]:

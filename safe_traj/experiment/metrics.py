@@ -30,14 +30,15 @@ the row's norm) while the controller was not braking.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
+
+from safe_traj.atomic_file import write_text_atomic
 
 from safe_traj.geometry.distance import (
     LinkShapes,
@@ -79,22 +80,7 @@ NEAR_DISTANCE = 0.5
 
 # ============================================================================ atomic files
 def _atomic_write_text(path: Path, text: str) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
-    try:
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be shared
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_text_atomic(path, text)
 
 
 def _jsonable(x: Any) -> Any:
@@ -121,25 +107,12 @@ def write_json_atomic(path: str | Path, obj: Any) -> None:
 
 def write_csv_atomic(path: str | Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
     """Write a header + rows CSV atomically (floats with repr precision, booleans as 0/1)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
-    try:
-        os.chmod(tmp, 0o644)
-        with os.fdopen(fd, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(header)
-            for r in rows:
-                w.writerow([int(v) if isinstance(v, (bool, np.bool_)) else v for v in r])
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header)
+    for r in rows:
+        w.writerow([int(v) if isinstance(v, (bool, np.bool_)) else v for v in r])
+    write_text_atomic(path, buf.getvalue())
 
 
 def read_metrics(run_dir: str | Path) -> dict[str, Any]:

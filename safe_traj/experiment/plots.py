@@ -248,18 +248,12 @@ def _metrics(run_dir: Path) -> dict[str, Any]:
 
 
 def _save(fig: Any, out: str | Path) -> Path:
-    import os
-    import tempfile
+    from safe_traj.atomic_file import atomic_path
 
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=str(out.parent))
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, out)
+        with atomic_path(out, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return out

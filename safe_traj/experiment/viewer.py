@@ -19,7 +19,6 @@ from __future__ import annotations
 import base64
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -244,12 +243,9 @@ def write_static_html(run_dir: str | Path, out: str | Path, **kw: Any) -> Path:
     anim = build_replay(vis, run_dir, **kw)
     vis.set_animation(anim, play=True, repetitions=0)
     html = vis.window.static_html()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(html)
-    os.replace(tmp, out)
-    return out
+    from safe_traj.atomic_file import write_text_atomic
+
+    return write_text_atomic(out, html)
 
 
 def replay_run(run_dir: str | Path) -> meshcat.Visualizer:

@@ -49,7 +49,6 @@ from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.distance import (
     LinkShapes,
     VolumeCollisionCache,
-    VolumeShape,
     capsule_volume_distance,
     segment_segment_distance,
     segment_transform,
@@ -148,9 +147,8 @@ class SafetyConstraintBuilder:
         links_idx = self._moving
         nvol = len(volumes)
         if nvol == 0 or links_idx.size == 0:
-            n0 = data.q.shape[0]
-            return SafetyRows(np.zeros((0, n0)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
-        n = data.q.shape[0]
+            return SafetyRows(np.zeros((0, data.q.shape[0])), np.zeros(0), np.zeros(0, dtype=np.int64),
+                              np.zeros(0, dtype=np.int64))
         L = links_idx.size
         A = data.r_a[links_idx]  # (L, 3)
         B = data.r_b[links_idx]
