@@ -49,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from safe_traj.errors import ConfigurationError
-    from safe_traj.experiment import motion as motions
-    from safe_traj.experiment.sensors import SensorRig, default_two_sensor_rig
+    from safe_traj.sim import motion as motions
+    from safe_traj.sim.sensors import SensorRig, default_two_sensor_rig
     from safe_traj.human.fusion.bounds import make_estimate
     from safe_traj.human.fusion.kalman import FusionModel, FusionParams, predict, update
     from safe_traj.human.fusion.saturation import saturate

@@ -69,7 +69,7 @@ def _time_calls(fn, items, repeat_first: int = 20) -> list[float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from safe_traj.experiment.conformance import _make_expensive, _median_dimensions, available_models, joint_estimate
+    from safe_traj.analysis.conformance import _make_expensive, _median_dimensions, available_models, joint_estimate
     from safe_traj.human.estimation_offline import filter_recording
     from safe_traj.human.model import HumanModel
     from safe_traj.human.occupancy.cartesian import CartesianPredictor

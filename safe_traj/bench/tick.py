@@ -65,8 +65,8 @@ def _stats(x: np.ndarray) -> dict[str, float]:
 
 def run(args: argparse.Namespace) -> int:
     from safe_traj.errors import ConfigurationError
-    from safe_traj.experiment.demo import initial_configuration
-    from safe_traj.experiment.path import ProgressClock, irb140_demo_path
+    from safe_traj.demo import initial_configuration
+    from safe_traj.sim.path import ProgressClock, irb140_demo_path
     from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController
     from safe_traj.robot.model import RobotModel
 

@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
-    from safe_traj.experiment.campaign import load_campaign, make_specs, run_campaign
+    from safe_traj.analysis.campaign import load_campaign, make_specs, run_campaign
 
     text, camp = load_campaign(args.config)
     out = Path(args.out) if args.out else Path("campaigns") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")

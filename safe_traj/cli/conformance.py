@@ -50,7 +50,7 @@ def _parse_intervals(text: str) -> tuple[tuple[float, float], ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from safe_traj.experiment.conformance import ConformanceConfig, run_conformance, write_outputs
+    from safe_traj.analysis.conformance import ConformanceConfig, run_conformance, write_outputs
     from safe_traj.human.occupancy.cartesian import CartesianParameters
 
     models = tuple(m.strip() for m in args.models.split(",") if m.strip())
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
                             volume_samples=args.volume_samples, max_frames=args.max_frames, seed=args.seed, **kw)
     res = run_conformance(args.paths, cfg, show_progress=not args.quiet)
     files = write_outputs(res, args.out, make_plot=not args.no_plot)
-    from safe_traj.experiment.conformance import table1_markdown, table2_markdown
+    from safe_traj.analysis.conformance import table1_markdown, table2_markdown
 
     print(table1_markdown(res).split("\nData quality")[0])
     print(table2_markdown(res))

@@ -10,7 +10,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from safe_traj.experiment.demo import run_demo
+    from safe_traj.demo import run_demo
 
     summary = run_demo(duration=args.duration)
     print("safe-traj demo: ABB IRB 140 pick-and-place, a 0.24 x 0.4 x 0.7 m box walks into the cell at 0.5 m/s")

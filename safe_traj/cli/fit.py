@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from safe_traj.experiment.fit import FitConfig, fit_recordings, write_preset
+    from safe_traj.analysis.fit import FitConfig, fit_recordings, write_preset
     from safe_traj.human.model import POINTS
 
     cfg = FitConfig(quantile=args.quantile, margin=args.margin, joint=not args.no_joint, max_frames=args.max_frames)

@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.experiment.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES
+from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build_scenario(args: argparse.Namespace):
-    from safe_traj.experiment.scenario import load_scenario
+    from safe_traj.sim.scenario import load_scenario
 
     sc = load_scenario(args.config)
     sc = sc.with_overrides(controller=args.controller, predictor=args.predictor, behaviour=args.behaviour)
@@ -48,7 +48,7 @@ def build_scenario(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     if getattr(args, "print_config", False):
-        from safe_traj.experiment.scenario import DEFAULT_SCENARIO_TOML
+        from safe_traj.sim.scenario import DEFAULT_SCENARIO_TOML
 
         print(DEFAULT_SCENARIO_TOML, end="")
         return 0
@@ -58,11 +58,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"--duration must be > 0 s, got {args.duration}")
     sc = build_scenario(args)
     out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
-    from safe_traj.experiment.simulation import run_simulation
+    from safe_traj.sim.loop import run_simulation
 
     observer = None
     if args.view:
-        from safe_traj.experiment.viewer import LiveViewer
+        from safe_traj.viewer import LiveViewer
 
         observer = LiveViewer(sc)
         print(f"safe-traj run: meshcat at {observer.url}", file=sys.stderr)
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     m = res.metrics
     if not args.no_plots:
         try:
-            from safe_traj.experiment.plots import plot_run
+            from safe_traj.analysis.plots import plot_run
 
             plot_run(out)
         except ImportError as exc:  # pragma: no cover - plots are optional

@@ -26,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"run folder not found: {str(rd)!r}")
     if args.frames < 2:
         raise ConfigurationError(f"--frames must be >= 2, got {args.frames}")
-    from safe_traj.experiment import viewer
+    from safe_traj import viewer
 
     if args.html:
         out = viewer.write_static_html(rd, args.html, max_frames=args.frames)

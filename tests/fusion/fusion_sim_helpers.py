@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safe_traj.experiment.sensors import SensorRig
+from safe_traj.sim.sensors import SensorRig
 from safe_traj.human.fusion.kalman import FusionModel, FusionParams
 from safe_traj.human.fusion.tracker import HumanTracker
 from safe_traj.human.limits import HumanLimits

@@ -127,8 +127,8 @@ def test_bounds_hold_from_track_start(motion):
     when the track starts, is inside the stated bounds on >= 99.5 % of point-ticks of the
     first second."""
     import fusion_sim_helpers as H
-    from safe_traj.experiment import motion as M
-    from safe_traj.experiment.sensors import default_two_sensor_rig
+    from safe_traj.sim import motion as M
+    from safe_traj.sim.sensors import default_two_sensor_rig
 
     log = H.run(H.make_tracker(2), default_two_sensor_rig(5), getattr(M, motion)(), 1.0)
     assert np.linalg.norm(log.true_vel[0], axis=-1).max() > 0.1  # moving at track start

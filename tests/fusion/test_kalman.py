@@ -8,8 +8,8 @@ import pytest
 
 from fusion_sim_helpers import make_tracker, run
 from safe_traj.errors import ConfigurationError, InputError
-from safe_traj.experiment.motion import arm_waving, walk_past
-from safe_traj.experiment.sensors import SensorRig, default_two_sensor_rig
+from safe_traj.sim.motion import arm_waving, walk_past
+from safe_traj.sim.sensors import SensorRig, default_two_sensor_rig
 from safe_traj.human.fusion.kalman import (
     N_CHANNELS,
     FusionModel,

@@ -5,7 +5,7 @@ counted. Skips cleanly when the data is absent.
 Recordings are read with ``safe_traj.human.recordings.read_recording``; its data-quality report
 (``report.glitch``, the recordings' single-frame jumps) is the ground truth the gate is scored
 against, and the motion reaches the simulated sensors through the replay hook
-:func:`safe_traj.experiment.motion.replay_from_recording`.
+:func:`safe_traj.sim.motion.replay_from_recording`.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from safe_traj.experiment.motion import replay_from_recording
-from safe_traj.experiment.sensors import SensorRig, looking_at
+from safe_traj.sim.motion import replay_from_recording
+from safe_traj.sim.sensors import SensorRig, looking_at
 from safe_traj.human.fusion.kalman import FusionModel, FusionParams
 from safe_traj.human.fusion.tracker import HumanTracker
 from safe_traj.human.limits import DofBounds, HumanLimits

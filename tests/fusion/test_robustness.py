@@ -11,8 +11,8 @@ import pytest
 
 from fusion_sim_helpers import make_tracker, run
 from safe_traj.errors import InputError
-from safe_traj.experiment.motion import arm_waving, reach_and_turn
-from safe_traj.experiment.sensors import SensorRig, default_two_sensor_rig
+from safe_traj.sim.motion import arm_waving, reach_and_turn
+from safe_traj.sim.sensors import SensorRig, default_two_sensor_rig
 from safe_traj.human.fusion.measurement import SkeletonFrame
 from safe_traj.human.model import HumanModel, PointIndex
 

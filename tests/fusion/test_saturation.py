@@ -114,7 +114,7 @@ def test_coupled_shoulder_alpha3_follows_alpha1_alpha2():
 
 # ----------------------------------------------------------------------------- closed loop
 from fusion_sim_helpers import make_tracker  # noqa: E402
-from safe_traj.experiment.motion import arm_waving  # noqa: E402
+from safe_traj.sim.motion import arm_waving  # noqa: E402
 from safe_traj.human.fusion.measurement import SkeletonFrame  # noqa: E402
 from safe_traj.human.model import HumanModel  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""Simulated depth sensors and ground-truth motion sources (safe_traj.experiment.sensors/motion)."""
+"""Simulated depth sensors and ground-truth motion sources (safe_traj.sim.sensors/motion)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from safe_traj.errors import ConfigurationError, InputError
-from safe_traj.experiment.motion import (
+from safe_traj.sim.motion import (
     FunctionMotion,
     ReplayMotion,
     arm_waving,
@@ -19,7 +19,7 @@ from safe_traj.experiment.motion import (
     replay_from_recording,
     walk_past,
 )
-from safe_traj.experiment.sensors import (
+from safe_traj.sim.sensors import (
     DepthSensorSpec,
     SensorRig,
     default_two_sensor_rig,

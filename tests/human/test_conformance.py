@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from safe_traj.cli import main
-from safe_traj.experiment import conformance as C
+from safe_traj.analysis import conformance as C
 from safe_traj.human.estimation_offline import KalmanParameters
 from safe_traj.human.occupancy.cartesian import CartesianParameters
 from tests.human.test_recordings import IDX, smooth_motion, write_vicon

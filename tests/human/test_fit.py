@@ -7,7 +7,7 @@ import pytest
 
 from safe_traj.cli import main
 from safe_traj.errors import ConfigurationError
-from safe_traj.experiment.fit import FitConfig, fit_recordings, load_joint_bounds, write_preset
+from safe_traj.analysis.fit import FitConfig, fit_recordings, load_joint_bounds, write_preset
 from safe_traj.human.occupancy.cartesian import CartesianParameters
 from tests.human.test_recordings import IDX, write_vicon
 from tests.human.occupancy_helpers import nominal_points
@@ -68,7 +68,7 @@ def test_preset_round_trip_joint_tables_and_cli(tmp_path, capsys):
 
 
 def test_fitted_preset_contains_its_own_data(tmp_path):
-    from safe_traj.experiment.conformance import ConformanceConfig, run_conformance
+    from safe_traj.analysis.conformance import ConformanceConfig, run_conformance
 
     f = _write(tmp_path, "a.csv", _motion(300))
     res = fit_recordings([f], FitConfig(quantile=1.0, margin=1.5, joint=False))

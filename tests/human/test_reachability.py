@@ -16,7 +16,7 @@ from human_sim_helpers import random_state, simulate
 from safe_traj.errors import InputError
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import N_DOF, THETA, X, Y
-from safe_traj.human.occupancy.sweep import hull_vertices
+from safe_traj.geometry.sweep import hull_vertices
 from safe_traj.human.reachability import (
     acceleration_bounded_intervals, base_displacement_polygon, extreme_position, paper_base_set,
     pereira_intervals, velocity_bounded_intervals,

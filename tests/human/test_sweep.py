@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from safe_traj.errors import InputError
 from safe_traj.geometry.distance import point_hull_distance
-from safe_traj.human.occupancy.sweep import (
+from safe_traj.geometry.sweep import (
     SweptSet, arc_subdivision, hull_vertices, rotation_levels, segment_enclosure, sweep_lin, sweep_rot,
     sweep_rot_enclosure, sweep_rot_labeled,
 )
@@ -113,7 +113,7 @@ def test_swept_set_accumulates_slack_and_hulls() -> None:
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.just(0.0) | st.floats(1e-3, 2.0), st.sampled_from([0.0, 5e-3]))
 def test_labeled_sweep_encloses_each_set(seed: int, span: float, sag: float) -> None:
-    from safe_traj.human.occupancy.sweep import sweep_rot_labeled
+    from safe_traj.geometry.sweep import sweep_rot_labeled
 
     rng = np.random.default_rng(seed)
     sets = [rng.normal(size=(int(rng.integers(1, 5)), 3)) for _ in range(3)]

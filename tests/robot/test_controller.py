@@ -18,8 +18,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from safe_traj.experiment.demo import MovingBox, initial_configuration
-from safe_traj.experiment.path import irb140_demo_path
+from safe_traj.demo import MovingBox, initial_configuration
+from safe_traj.sim.path import irb140_demo_path
 from safe_traj.geometry.distance import point_hull_distance, segment_segment_distance
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.constraints.safety import SafetyConstraintBuilder

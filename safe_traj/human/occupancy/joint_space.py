@@ -53,7 +53,7 @@ from safe_traj.human.model import (
 )
 from safe_traj.human.occupancy.base import check_interval, group_name
 from safe_traj.human.occupancy.ragaglia import arm_chain
-from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, SweptSet
+from safe_traj.geometry.sweep import DEFAULT_MAX_ARC, SweptSet
 from safe_traj.human.reachability.joint import pereira_intervals
 from safe_traj.human.state import HumanEstimate
 

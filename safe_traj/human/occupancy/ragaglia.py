@@ -73,7 +73,7 @@ from safe_traj.human.model import (
     BODY_PARTS, L1, L2, L3, L4, PART_POINTS, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel, PointIndex,
 )
 from safe_traj.human.occupancy.base import check_interval, group_name
-from safe_traj.human.occupancy.sweep import (
+from safe_traj.geometry.sweep import (
     DEFAULT_MAX_ARC, hull_vertices, rotation_levels,
 )
 from safe_traj.human.reachability.joint import acceleration_bounded_intervals, velocity_bounded_intervals

@@ -33,7 +33,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from safe_traj.human.limits import HumanLimits
-from safe_traj.human.occupancy.sweep import DEFAULT_MAX_ARC, hull_vertices, sweep_rot
+from safe_traj.geometry.sweep import DEFAULT_MAX_ARC, hull_vertices, sweep_rot
 from safe_traj.human.reachability.joint import _check_times, extreme_position
 
 _EZ = np.array([0.0, 0.0, 1.0])

@@ -86,7 +86,7 @@ def fit_recordings(paths: Sequence[str | Path], cfg: FitConfig | None = None) ->
     for f in files:
         rec = read_recording(f)
         if cfg.max_frames is not None:
-            from safe_traj.experiment.conformance import _truncate_report
+            from safe_traj.analysis.conformance import _truncate_report
             from safe_traj.human.recordings import Recording
 
             n = cfg.max_frames
@@ -141,7 +141,7 @@ def fit_recordings(paths: Sequence[str | Path], cfg: FitConfig | None = None) ->
 def _joint_rates(tr: Any, stride: int) -> tuple[np.ndarray, np.ndarray]:
     """Joint velocities at usable frames (every ``stride``-th) and accelerations from finite
     differences of consecutive usable frames' velocities."""
-    from safe_traj.experiment.conformance import _median_dimensions
+    from safe_traj.analysis.conformance import _median_dimensions
     from safe_traj.human.model import inverse_kinematics
 
     usable = tr.frame_usable()

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from safe_traj.experiment.scenario import Scenario, parse_scenario
+from safe_traj.sim.scenario import Scenario, parse_scenario
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "hrc-mocap"
 

@@ -188,7 +188,7 @@ def draw_volumes(node: Any, volumes: Sequence[dict[str, Any]]) -> None:
 
 # ============================================================================ replay of a run folder
 def _read_run(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    from safe_traj.experiment.plots import read_ticks, read_volumes
+    from safe_traj.analysis.plots import read_ticks, read_volumes
 
     if not (run_dir / "ticks.csv").is_file() or not (run_dir / "volumes.json").is_file():
         raise ConfigurationError(f"{str(run_dir)!r} is not a run folder (ticks.csv / volumes.json missing)")
@@ -258,7 +258,7 @@ def replay_run(run_dir: str | Path) -> meshcat.Visualizer:
 
 # ============================================================================ live view
 class LiveViewer:
-    """Observer for :func:`~safe_traj.experiment.simulation.run_simulation` (``--view``)."""
+    """Observer for :func:`~safe_traj.sim.loop.run_simulation` (``--view``)."""
 
     def __init__(self, scenario: Any, vis: Any | None = None) -> None:
         from safe_traj.robot.model import RobotModel

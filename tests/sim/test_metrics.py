@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from safe_traj.experiment import metrics as M
-from safe_traj.experiment.simulation import run_simulation
+from safe_traj.sim import metrics as M
+from safe_traj.sim.loop import run_simulation
 from safe_traj.geometry.volume import SweptVolume
 
 from .helpers import near_worker

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.experiment.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
+from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
 
 #: columns of results.csv (scalar metrics of each run)
 RESULT_COLUMNS = ("controller", "behaviour", "predictor", "seed", "pieces_placed", "pieces_total", "completed",
@@ -54,7 +54,7 @@ class RunSpec:
 
 def execute(spec: RunSpec) -> dict[str, Any]:
     """Run one spec (in any process); returns a flat result row (errors are reported, not raised)."""
-    from safe_traj.experiment.simulation import run_simulation
+    from safe_traj.sim.loop import run_simulation
 
     row: dict[str, Any] = {"controller": spec.controller, "behaviour": spec.behaviour, "predictor": spec.predictor,
                            "seed": spec.seed, "run_dir": spec.out_dir, "error": ""}
@@ -76,7 +76,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
 def example_campaign_toml() -> str:
     """The embedded example campaign (``safe-traj campaign default``): the default scenario, the
     three controllers, three worker behaviours, the Ragaglia occupancy."""
-    from safe_traj.experiment.scenario import DEFAULT_SCENARIO_TOML
+    from safe_traj.sim.scenario import DEFAULT_SCENARIO_TOML
 
     return DEFAULT_SCENARIO_TOML + """
 [campaign]
@@ -179,7 +179,7 @@ def run_campaign(specs: Sequence[RunSpec], workers: int, out_dir: Path, progress
     if bar:
         bar.close()
     rows.sort(key=lambda r: (r["controller"], r["behaviour"], r["predictor"], r["seed"]))
-    from safe_traj.experiment.metrics import write_csv_atomic, _atomic_write_text
+    from safe_traj.sim.metrics import write_csv_atomic, _atomic_write_text
 
     write_csv_atomic(out_dir / "results.csv", RESULT_COLUMNS, [[r.get(k, "") for k in RESULT_COLUMNS] for r in rows])
     _atomic_write_text(out_dir / "summary.md", summary_markdown(rows))
@@ -190,7 +190,7 @@ def run_campaign(specs: Sequence[RunSpec], workers: int, out_dir: Path, progress
 def plot_comparisons(rows: Sequence[dict[str, Any]], out_dir: Path) -> list[Path]:
     """One side-by-side figure of the controllers per (behaviour, predictor), first seed."""
     try:
-        from safe_traj.experiment.plots import plot_comparison
+        from safe_traj.analysis.plots import plot_comparison
     except ImportError:  # pragma: no cover - matplotlib missing
         return []
     groups: dict[tuple[str, str], list[str]] = {}

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.experiment import simulation as S
-from safe_traj.experiment.scenario import HumanConfig
+from safe_traj.sim import loop as S
+from safe_traj.sim.scenario import HumanConfig
 
 from .helpers import near_worker, with_sensing
 

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from safe_traj.experiment.simulation import run_simulation
+from safe_traj.sim.loop import run_simulation
 from safe_traj.geometry.distance import point_hull_distance
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController, TaskReference

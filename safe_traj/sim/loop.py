@@ -5,7 +5,7 @@ One tick at time ``t = k Δt``:
 1. **ground truth**: every human's skeleton points (scripted keyframes, recorded replay, or the
    closed-loop adversary) and the true body (Table 2 capsules);
 2. **sensing**: ``sensing.mode = "fusion"``: simulated depth sensors
-   (:mod:`safe_traj.experiment.sensors`, robot links as occluders) feed the Kalman fusion
+   (:mod:`safe_traj.sim.sensors`, robot links as occluders) feed the Kalman fusion
    (:mod:`safe_traj.human.fusion.tracker`), one estimate per tracked person.
    ``sensing.mode = "truth"`` (documented fallback): the ground truth delayed by the sensing
    latency with bounded noise (uniform in a ball of ``truth_position_error_m`` /
@@ -16,7 +16,7 @@ One tick at time ``t = k Δt``:
    can have stopped, for every tick until the next prediction (the elapsed time is added). A
    person whose track is lost keeps being predicted from the last estimate with the growing
    elapsed time (sound under the model's bounds);
-4. **controller**: ``qp`` (eq. 66 with :class:`~safe_traj.experiment.path.ProgressClock`),
+4. **controller**: ``qp`` (eq. 66 with :class:`~safe_traj.sim.path.ProgressClock`),
    ``scaling`` (:mod:`safe_traj.robot.controller.scaling`) or ``qp+shield``
    (:mod:`safe_traj.robot.controller.shield`);
 5. **robot**: ideal tracking of the references of eqs. (68)-(69): the next state is the command's.
@@ -31,7 +31,7 @@ fusion knobs are exposed in ``[sensing]``.
 
 A run is a pure function of ``(scenario, seed)``: every random draw comes from generators
 seeded from ``seed`` (sensors, truth noise), nothing reads the clock except the tick timers,
-which are measurements, not inputs. Metrics and files: :mod:`safe_traj.experiment.metrics`.
+which are measurements, not inputs. Metrics and files: :mod:`safe_traj.sim.metrics`.
 """
 
 from __future__ import annotations
@@ -47,17 +47,12 @@ import numpy as np
 import pinocchio as pin
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.experiment import metrics as M
-from safe_traj.experiment.path import PickAndPlacePath, ProgressClock
-from safe_traj.experiment.scenario import (
-    AdversarialMotion,
-    HumanConfig,
-    KeyframeMotion,
-    PlacedReplay,
-    Scenario,
-    replay_motion,
-    scripted_motion,
-)
+from safe_traj.sim import metrics as M
+from safe_traj.sim.path import PickAndPlacePath, ProgressClock
+from safe_traj.sim.motion.adversarial import AdversarialMotion
+from safe_traj.sim.motion.keyframe import KeyframeMotion, scripted_motion
+from safe_traj.sim.motion.replay import ReplayMotion, replay_motion
+from safe_traj.sim.scenario import HumanConfig, Scenario
 from safe_traj.geometry.distance import segments_points_distance
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.limits import HumanLimits
@@ -152,7 +147,7 @@ class HumanAgent:
         where = f"[human.{index}]"
         self.adversary: AdversarialMotion | None = None
         self.keyframes: KeyframeMotion | None = None
-        self.replay: PlacedReplay | None = None
+        self.replay: ReplayMotion | None = None
         if cfg.behaviour == "scripted":
             self.keyframes = scripted_motion(cfg, limits, where)
         elif cfg.behaviour == "adversarial":
@@ -276,7 +271,7 @@ class _TruthEstimator:
 def default_sensor_specs(scenario: Scenario) -> list[Any]:
     """``sensing.sensors`` depth sensors on an arc 2.7 m from the shared area, 2.2 m high, looking at it,
     with capture phases spread over one frame period (unsynchronised, as in Ragaglia et al. 4.1.1)."""
-    from safe_traj.experiment.sensors import looking_at
+    from safe_traj.sim.sensors import looking_at
 
     s = scenario.sensing
     n = s.sensors
@@ -378,7 +373,7 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     tracker = rig = None
     truth_est = None
     if agents and sens.mode == "fusion":
-        from safe_traj.experiment.sensors import SensorRig
+        from safe_traj.sim.sensors import SensorRig
         from safe_traj.human.fusion.kalman import FusionModel, FusionParams
         from safe_traj.human.fusion.tracker import HumanTracker
 

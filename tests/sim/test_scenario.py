@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.experiment.scenario import (
-    DEFAULT_SCENARIO_TOML, SCRIPTED_VARIANTS, HumanConfig, KeyframeMotion, check_joint_motion, default_scenario,
-    load_scenario, neutral_pose, parse_scenario, scripted_motion,
+from safe_traj.sim.motion.keyframe import KeyframeMotion, check_joint_motion, neutral_pose, scripted_motion
+from safe_traj.sim.scenario import (
+    DEFAULT_SCENARIO_TOML, SCRIPTED_VARIANTS, HumanConfig, default_scenario, load_scenario, parse_scenario,
 )
 from safe_traj.human.limits import HumanLimits
 

@@ -30,7 +30,7 @@ from typing import Sequence
 import numpy as np
 
 from safe_traj.errors import ConfigurationError, InputError
-from safe_traj.experiment.motion import MotionSource
+from safe_traj.sim.motion.base import MotionSource
 from safe_traj.human.fusion.measurement import SkeletonFrame
 from safe_traj.human.model import N_POINTS
 

@@ -14,8 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from safe_traj.experiment.path import PickAndPlacePath, ProgressClock, irb140_demo_path
-from safe_traj.geometry.distance import segment_segment_distance
+from safe_traj.sim.path import PickAndPlacePath, ProgressClock, irb140_demo_path
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController
 from safe_traj.robot.inverse_kinematics import solve_ik

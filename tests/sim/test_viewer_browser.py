@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from safe_traj.experiment.simulation import run_simulation
-from safe_traj.experiment.viewer import write_static_html
+from safe_traj.sim.loop import run_simulation
+from safe_traj.viewer import write_static_html
 
 from .helpers import near_worker
 
@@ -51,7 +51,7 @@ def test_headless_chromium_renders_the_scene(run_dir, tmp_path):
 
 
 def test_live_viewer_draws_robot_humans_and_volumes():
-    from safe_traj.experiment.viewer import LiveViewer, static_visualizer
+    from safe_traj.viewer import LiveViewer, static_visualizer
 
     vis = static_visualizer()
     live = LiveViewer(near_worker(), vis=vis)

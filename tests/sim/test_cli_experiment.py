@@ -64,6 +64,6 @@ def test_campaign_collects_one_table(tmp_path):
 def test_print_config_is_the_embedded_default(tmp_path, capsys):
     assert main(["run", "--print-config"]) == 0
     text = capsys.readouterr().out
-    from safe_traj.experiment.scenario import default_scenario, parse_scenario
+    from safe_traj.sim.scenario import default_scenario, parse_scenario
 
     assert parse_scenario(text).to_dict() | {"source": 0} == default_scenario().to_dict() | {"source": 0}

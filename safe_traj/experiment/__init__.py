@@ -1,1 +1,0 @@
-"""The experiment side: scenario, closed-loop simulation, metrics, viewer, campaigns."""

@@ -1,0 +1,182 @@
+"""Scripted workers: joint-space keyframes joined by cosine blends, checked against Table 1.
+
+Scripted behaviours are joint-space keyframes joined by cosine blends (exact derivatives) and
+are checked against the Table 1 limits at construction: a script outside the model's bounds is a
+configuration error, not a silent unsafe test. Walking uses only forward (body x) and lateral
+(body y) steps because Table 1 forbids walking backward.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from safe_traj.errors import ConfigurationError
+from safe_traj.human.limits import HumanLimits
+from safe_traj.human.model import N_DOF, HumanDimensions, HumanModel
+from safe_traj.sim.scenario import HumanConfig
+
+
+def _cos_blend(tau: np.ndarray | float) -> tuple[Any, Any, Any]:
+    """s(tau) = (1 - cos(pi tau)) / 2 on [0, 1] and its first two derivatives in tau."""
+    s = 0.5 * (1.0 - np.cos(np.pi * tau))
+    ds = 0.5 * np.pi * np.sin(np.pi * tau)
+    dds = 0.5 * np.pi**2 * np.cos(np.pi * tau)
+    return s, ds, dds
+
+
+@dataclass(frozen=True, eq=False)
+class KeyframeMotion:
+    """Joint-space keyframes ``poses[i]`` at ``times[i]`` (s), joined by cosine blends.
+
+    Every DOF moves from pose i to pose i+1 with ``s = (1 - cos(pi tau)) / 2``: zero velocity
+    at each keyframe, exact derivatives, peak velocity ``pi |Δ| / (2T)`` and acceleration
+    ``pi² |Δ| / (2T²)``. Before the first / after the last keyframe the pose is held.
+    """
+
+    times: np.ndarray
+    poses: np.ndarray
+    model: HumanModel = field(default_factory=HumanModel)
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.times, float)
+        P = np.asarray(self.poses, float)
+        if t.ndim != 1 or P.shape != (t.size, N_DOF) or t.size < 1 or np.any(np.diff(t) <= 0):
+            raise ConfigurationError("KeyframeMotion needs increasing times (K,) and poses (K, 12)")
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "poses", P)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ts, P = self.times, self.poses
+        z = np.zeros(N_DOF)
+        if t <= ts[0]:
+            return P[0].copy(), z, z.copy()
+        if t >= ts[-1]:
+            return P[-1].copy(), z, z.copy()
+        k = int(np.searchsorted(ts, t, side="right")) - 1
+        T = ts[k + 1] - ts[k]
+        s, ds, dds = _cos_blend((t - ts[k]) / T)
+        d = P[k + 1] - P[k]
+        return P[k] + s * d, d * ds / T, d * dds / T**2
+
+    def points(self, t: float) -> np.ndarray:
+        return np.asarray(self.model.points(self.state(t)[0]))
+
+
+def check_joint_motion(state: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]], limits: HumanLimits,
+                       t0: float, t1: float, where: str, n: int = 1500) -> None:
+    """Raise ConfigurationError if a joint motion leaves ``limits`` on a grid of ``n`` times:
+    positions incl. eq. (34), velocities and accelerations (walking in the body frame, eq. 33)."""
+    a = limits.arrays()
+    for t in np.linspace(t0, t1, n):
+        p, v, acc = state(float(t))
+        if not limits.is_admissible(p, tol=1e-6):
+            raise ConfigurationError(f"{where}: the scripted posture at t = {t:.2f} s violates the joint position limits")
+        c, s = math.cos(p[2]), math.sin(p[2])
+        for X, lo, hi, what in ((v, a["vel_min"], a["vel_max"], "velocity"), (acc, a["acc_min"], a["acc_max"], "acceleration")):
+            body = np.array([c * X[0] + s * X[1], -s * X[0] + c * X[1]])
+            Y = np.concatenate([body, X[2:]])
+            bad = (Y < lo - 1e-9) | (Y > hi + 1e-9)
+            if bad.any():
+                j = int(np.flatnonzero(bad)[0])
+                raise ConfigurationError(f"{where}: the script exceeds the Table 1 {what} bound of DOF {j} at t = {t:.2f} s "
+                                         f"({Y[j]:.3f} not in [{lo[j]:.3f}, {hi[j]:.3f}])")
+
+
+def neutral_pose(x: float, y: float, heading: float) -> np.ndarray:
+    """Standing, arms relaxed (slightly abducted, flexed, bent; away from the IK singularities)."""
+    p = np.zeros(N_DOF)
+    p[0], p[1], p[2], p[3] = x, y, heading, 0.05
+    p[4:8] = (0.25, 0.25, 0.2, 2.2)
+    p[8:12] = (0.25, 0.25, 0.2, 2.2)
+    return p
+
+
+def _blend_time(delta: float, acc: float, vel: float, margin: float = 1.15) -> float:
+    """Shortest cosine-blend duration (s) moving ``delta`` within ``acc`` and ``vel``, times a margin."""
+    d = abs(delta)
+    if d == 0:
+        return 0.0
+    return margin * max(math.sqrt(math.pi**2 * d / (2 * acc)), math.pi * d / (2 * vel))
+
+
+def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front_x: float = 1.1) -> KeyframeMotion:
+    """Scripted worker: walks in (forward), reaches into the shared area, retracts, leaves sideways.
+
+    Variants: ``reach`` (right arm over the table), ``reach_both`` (both arms), ``lean`` (torso
+    flexion plus right-arm reach), ``walk_by`` (walks sideways past the cell without stopping,
+    arm swinging). Keyframe spacing comes from the Table 1 velocity/acceleration bounds (cosine
+    blends with a 15 % margin); :func:`check_joint_motion` verifies the whole script.
+    """
+    model = HumanModel(HumanDimensions.from_stature(h.stature_m))
+    a = limits.arrays()
+    th = math.radians(h.heading_deg)
+    x0, y0 = h.start
+    fwd = np.array([math.cos(th), math.sin(th)])
+    lat = np.array([-math.sin(th), math.cos(th)])
+    # stand point: 0.25 m in front of the table front edge along the heading, clipped to not walk back
+    dist_in = max(0.0, (x0 - (table_front_x + 0.25)) / max(abs(fwd[0]), 1e-6)) if fwd[0] < 0 else 0.0
+    poses: list[np.ndarray] = []
+    times: list[float] = []
+    t = h.t_start_s
+    cur = neutral_pose(x0, y0, th)
+    poses.append(cur.copy())
+    times.append(t)
+
+    def go(target: np.ndarray, hold: float = 0.0) -> None:
+        nonlocal t, cur
+        d = target - cur
+        body = np.array([fwd @ d[:2], lat @ d[:2]])
+        T = max(_blend_time(body[0], a["acc_max"][0], a["vel_max"][0]),
+                _blend_time(body[1], a["acc_max"][1], a["vel_max"][1]),
+                max((_blend_time(d[j], a["acc_max"][j], a["vel_max"][j]) for j in range(2, N_DOF)), default=0.0), 0.05)
+        t += T
+        cur = target.copy()
+        poses.append(cur.copy())
+        times.append(t)
+        if hold > 0:
+            t += hold
+            poses.append(cur.copy())
+            times.append(t)
+
+    if h.variant == "walk_by":
+        # sideways walk of 1.6 m across the cell front while swinging the right arm forward
+        mid = cur.copy()
+        mid[:2] = cur[:2] + 0.8 * lat
+        mid[4:8] = (0.35, 0.9, 0.2, 1.9)
+        go(mid)
+        end = cur.copy()
+        end[:2] = cur[:2] + 0.8 * lat
+        end[4:8] = neutral_pose(0, 0, 0)[4:8]
+        go(end)
+    else:
+        stand = cur.copy()
+        stand[:2] = cur[:2] + dist_in * fwd
+        go(stand, hold=0.3)
+        reach = cur.copy()
+        reach[3] = 0.3  # slight torso flexion
+        reach[4:8] = (0.1, 1.0, 0.1, 2.8)  # right arm forward and down over the table, elbow open
+        if h.variant == "reach_both":
+            reach[8:12] = (0.1, 1.0, 0.1, 2.8)
+        if h.variant == "lean":
+            reach[3] = 0.6  # deep torso flexion
+            reach[4:8] = (0.1, 0.8, 0.1, 2.9)
+        go(reach, hold=1.5)
+        back = cur.copy()
+        back[3:12] = neutral_pose(0, 0, 0)[3:12]
+        go(back, hold=0.3)
+        out = cur.copy()
+        out[:2] = cur[:2] + 1.0 * lat
+        go(out)
+    motion = KeyframeMotion(np.array(times), np.array(poses), model)
+    check_joint_motion(motion.state, limits, times[0], times[-1], where)
+    return motion
+
+
