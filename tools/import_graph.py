@@ -1,6 +1,6 @@
 """Import graph of the safe_traj package: modules, upward imports, cycles.
 
-    python tools/import_graph.py [--list]
+    python tools/import_graph.py [--list] [--root PATH/TO/safe_traj]
 
 Every ``import``/``from ... import`` of a ``safe_traj`` module is an edge, also
 the ones inside functions (a lazy import is still a dependency).  An edge runs
@@ -16,21 +16,25 @@ import ast
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1] / "safe_traj"
+ROOT = Path(sys.argv[sys.argv.index("--root") + 1]).resolve() if "--root" in sys.argv else Path(__file__).resolve().parents[1] / "safe_traj"
 
 # Layer rank of a module, by longest matching prefix (higher = further up).
 LAYERS = {
     "safe_traj.errors": 0, "safe_traj.atomic_file": 0, "safe_traj.validation": 0,
     "safe_traj.geometry": 1,
-    "safe_traj.human": 2,
-    "safe_traj.robot": 3,
-    "safe_traj.experiment": 4, "safe_traj.sim": 4,
-    "safe_traj.analysis": 5,
-    "safe_traj.experiment.conformance": 5, "safe_traj.experiment.fit": 5,
+    # human: model/limits/state/recordings, then estimation, reachability, occupancy
+    "safe_traj.human": 2.0, "safe_traj.human.fusion": 2.1, "safe_traj.human.reachability": 2.2,
+    "safe_traj.human.occupancy": 2.3,
+    # robot: model and IK, then constraints, then controllers
+    "safe_traj.robot": 3.0, "safe_traj.robot.constraints": 3.1, "safe_traj.robot.controller": 3.2,
+    # the closed loop: task path and configuration, motion, sensors, metrics, the loop's stages
+    "safe_traj.sim": 4.4, "safe_traj.sim.path": 4.0, "safe_traj.sim.scenario": 4.0,
+    "safe_traj.sim.motion": 4.1, "safe_traj.sim.sensors": 4.2, "safe_traj.sim.metrics": 4.3,
+    "safe_traj.experiment": 4.4, "safe_traj.experiment.path": 4.0, "safe_traj.experiment.scenario": 4.0,
+    "safe_traj.experiment.motion": 4.1, "safe_traj.experiment.sensors": 4.2, "safe_traj.experiment.metrics": 4.3,
+    "safe_traj.analysis": 5, "safe_traj.experiment.conformance": 5, "safe_traj.experiment.fit": 5,
     "safe_traj.experiment.plots": 5, "safe_traj.experiment.campaign": 5,
-    "safe_traj.experiment.metrics": 4,
-    "safe_traj.viewer": 6, "safe_traj.demo": 6, "safe_traj.experiment.viewer": 6,
-    "safe_traj.experiment.demo": 6,
+    "safe_traj.viewer": 6, "safe_traj.demo": 6, "safe_traj.experiment.viewer": 6, "safe_traj.experiment.demo": 6,
     "safe_traj.bench": 7, "safe_traj.cli": 7,
     "safe_traj": 8,  # the root package re-exports the public API
 }
@@ -45,11 +49,15 @@ def module_name(path: Path) -> str:
 
 
 def rank(mod: str) -> int:
-    best, best_len = 8, -1
+    best: float = 8
+    best_len = -1
     for prefix, r in LAYERS.items():
         if (mod == prefix or mod.startswith(prefix + ".")) and len(prefix) > best_len:
             best, best_len = r, len(prefix)
     return best
+
+
+PRIVATE: list[tuple[str, str]] = []
 
 
 def imports(path: Path, modules: set[str]) -> set[str]:
@@ -66,7 +74,14 @@ def imports(path: Path, modules: set[str]) -> set[str]:
             if node.level:
                 anchor = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
                 base = ".".join(anchor + ([base] if base else []))
-            names = [base] + [f"{base}.{a.name}" for a in node.names]
+            subs = [f"{base}.{a.name}" for a in node.names]
+            if base.startswith("safe_traj"):
+                PRIVATE.extend((me, f"{base}.{a.name}") for a in node.names
+                               if a.name.startswith("_") and not a.name.startswith("__") and f"{base}.{a.name}" not in modules)
+            # "from pkg import mod" depends on pkg.mod; "from pkg import name" on pkg
+            names = [n for n in subs if n in modules]
+            if len(names) < len(subs):
+                names.append(base)
         for n in names:
             # resolve to the longest existing module (a name imported from a package
             # is either a submodule or an attribute of the package)
@@ -138,6 +153,7 @@ def main(argv: list[str]) -> int:
     print(f"module pairs importing each other: {len(pairs)}")
     print(f"module cycles (SCCs > 1): {len(comps)}")
     print(f"package cycles (SCCs > 1 over sub-packages): {len(pcomps)}")
+    print(f"private names imported from another module: {len(PRIVATE)}")
     if "--list" in argv:
         for a, b in sorted(up):
             print(f"  up: {a} -> {b}")
@@ -147,6 +163,8 @@ def main(argv: list[str]) -> int:
             print(f"  cycle: {' , '.join(c)}")
         for c in pcomps:
             print(f"  package cycle: {' , '.join(c)}")
+        for a, b in sorted(PRIVATE):
+            print(f"  private: {a} imports {b}")
     return 0
 
 

@@ -42,6 +42,7 @@ from safe_traj.atomic_file import atomic_path, write_text_atomic
 
 from safe_traj.errors import ConfigurationError, SafeTrajError
 from safe_traj.geometry.distance import point_hull_distance
+from safe_traj.geometry.exact import points_segments_distance as _seg_dist
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.estimation_offline import KalmanParameters, PointTrack, filter_recording
 from safe_traj.human.model import N_DOF, N_POINTS, HumanDimensions, HumanModel, inverse_kinematics
@@ -122,16 +123,6 @@ def _make_expensive(name: str) -> Any:
 
 _TH = PARTS.index("thorax")
 _EDGES = [(i, j) for i in range(4) for j in range(i + 1, 4)]
-
-
-def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances from points ``p (..., 3)`` to segments ``a, b (..., 3)`` (broadcast)."""
-    ab = b - a
-    ap = p - a
-    L2 = (ab * ab).sum(-1)
-    t = np.clip((ap * ab).sum(-1) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
-    d = ap - t[..., None] * ab
-    return np.sqrt((d * d).sum(-1))
 
 
 def contained_arrays(verts: np.ndarray, radii: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

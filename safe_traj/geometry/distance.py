@@ -13,9 +13,10 @@ Two jobs:
    fraction of qhull's cost (~1.5 µs instead of ~50 µs). Above 32 points coal's hill-climbing
    support needs vertex neighbours, so we build the hull with ``ConvexBase.convexHull``.
 
-2. **Verification** (:func:`point_hull_distance`, :func:`segment_point_distance`): exact,
-   vectorised numpy geometry (point-to-triangle distances over a qhull triangulation) used by
-   tests, conformance checking and ground-truth safety metrics, independent of coal.
+2. **Verification**: the exact, vectorised numpy geometry of :mod:`safe_traj.geometry.exact`
+   (point/segment/triangle/hull distances), independent of coal, re-exported here
+   (:func:`point_hull_distance`, :func:`segment_point_distance`, ...) because callers ask
+   "the distance module" for both.
 """
 
 from __future__ import annotations
@@ -24,7 +25,24 @@ import numpy as np
 import coal
 from scipy.spatial import ConvexHull, QhullError
 
+from safe_traj.geometry.exact import (
+    point_hull_distance,
+    point_triangle_distance,
+    points_segments_distance,
+    segment_point_distance,
+    segment_segment_distance,
+    segment_triangle_distance,
+    segments_points_distance,
+)
 from safe_traj.geometry.volume import SweptVolume
+
+__all__ = [
+    "BRUTE_FORCE_SUPPORT_MAX_POINTS", "FLAT_THICKENING_M", "LinkShapes", "VolumeCollisionCache", "VolumeShape",
+    "capsule_volume_distance", "rotation_z_to", "segment_transform",
+    # exact numpy geometry (safe_traj.geometry.exact)
+    "point_hull_distance", "point_triangle_distance", "points_segments_distance", "segment_point_distance",
+    "segment_segment_distance", "segment_triangle_distance", "segments_points_distance",
+]
 
 #: coal's brute-force support function is used up to this many points (see module docstring).
 BRUTE_FORCE_SUPPORT_MAX_POINTS = 32
@@ -179,138 +197,3 @@ def capsule_volume_distance(links: LinkShapes, i: int, tf: coal.Transform3s, sha
     res = links.result
     res.clear()
     return float(coal.distance(links.geometries[i], tf, shape.geometry, shape.transform, links.request, res))
-
-
-# --------------------------------------------------------------------------- exact numpy geometry
-def segment_point_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Distances (m) from points ``p`` (..., 3) to segment a-b (3,), exact."""
-    ab = b - a
-    L2 = float(ab @ ab)
-    ap = p - a
-    if L2 <= 0.0:
-        return np.linalg.norm(ap, axis=-1)
-    t = np.clip((ap @ ab) / L2, 0.0, 1.0)
-    return np.linalg.norm(ap - t[..., None] * ab, axis=-1)
-
-
-def segments_points_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Distances (m) between m segments (a, b: (m,3)) and points p (m,3), row-wise, exact."""
-    ab = b - a
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    ap = p - a
-    t = np.where(L2 > 0, np.einsum("ij,ij->i", ap, ab) / np.where(L2 > 0, L2, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    return np.linalg.norm(ap - t[:, None] * ab, axis=1)
-
-
-def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Exact distances (m) between segments p1-q1 and p2-q2, broadcast over leading axes.
-
-    Ericson, *Real-Time Collision Detection*, sec. 5.1.9, in its branch-free form: the
-    unconstrained s, then t optimal for the clamped s, then s optimal for the clamped t (for
-    this convex problem the last step reproduces Ericson's case analysis, including
-    degenerate segments). Points are segments of zero length.
-    """
-    d1 = q1 - p1
-    d2 = q2 - p2
-    r = p1 - p2
-    a = np.sum(d1 * d1, axis=-1)
-    e = np.sum(d2 * d2, axis=-1)
-    f = np.sum(d2 * r, axis=-1)
-    c = np.sum(d1 * r, axis=-1)
-    b = np.sum(d1 * d2, axis=-1)
-    eps = 1e-15
-    denom = a * e - b * b
-    # parallel test relative to the lengths (an absolute threshold overestimates short segments)
-    par = denom <= 1e-12 * a * e + eps
-    s = np.clip((b * f - c * e) / np.where(par, np.inf, denom), 0.0, 1.0)  # 0 if parallel
-    t = np.clip((b * s + f) / np.where(e > eps, e, np.inf), 0.0, 1.0)
-    s = np.clip((b * t - c) / np.where(a > eps, a, np.inf), 0.0, 1.0)
-    diff = r + s[..., None] * d1 - t[..., None] * d2
-    return np.sqrt(np.sum(diff * diff, axis=-1))
-
-
-def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Exact distances from points p (P,3) to triangles (a, b, c: (T,3)) -> (P, T), m.
-
-    Ericson's closest-point-on-triangle by Voronoi regions, vectorised over P x T.
-    """
-    p = p[:, None, :]
-    ab, ac = b - a, c - a
-    ap = p - a
-    d1 = np.sum(ab * ap, -1)
-    d2 = np.sum(ac * ap, -1)
-    bp = p - b
-    d3 = np.sum(ab * bp, -1)
-    d4 = np.sum(ac * bp, -1)
-    cp = p - c
-    d5 = np.sum(ab * cp, -1)
-    d6 = np.sum(ac * cp, -1)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        closest = a + v[..., None] * ab + w[..., None] * ac  # interior
-        # edge regions
-        t_ab = np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0)
-        t_ac = np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0)
-        t_bc = np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0)
-    on_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-    closest = np.where(on_bc[..., None], b + t_bc[..., None] * (c - b), closest)
-    on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    closest = np.where(on_ac[..., None], a + t_ac[..., None] * ac, closest)
-    on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-    closest = np.where(on_ab[..., None], a + t_ab[..., None] * ab, closest)
-    in_c = (d6 >= 0) & (d5 <= d6)
-    closest = np.where(in_c[..., None], np.broadcast_to(c, closest.shape), closest)
-    in_b = (d3 >= 0) & (d4 <= d3)
-    closest = np.where(in_b[..., None], np.broadcast_to(b, closest.shape), closest)
-    in_a = (d1 <= 0) & (d2 <= 0)
-    closest = np.where(in_a[..., None], np.broadcast_to(a, closest.shape), closest)
-    return np.linalg.norm(p - closest, axis=-1)
-
-
-def point_hull_distance(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """Exact Euclidean distance (m) from each point (m,3) to conv(vertices) (k,3); 0 inside.
-
-    Handles every degenerate case: one point, two points, collinear and coplanar sets.
-    """
-    pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
-    v = np.asarray(vertices, dtype=np.float64)
-    if v.shape[0] == 1:
-        return np.linalg.norm(pts - v[0], axis=1)
-    if v.shape[0] == 2:
-        return segment_point_distance(v[0], v[1], pts)
-    c = v.mean(axis=0)
-    _, s, vt = np.linalg.svd(v - c, full_matrices=False)
-    if s[0] <= 1e-12:  # all vertices within ~1e-12 m of their mean: a point
-        return np.linalg.norm(pts - c, axis=1)
-    scale = float(s[0])
-    if s[1] <= 1e-10 * scale:  # collinear
-        return _line_distance(pts, v, c, vt[0])
-    if s[2] > 1e-10 * scale:
-        try:
-            hull = ConvexHull(v)
-        except QhullError:  # a sliver qhull cannot resolve: treat it as planar (error ~ its thickness)
-            hull = None
-        if hull is not None:
-            inside = np.all(pts @ hull.equations[:, :3].T + hull.equations[:, 3] <= 1e-12, axis=1)
-            tri = v[hull.simplices]
-            d = point_triangle_distance(pts, tri[:, 0], tri[:, 1], tri[:, 2]).min(axis=1)
-            return np.where(inside, 0.0, d)
-    # coplanar: triangulate the 2-D hull as a fan
-    uv = (v - c) @ vt[:2].T
-    try:
-        ring = v[ConvexHull(uv).vertices]
-    except QhullError:  # numerically collinear in the plane
-        return _line_distance(pts, v, c, vt[0])
-    tri_a = np.repeat(ring[:1], len(ring) - 2, axis=0)
-    return point_triangle_distance(pts, tri_a, ring[1:-1], ring[2:]).min(axis=1)
-
-
-def _line_distance(pts: np.ndarray, v: np.ndarray, c: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    t = (v - c) @ axis
-    return segment_point_distance(v[int(np.argmin(t))], v[int(np.argmax(t))], pts)

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from safe_traj.errors import InputError
+from safe_traj.geometry.exact import point_hull_distance
 
 #: vertices closer than this (m) are merged: they are the same point for a 4 ms controller.
 MERGE_TOLERANCE_M = 1e-9
@@ -115,8 +116,6 @@ class SweptVolume:
         point-to-hull distance with a small QP per point (for tests and conformance
         checking, not for the control loop).
         """
-        from safe_traj.geometry.distance import point_hull_distance
-
         pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
         d = point_hull_distance(pts, self.vertices)
         return d <= self.radius + tol

@@ -40,14 +40,8 @@ import numpy as np
 
 from safe_traj.atomic_file import write_text_atomic
 
-from safe_traj.geometry.distance import (
-    LinkShapes,
-    VolumeCollisionCache,
-    capsule_volume_distance,
-    point_triangle_distance,
-    segment_segment_distance,
-    segment_transform,
-)
+from safe_traj.geometry.distance import LinkShapes, VolumeCollisionCache, capsule_volume_distance, segment_transform
+from safe_traj.geometry.exact import segment_triangle_distance, segments_flat_hull_distance  # noqa: F401 (re-exported)
 from safe_traj.geometry.volume import SweptVolume
 
 #: keys every metrics.json has (the issue's list); more keys may follow.
@@ -120,53 +114,12 @@ def read_metrics(run_dir: str | Path) -> dict[str, Any]:
 
 
 # ============================================================================ true safety
-def segment_triangle_distance(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Exact distances (m) between segments p-q ``(m, 3)`` and one triangle a, b, c ``(3,)`` -> ``(m,)``.
-
-    min of: the segment end points to the triangle, the segment to the three edges, and 0 when
-    the segment crosses the triangle's interior.
-    """
-    d = np.minimum(point_triangle_distance(p, a[None], b[None], c[None])[:, 0],
-                   point_triangle_distance(q, a[None], b[None], c[None])[:, 0])
-    for e0, e1 in ((a, b), (b, c), (c, a)):
-        d = np.minimum(d, segment_segment_distance(p, q, e0[None], e1[None]))
-    n = np.cross(b - a, c - a)
-    nn = float(np.linalg.norm(n))
-    if nn > 1e-12:
-        n = n / nn
-        sp, sq = (p - a) @ n, (q - a) @ n
-        cross = (sp * sq) <= 0
-        denom = np.where(np.abs(sp - sq) > 1e-15, sp - sq, 1.0)
-        x = p + (sp / denom)[:, None] * (q - p)
-        # barycentric inside test of the crossing point
-        v0, v1, v2 = b - a, c - a, x - a
-        d00, d01, d11 = v0 @ v0, v0 @ v1, v1 @ v1
-        d20, d21 = v2 @ v0, v2 @ v1
-        den = d00 * d11 - d01 * d01
-        bv = (d11 * d20 - d01 * d21) / den
-        bw = (d00 * d21 - d01 * d20) / den
-        inside = cross & (bv >= 0) & (bw >= 0) & (bv + bw <= 1)
-        d = np.where(inside, 0.0, d)
-    return d
-
-
 def true_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, body: Sequence[SweptVolume]) -> float:
     """Minimum separation (m) between robot capsules (segments ``ra``-``rb``, radii ``rr``) and body
     volumes with 1 (ball), 2 (capsule) or 3-4 coplanar (thorax triangle/quad) vertices; <= 0 is contact."""
     best = math.inf
     for v in body:
-        V = v.vertices
-        if V.shape[0] <= 2:
-            b0 = V[0]
-            b1 = V[-1]
-            d = segment_segment_distance(ra, rb, b0[None], b1[None])
-        else:
-            d = np.full(ra.shape[0], np.inf)
-            for k in range(1, V.shape[0] - 1):  # fan over the (convex, coplanar) polygon
-                d = np.minimum(d, segment_triangle_distance(ra, rb, V[0], V[k], V[k + 1]))
-            if V.shape[0] == 4:  # the quad's other diagonal (covers any vertex order)
-                d = np.minimum(d, segment_triangle_distance(ra, rb, V[1], V[2], V[3]))
-                d = np.minimum(d, segment_triangle_distance(ra, rb, V[0], V[1], V[3]))
+        d = segments_flat_hull_distance(ra, rb, v.vertices)
         best = min(best, float(np.min(d - rr - v.radius)))
     return best
 

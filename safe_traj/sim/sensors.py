@@ -29,7 +29,8 @@ from typing import Sequence
 
 import numpy as np
 
-from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.errors import ConfigurationError
+from safe_traj.geometry.exact import sight_lines_blocked as segment_point_occlusion
 from safe_traj.sim.motion.base import MotionSource
 from safe_traj.human.fusion.measurement import SkeletonFrame
 from safe_traj.human.model import N_POINTS
@@ -127,43 +128,6 @@ def looking_at(position: Sequence[float], target: Sequence[float], **kw: float) 
     yaw = math.atan2(d[1], d[0])
     pitch = -math.atan2(d[2], math.hypot(d[0], d[1]))
     return DepthSensorSpec(position=tuple(pos), yaw=yaw, pitch=pitch, **kw)
-
-
-def segment_point_occlusion(
-    origin: np.ndarray, targets: np.ndarray, segments: np.ndarray, radii: np.ndarray
-) -> np.ndarray:
-    """(n,) bool: the sight line origin -> target_k passes through any capsule (segment, radius).
-
-    Exact segment-segment distance (clamped closest points), vectorised over targets x capsules.
-    A capsule containing the target itself also counts as occluding it.
-    """
-    targets = np.asarray(targets, dtype=float)
-    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 3)
-    rad = np.asarray(radii, dtype=float).reshape(-1)
-    if seg.shape[0] != rad.shape[0]:
-        raise InputError(f"occluders: {seg.shape[0]} segments but {rad.shape[0]} radii")
-    if seg.shape[0] == 0:
-        return np.zeros(targets.shape[0], dtype=bool)
-    p1 = np.asarray(origin, dtype=float)[None, None, :]
-    d1 = (targets - origin)[:, None, :]  # (n, 1, 3)
-    p2 = seg[None, :, 0, :]
-    d2 = (seg[:, 1, :] - seg[:, 0, :])[None, :, :]
-    r = p1 - p2
-    a = np.sum(d1 * d1, -1)
-    e = np.sum(d2 * d2, -1)
-    f = np.sum(d2 * r, -1)
-    c = np.sum(d1 * r, -1)
-    b = np.sum(d1 * d2, -1)
-    denom = a * e - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(denom > 1e-12, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
-        tt = np.where(e > 1e-12, (b * s + f) / e, 0.0)
-        tt_c = np.clip(tt, 0.0, 1.0)
-        s = np.where(tt != tt_c, np.clip(np.where(a > 1e-12, (tt_c * b - c) / a, 0.0), 0.0, 1.0), s)
-    c1 = p1 + d1 * s[..., None]
-    c2 = p2 + d2 * tt_c[..., None]
-    dist = np.linalg.norm(c1 - c2, axis=-1)  # (n, m)
-    return np.any(dist < rad[None, :], axis=1)
 
 
 class SimulatedDepthSensor:
