@@ -28,8 +28,9 @@ LAYERS = {
     # robot: model and IK, then constraints, then controllers
     "safe_traj.robot": 3.0, "safe_traj.robot.constraints": 3.1, "safe_traj.robot.controller": 3.2,
     # the closed loop: task path and configuration, motion, sensors, metrics, the loop's stages
-    "safe_traj.sim": 4.4, "safe_traj.sim.path": 4.0, "safe_traj.sim.scenario": 4.0,
-    "safe_traj.sim.motion": 4.1, "safe_traj.sim.sensors": 4.2, "safe_traj.sim.metrics": 4.3,
+    "safe_traj.sim": 4.4, "safe_traj.sim.path": 4.0, "safe_traj.sim.scenario": 4.0, "safe_traj.sim.records": 4.0,
+    "safe_traj.sim.motion": 4.1, "safe_traj.sim.sensors": 4.2, "safe_traj.sim.agents": 4.2,
+    "safe_traj.sim.metrics": 4.3, "safe_traj.sim.loop": 4.5,
     "safe_traj.experiment": 4.4, "safe_traj.experiment.path": 4.0, "safe_traj.experiment.scenario": 4.0,
     "safe_traj.experiment.motion": 4.1, "safe_traj.experiment.sensors": 4.2, "safe_traj.experiment.metrics": 4.3,
     "safe_traj.analysis": 5, "safe_traj.experiment.conformance": 5, "safe_traj.experiment.fit": 5,

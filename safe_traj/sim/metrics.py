@@ -43,6 +43,7 @@ from safe_traj.atomic_file import write_text_atomic
 from safe_traj.geometry.distance import LinkShapes, VolumeCollisionCache, capsule_volume_distance, segment_transform
 from safe_traj.geometry.exact import segment_triangle_distance, segments_flat_hull_distance  # noqa: F401 (re-exported)
 from safe_traj.geometry.volume import SweptVolume
+from safe_traj.sim.records import TICK_COLUMNS  # noqa: F401 (the columns are TickRecord's fields)
 
 #: keys every metrics.json has (the issue's list); more keys may follow.
 METRICS_KEYS: tuple[str, ...] = (
@@ -51,15 +52,6 @@ METRICS_KEYS: tuple[str, ...] = (
     "path_deviation_mean_m", "min_true_distance_m", "min_volume_distance_m", "contacts", "contacts_robot_moving",
     "violations", "brake_ticks", "qp_retries", "qp_failures", "shield_overrides", "human_out_of_bounds_ticks",
     "untracked_human_ticks", "tick_ms", "occupancy_ms", "fusion_ms", "sensing", "partial",
-)
-
-#: fixed per-tick columns of ticks.csv (per-human columns h{i}_... follow).
-TICK_COLUMNS: tuple[str, ...] = (
-    "t", "path_time", "q0", "q1", "q2", "q3", "q4", "q5", "qd0", "qd1", "qd2", "qd3", "qd4", "qd5",
-    "tcp_x", "tcp_y", "tcp_z", "tcp_speed", "path_deviation", "stopped", "in_dwell", "done",
-    "min_volume_distance", "min_true_distance", "contact", "brake", "status", "qp_retried", "qp_failure",
-    "violation", "max_row_violation", "shield_override", "scale", "rows_after", "n_volumes", "n_tracks",
-    "out_of_bounds", "tick_ms", "occupancy_ms", "fusion_ms",
 )
 
 #: a robot joint speed below this (rad/s, every joint) counts as at rest (contacts_robot_moving).

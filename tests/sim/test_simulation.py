@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from safe_traj.errors import ConfigurationError
+from safe_traj.human.limits import HumanLimits
+from safe_traj.human.model import HumanModel
 from safe_traj.sim import loop as S
+from safe_traj.sim.agents import HumanAgent, body_volumes
+from safe_traj.sim.occupancy import make_predictors
+from safe_traj.sim.sensing import TruthEstimator
 from safe_traj.sim.scenario import HumanConfig
 
 from .helpers import near_worker, with_sensing
@@ -57,8 +62,8 @@ def test_truth_fallback_bounds_hold():
 
 def test_estimator_noise_stays_within_its_bound():
     sc = with_sensing(near_worker(), mode="truth", truth_position_error_m=0.03, latency_s=0.0)
-    agent = S.HumanAgent(sc.humans[0], 0, S.HumanLimits.ragaglia2018())
-    est = S._TruthEstimator(sc, [agent], np.random.default_rng(0), 0.004)
+    agent = HumanAgent(sc.humans[0], 0, HumanLimits.ragaglia2018())
+    est = TruthEstimator(sc, [agent], np.random.default_rng(0), 0.004)
     for k in range(50):
         t = 0.004 * k
         pts = agent.points(t)
@@ -68,28 +73,18 @@ def test_estimator_noise_stays_within_its_bound():
         assert e.position_error_bound == 0.03
 
 
-def test_unavailable_predictor_is_reported_not_crashed(monkeypatch):
-    import builtins
-
-    real = builtins.__import__
-
-    def fake(name, *a, **kw):
-        if name.endswith("joint_space"):
-            raise ImportError("no joint-space predictor in this build")
-        return real(name, *a, **kw)
-
-    monkeypatch.setattr(builtins, "__import__", fake)
-    with pytest.raises(ConfigurationError, match="'js' is not available"):
-        S.make_predictors("js", S.HumanLimits.ragaglia2018())
-    # the combination degrades to the models that are there
-    preds = S.make_predictors("combined", S.HumanLimits.ragaglia2018())
+def test_unknown_predictor_is_a_configuration_error_naming_the_valid_ones():
+    # replaces test_unavailable_predictor_is_reported_not_crashed: the loop no longer guards the
+    # imports of the package's own predictors (issue 9), so there is no "unavailable" case left
+    with pytest.raises(ConfigurationError, match="unknown predictor 'bogus'.*ragaglia.*combined"):
+        make_predictors("bogus", HumanLimits.ragaglia2018())
+    preds = make_predictors("combined", HumanLimits.ragaglia2018())
     inner = getattr(preds[0], "predictors", preds)
-    names = {p.name for p in inner}
-    assert "js" not in names and {"ragaglia", "cartesian"} <= names
+    assert {p.name for p in inner} == {"ragaglia", "cartesian", "js"}
 
 
 def test_body_volumes_are_table2_capsules():
-    pts = S.HumanModel().points(np.zeros(12) + np.r_[1.0, 0, 0, 0, 0.3, 0.3, 0.2, 2.0, 0.3, 0.3, 0.2, 2.0])
-    vols = {v.part: v for v in S.body_volumes(pts)}
+    pts = HumanModel().points(np.zeros(12) + np.r_[1.0, 0, 0, 0, 0.3, 0.3, 0.2, 2.0, 0.3, 0.3, 0.2, 2.0])
+    vols = {v.part: v for v in body_volumes(pts)}
     assert vols["head"].radius == 0.12 and vols["thorax"].radius == 0.15 and vols["r_forearm"].radius == 0.07
     assert np.allclose(vols["r_forearm"].vertices, pts[[4, 5]])

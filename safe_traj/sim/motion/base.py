@@ -36,7 +36,9 @@ class MotionSource(Protocol):
 
 @runtime_checkable
 class JointMotionSource(MotionSource, Protocol):
-    """A motion source that also knows the model's joint state (p, p', p'') at t."""
+    """A motion source that also knows the model's joint state (p, p', p'') at t, for ``model``."""
+
+    model: HumanModel
 
     def state(self, t: float) -> JointState: ...
 
@@ -48,7 +50,6 @@ class ClosedLoopMotion(JointMotionSource, Protocol):
     ``out_of_bounds`` is True after a tick where the source had to leave the model's bounds.
     """
 
-    model: HumanModel
     out_of_bounds: bool
 
     def advance(self, t: float, dt: float, seg_a: np.ndarray, seg_b: np.ndarray, gap: float) -> None: ...

@@ -1,0 +1,74 @@
+"""The pick-and-place bookkeeping of a run: which pieces were picked and placed, where the TCP is
+with respect to the nominal path, whether the robot is stopped where the task wants motion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from safe_traj.geometry.exact import segments_points_distance
+from safe_traj.sim.metrics import STOP_TCP_SPEED
+from safe_traj.sim.path import PickAndPlacePath
+from safe_traj.sim.scenario import Scenario
+
+
+def polyline_distance(path: PickAndPlacePath, x: np.ndarray) -> float:
+    """Distance (m) from a point to the nominal TCP path (its straight segments), exact."""
+    w = path.waypoints
+    d = segments_points_distance(w[:-1], w[1:], np.broadcast_to(x, (len(w) - 1, 3)))
+    return float(d.min())
+
+
+@dataclass(frozen=True, slots=True)
+class TaskState:
+    """The task at one tick: dwelling, path deviation (m), stopped, done."""
+
+    in_dwell: bool
+    deviation: float
+    stopped: bool
+    done: bool
+
+
+class PickPlaceTracker:
+    """A piece counts as picked when the TCP comes within ``reach_tolerance`` of it during its pick
+    segments, and as placed when it then comes within tolerance of its box slot during its place
+    segments."""
+
+    def __init__(self, scenario: Scenario, path: PickAndPlacePath) -> None:
+        self.path = path
+        self.picks = [np.asarray(p, float) for p in scenario.cell.pieces]
+        self.slots = scenario.box_slots()
+        self.seg_idx = scenario.pick_place_indices()
+        self.picked = [False] * len(self.picks)
+        self.placed = [False] * len(self.picks)
+        self.tol = scenario.task.reach_tolerance
+
+    @property
+    def pieces_total(self) -> int:
+        return len(self.picks)
+
+    @property
+    def pieces_placed(self) -> int:
+        return int(sum(self.placed))
+
+    @property
+    def all_placed(self) -> bool:
+        return all(self.placed)
+
+    def update(self, path_time: float, tcp: np.ndarray, tcp_speed: float) -> TaskState:
+        """Book this tick's TCP position ``tcp`` (m) and speed (m/s) at path time ``path_time`` (s)."""
+        path = self.path
+        si = path.segment_index(path_time)
+        in_dwell = si >= len(path.segments) or path_time < path.segments[si].t0
+        for i in range(len(self.picks)):
+            ps, pl = self.seg_idx[i]
+            if not self.picked[i] and si in (ps, ps + 1) and np.linalg.norm(tcp - self.picks[i]) <= self.tol:
+                self.picked[i] = True
+            if self.picked[i] and not self.placed[i] and si in (pl, pl + 1) and np.linalg.norm(tcp - self.slots[i]) <= self.tol:
+                self.placed[i] = True
+        dev = polyline_distance(path, tcp)
+        # stopped: null TCP velocity while the nominal timing law asks for motion here
+        nominal_speed = float(np.linalg.norm(path.position_velocity(path_time)[1]))
+        stopped = tcp_speed < STOP_TCP_SPEED <= nominal_speed
+        return TaskState(in_dwell, dev, stopped, path_time >= path.duration)
