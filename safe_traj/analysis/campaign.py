@@ -13,7 +13,6 @@ Campaign TOML: a scenario file (every scenario key) plus an optional ``[campaign
 
 from __future__ import annotations
 
-import csv
 import io
 import itertools
 import math
@@ -24,7 +23,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from safe_traj.errors import ConfigurationError
+from safe_traj.analysis.plots import plot_comparison
+from safe_traj.atomic_file import write_text_atomic
+from safe_traj.errors import ConfigurationError, SafeTrajError
+from safe_traj.sim.loop import run_simulation
+from safe_traj.sim.metrics import write_csv_atomic
 from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
 
 #: columns of results.csv (scalar metrics of each run)
@@ -54,15 +57,13 @@ class RunSpec:
 
 def execute(spec: RunSpec) -> dict[str, Any]:
     """Run one spec (in any process); returns a flat result row (errors are reported, not raised)."""
-    from safe_traj.sim.loop import run_simulation
-
     row: dict[str, Any] = {"controller": spec.controller, "behaviour": spec.behaviour, "predictor": spec.predictor,
                            "seed": spec.seed, "run_dir": spec.out_dir, "error": ""}
     try:
         sc = parse_scenario(spec.scenario_toml, spec.source).with_overrides(
             controller=spec.controller, predictor=spec.predictor, behaviour=spec.behaviour)
         m = run_simulation(sc, spec.seed, spec.out_dir, max_duration_s=spec.duration_s).metrics
-    except Exception as exc:  # noqa: BLE001 - one failing run must not kill the campaign
+    except SafeTrajError as exc:  # a run that cannot be built is reported; a bug still stops the campaign
         row["error"] = f"{type(exc).__name__}: {exc}"
         return row
     for k in RESULT_COLUMNS:
@@ -179,20 +180,14 @@ def run_campaign(specs: Sequence[RunSpec], workers: int, out_dir: Path, progress
     if bar:
         bar.close()
     rows.sort(key=lambda r: (r["controller"], r["behaviour"], r["predictor"], r["seed"]))
-    from safe_traj.sim.metrics import write_csv_atomic, _atomic_write_text
-
     write_csv_atomic(out_dir / "results.csv", RESULT_COLUMNS, [[r.get(k, "") for k in RESULT_COLUMNS] for r in rows])
-    _atomic_write_text(out_dir / "summary.md", summary_markdown(rows))
+    write_text_atomic(out_dir / "summary.md", summary_markdown(rows))
     plot_comparisons(rows, out_dir)
     return rows
 
 
 def plot_comparisons(rows: Sequence[dict[str, Any]], out_dir: Path) -> list[Path]:
     """One side-by-side figure of the controllers per (behaviour, predictor), first seed."""
-    try:
-        from safe_traj.analysis.plots import plot_comparison
-    except ImportError:  # pragma: no cover - matplotlib missing
-        return []
     groups: dict[tuple[str, str], list[str]] = {}
     first_seed = min((r["seed"] for r in rows), default=0)
     for r in rows:
@@ -203,7 +198,7 @@ def plot_comparisons(rows: Sequence[dict[str, Any]], out_dir: Path) -> list[Path
         if len(dirs) >= 2:
             try:
                 out.append(plot_comparison(dirs, out_dir / f"compare_{b.replace(':', '-')}_{p}.png"))
-            except Exception:  # noqa: BLE001 - a figure must not lose the table
+            except (SafeTrajError, OSError, ValueError):  # a run folder without usable ticks: no figure, table kept
                 continue
     return out
 

@@ -37,20 +37,10 @@ BENCH_TARGETS: dict[str, tuple[str, str]] = {
 
 
 def _add_lazy(sub: argparse._SubParsersAction, name: str, module: str, help_: str) -> None:
-    try:
-        mod = importlib.import_module(module)
-    except ImportError as exc:  # an optional part that is not built yet
-        p = sub.add_parser(name, help=f"{help_} [unavailable: {exc}]")
-        p.set_defaults(_run=lambda _a, e=exc: _unavailable(name, e))
-        return
+    mod = importlib.import_module(module)
     p = sub.add_parser(name, help=help_, description=(mod.__doc__ or help_).strip().splitlines()[0])
     mod.add_arguments(p)
     p.set_defaults(_run=mod.run)
-
-
-def _unavailable(name: str, exc: Exception) -> int:
-    print(f"safe-traj {name}: unavailable ({exc})", file=sys.stderr)
-    return 1
 
 
 def build_parser() -> argparse.ArgumentParser:

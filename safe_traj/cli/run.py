@@ -81,12 +81,9 @@ def run(args: argparse.Namespace) -> int:
                          progress=sys.stderr.isatty())
     m = res.metrics
     if not args.no_plots:
-        try:
-            from safe_traj.analysis.plots import plot_run
+        from safe_traj.analysis.plots import plot_run
 
-            plot_run(out)
-        except ImportError as exc:  # pragma: no cover - plots are optional
-            print(f"safe-traj run: plots skipped ({exc})", file=sys.stderr)
+        plot_run(out)
     for line in summary_lines(m):
         print("  " + line)
     return 0 if (m["contacts"] == 0 and m["violations"] == 0) else 1

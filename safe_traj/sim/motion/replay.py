@@ -21,6 +21,7 @@ import numpy as np
 
 from safe_traj.errors import ConfigurationError, InputError
 from safe_traj.human.model import N_POINTS
+from safe_traj.human.recordings import read_bvh, read_recording, read_vicon_csv
 from safe_traj.sim.scenario import HumanConfig
 
 
@@ -92,25 +93,28 @@ def replay_from_recording(recording: Any, offset: np.ndarray | None = None) -> R
     return ReplayMotion(np.asarray(times), np.asarray(pts), np.zeros(3) if offset is None else np.asarray(offset))
 
 
+#: ``[[human]].format`` -> reader of :mod:`safe_traj.human.recordings` (``auto``: by file suffix).
+RECORDING_READERS = {"auto": read_recording, "vicon_csv": read_vicon_csv, "bvh": read_bvh}
+
+
 def replay_motion(h: HumanConfig, where: str) -> ReplayMotion:
-    """Load a recording with the readers of ``safe_traj.human.recordings`` and place it rigidly."""
+    """Load a recording with the readers of ``safe_traj.human.recordings`` and place it rigidly:
+    points ``R_z(yaw) x + translation``, the first sample at ``-time_offset_s``; glitched or
+    missing samples become NaN (the agent holds the last valid value)."""
     if not h.file:
         raise ConfigurationError(f"{where}.file: required for behaviour = \"replay\"")
     path = Path(h.file)
     if not path.is_file():
         raise ConfigurationError(f"{where}.file: recording not found: {str(path)!r}")
     try:
-        from safe_traj.human import recordings  # type: ignore[attr-defined]
-    except ImportError as exc:
-        raise ConfigurationError(f"{where}: replay needs safe_traj.human.recordings, which is not available ({exc})") from exc
-    rec = _read_recording(recordings, path, h.format, where)
-    times = np.asarray(getattr(rec, "times", getattr(rec, "t", None)), float).reshape(-1)
-    pts = np.array(rec.points if not callable(getattr(rec, "points", None)) else rec.points(), dtype=float)
-    valid = getattr(rec, "valid", None)
-    if valid is not None and np.shape(valid) == pts.shape[:2]:
-        pts[~np.asarray(valid, bool)] = np.nan  # glitched samples are not the truth: held at the last valid value
-    if pts.ndim != 3 or pts.shape[1:] != (N_POINTS, 3) or pts.shape[0] != times.size or times.size < 2:
-        raise ConfigurationError(f"{where}.file: recording has points {pts.shape}, expected (T, 9, 3)")
+        rec = RECORDING_READERS[h.format](path)
+    except (InputError, OSError) as exc:  # malformed or unreadable (readers raise ConfigurationError themselves)
+        raise ConfigurationError(f"{where}.file: cannot read {str(path)!r}: {exc}") from exc
+    times = np.asarray(rec.times, float).reshape(-1)
+    pts = np.array(rec.points, dtype=float)
+    pts[~np.asarray(rec.valid, bool)] = np.nan  # glitched samples are not the truth: held at the last valid value
+    if pts.shape[0] != times.size or times.size < 2:
+        raise ConfigurationError(f"{where}.file: recording has points {pts.shape}, expected (T, 9, 3) with T >= 2")
     yaw = math.radians(h.yaw_deg)
     R = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
     placed = pts @ R.T + np.asarray(h.translation)
@@ -120,29 +124,3 @@ def replay_motion(h: HumanConfig, where: str) -> ReplayMotion:
         return ReplayMotion(times[keep], placed[keep], t0=-h.time_offset_s)
     except InputError as exc:
         raise ConfigurationError(f"{where}.file: {exc}") from exc
-
-
-def _read_recording(recordings: Any, path: Path, fmt: str, where: str) -> Any:
-    """Call whichever reader the recordings package offers for this file."""
-    names = []
-    if fmt in ("auto",):
-        names = ["load_recording", "read_recording", "load", "read"]
-        names += ["read_bvh", "load_bvh"] if path.suffix.lower() == ".bvh" else ["read_vicon_csv", "load_vicon_csv"]
-    elif fmt == "bvh":
-        names = ["read_bvh", "load_bvh", "load_recording", "read_recording"]
-    else:
-        names = ["read_vicon_csv", "load_vicon_csv", "load_recording", "read_recording"]
-    for n in names:
-        fn = getattr(recordings, n, None)
-        if callable(fn):
-            try:
-                rec = fn(path)
-            except ConfigurationError:
-                raise
-            except Exception as exc:  # reader-specific errors become one-line config errors
-                raise ConfigurationError(f"{where}.file: cannot read {str(path)!r}: {exc}") from exc
-            to_sk = getattr(rec, "skeleton", None) or getattr(rec, "to_skeleton", None)
-            if callable(to_sk) and getattr(rec, "points", None) is None:
-                rec = to_sk()
-            return rec
-    raise ConfigurationError(f"{where}: safe_traj.human.recordings has no reader for {str(path)!r} (format {fmt})")
