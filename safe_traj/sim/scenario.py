@@ -88,7 +88,7 @@ backward_speed = 0.0     # m/s of backward walking allowed on top of Table 1
 
 [sensing]
 # "fusion": simulated depth sensors + the Kalman fusion of Ragaglia et al. section 4; "truth": the
-# ground truth delayed by latency_s with bounded noise and exactly those bounds (see simulation.py:
+# ground truth delayed by latency_s with bounded noise and exactly those bounds (see safe_traj/sim/loop.py:
 # with the fusion's 3-sigma bounds, ~0.12 m and ~0.66 m/s, the predicted volumes still stop the
 # robot near the worker, so the default demonstrates the controllers with the bounded-noise model)
 mode = "truth"
