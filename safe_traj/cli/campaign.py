@@ -12,7 +12,7 @@ import argparse
 import datetime as _dt
 from pathlib import Path
 
-from safe_traj.errors import ConfigurationError
+from safe_traj.validation import check_integer
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,10 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.seeds < 1:
-        raise ConfigurationError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.workers < 1:
-        raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    check_integer("", "--seeds", args.seeds, minimum=1)
+    check_integer("", "--workers", args.workers, minimum=1)
     from safe_traj.analysis.campaign import load_campaign, make_specs, run_campaign
 
     text, camp = load_campaign(args.config)

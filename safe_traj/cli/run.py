@@ -14,7 +14,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from safe_traj.errors import ConfigurationError
+from safe_traj.validation import check_integer, check_positive
 from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES
 
 
@@ -52,10 +52,9 @@ def run(args: argparse.Namespace) -> int:
 
         print(DEFAULT_SCENARIO_TOML, end="")
         return 0
-    if args.seed < 0:
-        raise ConfigurationError(f"--seed must be >= 0, got {args.seed}")
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigurationError(f"--duration must be > 0 s, got {args.duration}")
+    check_integer("", "--seed", args.seed, minimum=0)
+    if args.duration is not None:
+        check_positive("", "--duration", args.duration, allow_inf=True, unit="s")
     sc = build_scenario(args)
     out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
     from safe_traj.sim.loop import run_simulation

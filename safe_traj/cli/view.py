@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from safe_traj.errors import ConfigurationError
+from safe_traj.validation import check_integer
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,8 +25,7 @@ def run(args: argparse.Namespace) -> int:
     rd = Path(args.run_dir)
     if not rd.is_dir():
         raise ConfigurationError(f"run folder not found: {str(rd)!r}")
-    if args.frames < 2:
-        raise ConfigurationError(f"--frames must be >= 2, got {args.frames}")
+    check_integer("", "--frames", args.frames, minimum=2)
     from safe_traj import viewer
 
     if args.html:

@@ -25,6 +25,7 @@ import numpy as np
 
 from safe_traj.errors import InputError
 from safe_traj.geometry.exact import point_hull_distance
+from safe_traj.validation import check_positive
 
 #: vertices closer than this (m) are merged: they are the same point for a 4 ms controller.
 MERGE_TOLERANCE_M = 1e-9
@@ -74,9 +75,8 @@ class SweptVolume:
             raise InputError(f"SweptVolume {self.label!r}: empty vertex set")
         if not np.all(np.isfinite(v)):
             raise InputError(f"SweptVolume {self.label!r}: non-finite vertex {v[~np.isfinite(v).all(axis=1)][0].tolist()}")
-        r = float(self.radius)
-        if not np.isfinite(r) or r < 0.0:
-            raise InputError(f"SweptVolume {self.label!r}: radius must be finite and >= 0 m, got {self.radius!r}")
+        r = check_positive(f"SweptVolume {self.label!r}", "radius", self.radius, allow_zero=True, unit="m",
+                           error=InputError)
         if v.shape[0] > 1:
             v = _merge_coincident(v)
         v = np.ascontiguousarray(v)

@@ -67,6 +67,7 @@ from safe_traj.sim.records import TICK_COLUMNS, TickRecord, human_columns
 from safe_traj.sim.scenario import Scenario
 from safe_traj.sim.sensing import Sensing
 from safe_traj.sim.task import PickPlaceTracker, TaskState
+from safe_traj.validation import check_integer
 
 QP_FAILURE_STATUSES = {BRAKE_INFEASIBLE, BRAKE_SOLVER_FAILURE, BRAKE_VERIFICATION, BRAKE_NONFINITE, BRAKE_EXCEPTION}
 #: joint configuration used to seed the IK of the first waypoint (elbow up, wrist down)
@@ -248,14 +249,13 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     files, marked ``partial: true``, then propagate. ``occupancy_slices``: time slices of the
     occupancy handed to the controller (:mod:`safe_traj.sim.occupancy`).
     """
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
-    loop = ClosedLoop(scenario, int(seed), occupancy_slices)
+    seed = check_integer("run_simulation", "seed", seed, minimum=0)
+    loop = ClosedLoop(scenario, seed, occupancy_slices)
     dt = loop.dt
     t_end = scenario.run.max_duration_s if max_duration_s is None else float(max_duration_s)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
-        write_start(out, scenario, int(seed), loop.base_meta)
+        write_start(out, scenario, seed, loop.base_meta)
     bar = _progress_bar(t_end) if progress else None
     finished = False
     try:

@@ -30,6 +30,7 @@ from safe_traj.human.occupancy.iso13855 import Iso13855Predictor
 from safe_traj.human.occupancy.joint_space import JointSpacePredictor
 from safe_traj.human.occupancy.ragaglia import RagagliaParams, RagagliaPredictor
 from safe_traj.human.state import HumanEstimate
+from safe_traj.validation import check_integer
 
 #: time slices of the occupancy over the horizon (see the module docstring).
 DEFAULT_OCCUPANCY_SLICES = 4
@@ -64,8 +65,7 @@ class OccupancyStage:
 
     def __init__(self, predictors: Sequence[Any], horizon: float, period: float, has_humans: bool,
                  n_slices: int = DEFAULT_OCCUPANCY_SLICES) -> None:
-        if not isinstance(n_slices, int) or n_slices < 0:
-            raise ConfigurationError(f"OccupancyStage.n_slices must be an integer >= 0, got {n_slices!r}")
+        n_slices = check_integer("OccupancyStage", "n_slices", n_slices, minimum=0)
         self.predictors = list(predictors)
         self.horizon = horizon
         self.period = period

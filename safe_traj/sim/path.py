@@ -10,12 +10,12 @@ peak-acceleration limits of the quintic: v_peak = 15/8 L/T, a_peak = 10/√3 L/T
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
 from safe_traj.errors import ConfigurationError
 from safe_traj.robot.controller.reference import TaskReference
+from safe_traj.validation import check_positive
 
 #: TCP pointing down: z axis along -world z, x axis along world x.
 DOWNWARD = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
@@ -46,12 +46,9 @@ class PickAndPlacePath:
         w = np.asarray(self.waypoints, dtype=float)
         if w.ndim != 2 or w.shape[1] != 3 or w.shape[0] < 2 or not np.all(np.isfinite(w)):
             raise ConfigurationError(f"path waypoints must be a finite (k>=2, 3) array, got shape {w.shape}")
-        for name in ("max_speed", "max_accel"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigurationError(f"path {name} must be > 0, got {v!r}")
-        if not (np.isfinite(self.dwell) and self.dwell >= 0):
-            raise ConfigurationError(f"path dwell must be >= 0 s, got {self.dwell!r}")
+        check_positive("PickAndPlacePath", "max_speed", self.max_speed, unit="m/s")
+        check_positive("PickAndPlacePath", "max_accel", self.max_accel, unit="m/s²")
+        check_positive("PickAndPlacePath", "dwell", self.dwell, allow_zero=True, unit="s")
         object.__setattr__(self, "waypoints", w)
         rot = np.array(self.rotation, dtype=float)
         rot.setflags(write=False)  # shared by every sampled reference
