@@ -347,6 +347,60 @@ class RobotModel:
         data.tcp_velocity[:] = data.tcp_jacobian @ data.v
         data.tcp_drift[:] = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED).vector
 
+    def capsule_endpoints(self, data: RobotData, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World end points ``(r_a, r_b)`` (views into ``data.points``, m) at ``q``: positions only.
+
+        One ``forwardKinematics(q)`` pass and no Jacobians (for stop verification, which needs
+        many configurations per tick). Only ``data.q`` and ``data.points`` are meaningful after
+        this call; use a data object of its own.
+        """
+        m, d = self.pin_model, data.pin_data
+        data.q[:] = q
+        pin.forwardKinematics(m, d, data.q)
+        R, t = data._R, data._t
+        for s, j in enumerate(self._unique_parents_list):
+            M = d.oMi[j]
+            R[s] = M.rotation
+            t[s] = M.translation
+        slot = self._parent_slot
+        np.matmul(R[slot], self._point_local[:, :, None], out=data._p3)
+        np.add(data._p3[:, :, 0], t[slot], out=data.points)
+        return data.r_a, data.r_b
+
+    def capsule_support(self) -> np.ndarray:
+        """``(m, n)`` bool: joint i moves some point of capsule l (an ancestor of either end)."""
+        m = len(self.capsules)
+        return self._support[:m] | self._support[m:]
+
+    def axis_reach(self) -> np.ndarray:
+        """Per capsule, R_l (m): an upper bound, valid in EVERY configuration, on the distance
+        from any point of the capsule's segment to the axis of any joint that moves it.
+
+        Chain bound: the origin of joint j is fixed in its parent's frame, so the distance from
+        an end point p to the origin o_i of an ancestor joint i is at most
+        ``‖p - o_j‖ + Σ ‖o_m - o_parent(m)‖`` along the chain from i down to p's joint j, and the
+        distance to the axis is at most the distance to ``o_i``. Points between the ends are
+        convex combinations (distance to a line is convex): the ends' maximum bounds them.
+        Raises :class:`ConfigurationError` for non-revolute joints (the bound is for rotations).
+        """
+        pm = self.pin_model
+        for j in range(1, pm.njoints):
+            if not pm.joints[j].shortname().startswith("JointModelR"):
+                raise ConfigurationError(f"{self.name}: joint {pm.names[j]!r} ({pm.joints[j].shortname()}) is not "
+                                         f"revolute; the stop verification bound assumes revolute joints")
+        m = len(self.capsules)
+        per_point = np.zeros(2 * m)
+        for k, j in enumerate(self._point_parent):
+            acc = float(np.linalg.norm(self._point_local[k]))
+            best = 0.0
+            jj = int(j)
+            while jj > 0:
+                best = max(best, acc)  # bound on the distance to joint jj's origin (on its axis)
+                acc += float(np.linalg.norm(pm.jointPlacements[jj].translation))
+                jj = int(pm.parents[jj])
+            per_point[k] = best
+        return np.maximum(per_point[:m], per_point[m:])
+
     def capsule_segments(self, q: np.ndarray, data: RobotData | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World end points ``(a (m,3), b (m,3))`` and radii ``(m,)`` of the link capsules at ``q``."""
         data = data or self.create_data()

@@ -23,7 +23,7 @@ from safe_traj.experiment.path import irb140_demo_path
 from safe_traj.geometry.distance import point_hull_distance, segment_segment_distance
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.constraints.safety import SafetyConstraintBuilder
-from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController, TaskReference, brake_command
+from safe_traj.robot.controller import ControllerParameters, QPController, TaskReference, brake_command
 
 TOL = 1e-6
 
@@ -67,7 +67,7 @@ def _random_obstacles(rng, t, specs):
 def test_randomised_runs_satisfy_every_constraint(irb140, seed):
     rng = np.random.default_rng(seed)
     params = ControllerParameters()
-    ctrl = SafeTrajectoryController(irb140, params)
+    ctrl = QPController(irb140, params)
     builder = SafetyConstraintBuilder(irb140, params.safety)
     ws, links, data = builder.create_workspace(), builder.link_shapes(), irb140.create_data()
     path = irb140_demo_path()
@@ -132,8 +132,8 @@ def test_obstacle_in_the_path_makes_the_robot_deviate_or_stop(irb140):
     tick); brakes happen only on LP-certified infeasible ticks; the true separation stays
     positive at every tick (exact segment-to-box distance)."""
     params = ControllerParameters()
-    ctrl = SafeTrajectoryController(irb140, params)
-    free = SafeTrajectoryController(irb140, params)
+    ctrl = QPController(irb140, params)
+    free = QPController(irb140, params)
     builder = SafetyConstraintBuilder(irb140, params.safety)
     ws, links, check = builder.create_workspace(), builder.link_shapes(), irb140.create_data()
     path = irb140_demo_path()
@@ -199,7 +199,7 @@ def test_forced_solver_failure_and_infeasibility_brake(irb140, monkeypatch):
     v = np.array([0.5, -0.5, 0.5, 0.0, 0.3, 0.0])
     ref = path.sample(0.5)
     # a solver that never converges on a feasible problem
-    ctrl = SafeTrajectoryController(irb140)
+    ctrl = QPController(irb140)
     monkeypatch.setattr(qp_module.DenseQP, "solve", lambda self, *a, **k: qp_module.QPOutcome(False, True, "PROXQP_MAX_ITER_REACHED", 100, False))
     res = ctrl.step(q, v, [SweptVolume.ball([0.9, 0.0, 0.4], 0.1)], ref)
     assert res.diagnostics.brake and res.diagnostics.status == "brake_solver_failure", res.diagnostics
@@ -207,7 +207,7 @@ def test_forced_solver_failure_and_infeasibility_brake(irb140, monkeypatch):
     np.testing.assert_allclose(res.u, brake_command(v, irb140.limits.accel_max, 0.004))
     monkeypatch.undo()
     # infeasible: an obstacle touching the moving arm leaves f = 0 while the arm cannot stop in one tick
-    ctrl = SafeTrajectoryController(irb140)
+    ctrl = QPController(irb140)
     data = irb140.create_data()
     irb140.forward(data, q, v)
     touching = SweptVolume.ball(data.r_b[3], 0.05)
@@ -235,20 +235,20 @@ def test_joint_lookahead_never_empties_the_box(irb140):
 
 
 def test_no_state_at_all_is_flagged_not_invented(irb140):
-    ctrl = SafeTrajectoryController(irb140)
+    ctrl = QPController(irb140)
     q = np.full(6, np.nan)
     res = ctrl.step(q, np.ones(6), [], irb140_demo_path().sample(0.0))
     assert res.diagnostics.status == "brake_no_state" and not res.command_valid
     assert np.all(np.isfinite(res.u)) and np.all(res.u == 0.0)
     good = np.zeros(6)
-    res = SafeTrajectoryController(irb140).step(good, np.full(6, np.nan), [], irb140_demo_path().sample(0.0))
+    res = QPController(irb140).step(good, np.full(6, np.nan), [], irb140_demo_path().sample(0.0))
     assert not res.command_valid and np.all(res.q_next == good)  # holds the known position
 
 
 def test_tracks_pick_and_place_reference_without_obstacles(irb140):
     """Stated tolerance: TCP within 5 mm of the nominal path at all times, orientation within 0.02 rad."""
     params = ControllerParameters()
-    ctrl = SafeTrajectoryController(irb140, params)
+    ctrl = QPController(irb140, params)
     path = irb140_demo_path()
     q = initial_configuration(irb140, path)
     v = np.zeros(6)
@@ -281,7 +281,7 @@ def test_bad_input_brakes_with_reason_and_never_raises(irb140, case):
     v = np.full(6, 0.2)
     ref = path.sample(0.1)
     vols: object = [SweptVolume.ball([0.8, 0, 0.4], 0.1)]
-    ctrl = SafeTrajectoryController(irb140)
+    ctrl = QPController(irb140)
     good = ctrl.step(q, v, vols, ref)  # a valid tick first, so a last commanded state exists
     assert not good.diagnostics.brake
     if case == "nan_q":
@@ -322,6 +322,6 @@ def test_degenerate_volumes_are_valid_obstacles(irb140):
     vols = [SweptVolume(np.repeat(c[None], 5, axis=0), 0.1), SweptVolume.ball(c + 0.1, 0.0),
             SweptVolume(flat, 0.05), SweptVolume(line, 0.0), SweptVolume.capsule(c, c, 0.1)]
     assert vols[0].n_vertices == 1 and vols[4].n_vertices == 1
-    res = SafeTrajectoryController(irb140).step(q, v, vols, path.sample(0.004))
+    res = QPController(irb140).step(q, v, vols, path.sample(0.004))
     assert not res.diagnostics.brake, res.diagnostics.reason
     assert np.isfinite(res.diagnostics.min_distance)

@@ -18,7 +18,7 @@ from safe_traj.geometry.distance import point_hull_distance, segment_point_dista
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.constraints.joint_limits import joint_box
 from safe_traj.robot.constraints.safety import SafetyConstraintBuilder, SafetyParameters, direct_row_values
-from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController, TaskReference
+from safe_traj.robot.controller import ControllerParameters, QPController, TaskReference
 
 PARAMS = SafetyParameters(braking_time=0.377, safety_margin=0.02)
 
@@ -99,7 +99,7 @@ def _controller_pair(model):
     base = ControllerParameters()
     from dataclasses import replace
 
-    return (SafeTrajectoryController(model, base), SafeTrajectoryController(model, replace(base, preprocess=False)))
+    return (QPController(model, base), QPController(model, replace(base, preprocess=False)))
 
 
 @settings(max_examples=40, deadline=None)

@@ -1,8 +1,13 @@
 """The safety-aware trajectory generator of Ragaglia et al. section 5, one 4 ms tick per call.
 
-Each :meth:`SafeTrajectoryController.step` takes the robot state, the obstacle volumes (the
-predicted human occupancy) and the TCP reference at k+1, and returns the joint acceleration
-command u_k with the integrated references of eqs. (68)-(69) and full diagnostics. Stages:
+:class:`QPController` is the bare QP tick (the unshielded ``qp`` controller; a C++ port follows
+exactly this tick). The library default, :class:`~safe_traj.robot.controller.verified.SafeTrajectoryController`,
+runs it behind a verified stop (:mod:`.verified`).
+
+Each :meth:`QPController.step` takes the robot state, the occupancy (the predicted human
+occupancy; the safety rows use its union ``volumes``) and the TCP reference at k+1, and returns
+the joint acceleration command u_k with the integrated references of eqs. (68)-(69) and full
+diagnostics. Stages:
 
 1. kinematics: one forward pass (:meth:`RobotModel.forward`);
 2. joint box (66d-f) and the next-velocity box it implies;
@@ -31,30 +36,31 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
-
 import numpy as np
 import pinocchio as pin
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.constraints.cartesian import CartesianLimits, tcp_rows
 from safe_traj.robot.constraints.joint_limits import joint_box
 from safe_traj.robot.constraints.safety import SafetyConstraintBuilder, SafetyParameters, SafetyRows
+from safe_traj.robot.controller.base import Occupancy, Status, StepResult, TickDiagnostics, union_volumes, volumes_problem
 from safe_traj.robot.controller.brake import brake_command
 from safe_traj.robot.controller.qp import DenseQP
 from safe_traj.robot.controller.reference import TaskReference
+from safe_traj.robot.controller.stop import check_braking_time
 from safe_traj.robot.model import RobotModel
 
-#: status strings of :class:`TickDiagnostics`
-SOLVED = "solved"
-BRAKE_INVALID_INPUT = "brake_invalid_input"
-BRAKE_INFEASIBLE = "brake_infeasible"
-BRAKE_SOLVER_FAILURE = "brake_solver_failure"
-BRAKE_VERIFICATION = "brake_verification_failed"
-BRAKE_NONFINITE = "brake_nonfinite_output"
-BRAKE_EXCEPTION = "brake_exception"
-BRAKE_NO_STATE = "brake_no_state"
+#: statuses of :class:`TickDiagnostics` (members of :class:`~.base.Status`, equal to their strings)
+SOLVED = Status.SOLVED
+BRAKE_INVALID_INPUT = Status.BRAKE_INVALID_INPUT
+BRAKE_INFEASIBLE = Status.BRAKE_INFEASIBLE
+BRAKE_SOLVER_FAILURE = Status.BRAKE_SOLVER_FAILURE
+BRAKE_VERIFICATION = Status.BRAKE_VERIFICATION
+BRAKE_NONFINITE = Status.BRAKE_NONFINITE
+BRAKE_EXCEPTION = Status.BRAKE_EXCEPTION
+BRAKE_NO_STATE = Status.BRAKE_NO_STATE
+
+__all__ = ["QPController", "ControllerParameters", "StepResult", "TickDiagnostics", "Status"]
 
 
 @dataclass(frozen=True)
@@ -112,47 +118,22 @@ class ControllerParameters:
             raise ConfigurationError(f"ControllerParameters.qp_max_iter must be an int >= 1, got {self.qp_max_iter!r}")
 
 
-@dataclass
-class TickDiagnostics:
-    """What one tick did: path taken, sizes, timings (ms) and the brake reason if any."""
+class QPController:
+    """The QP of eq. (66) with the brake of eq. (67); create once, call :meth:`step` every Δt.
 
-    status: str = SOLVED
-    brake: bool = False
-    retried: bool = False
-    reason: str = ""
-    qp_status: str = ""
-    qp_iterations: int = 0
-    rows_before: int = 0
-    rows_after: int = 0
-    active_safety_rows: int = 0
-    pairs_total: int = 0
-    pairs_skipped: int = 0
-    distance_queries: int = 0
-    min_distance: float = float("inf")
-    max_violation: float = 0.0
-    stages_ms: dict[str, float] = field(default_factory=dict)
-    total_ms: float = 0.0
+    Its brakes are NOT verified against the occupancy (eq. 1 at the current state does not make
+    the eq. (67) brake collision-free); use
+    :class:`~safe_traj.robot.controller.verified.SafeTrajectoryController` for that.
 
-
-@dataclass
-class StepResult:
-    """Command of one tick: u (rad/s²) and the references of eqs. (68)-(69) for the axis controller."""
-
-    u: np.ndarray
-    q_next: np.ndarray
-    qdot_next: np.ndarray
-    diagnostics: TickDiagnostics
-    #: False only when no usable robot state is known at all (status ``brake_no_state``): the
-    #: references are then a best-effort hold and the caller must trip the drive stop.
-    command_valid: bool = True
-
-
-class SafeTrajectoryController:
-    """The QP of eq. (66) with the brake of eq. (67); create once, call :meth:`step` every Δt."""
+    Raises :class:`~safe_traj.errors.ConfigurationError` if ``params.safety.braking_time`` is
+    shorter than the robot's acceleration limits allow a stop from full speed
+    (:func:`~.stop.check_braking_time`).
+    """
 
     def __init__(self, model: RobotModel, params: ControllerParameters | None = None) -> None:
         self.model = model
         self.params = params or ControllerParameters()
+        check_braking_time(model.limits, self.params.safety.braking_time, "ControllerParameters.safety.braking_time")
         n = model.nq
         self.builder = SafetyConstraintBuilder(model, self.params.safety)
         self.data = model.create_data()
@@ -181,19 +162,28 @@ class SafeTrajectoryController:
         self.last_qp: tuple[np.ndarray, ...] | None = None
 
     # ------------------------------------------------------------------ public API
+    @property
+    def dt(self) -> float:
+        """Control period Δt (s)."""
+        return self.params.dt
+
     def reset(self) -> None:
         """Forget the warm start and the last commanded state."""
         self._qp = DenseQP(self.model.nq, capacity=self._qp.capacity, eps_abs=self.params.qp_eps_abs,
                            max_iter=self.params.qp_max_iter)
         self._last_q = self._last_v = None
 
-    def step(self, q: np.ndarray, qdot: np.ndarray, volumes: Sequence[SweptVolume],
+    def step(self, q: np.ndarray, qdot: np.ndarray, occupancy: Occupancy,
              reference: TaskReference) -> StepResult:
-        """One control tick. Never raises; on any problem it brakes and says why."""
+        """One control tick. Never raises; on any problem it brakes and says why.
+
+        ``occupancy``: a TimedOccupancy (its union ``volumes`` gives the rows) or a sequence of
+        SweptVolume (:mod:`.base`).
+        """
         t0 = time.perf_counter()
         diag = TickDiagnostics()
         try:
-            result = self._step(q, qdot, volumes, reference, diag)
+            result = self._step(q, qdot, union_volumes(occupancy), reference, diag)
         except Exception as exc:  # noqa: BLE001 - the tick must never raise
             result = self._brake(q, qdot, diag, BRAKE_EXCEPTION, f"{type(exc).__name__}: {exc}")
         diag.total_ms = (time.perf_counter() - t0) * 1e3
@@ -386,16 +376,8 @@ def _as_vector(x, n: int) -> np.ndarray | None:
     return a
 
 
-def _volumes_problem(volumes) -> str | None:
-    """Reason the obstacle list is unusable, else None. A SweptVolume is finite by construction
-    (validated, read-only vertices), so only the types need checking here."""
-    try:
-        for i, v in enumerate(volumes):
-            if not isinstance(v, SweptVolume):
-                return f"obstacle {i} is a {type(v).__name__}, not a SweptVolume"
-    except TypeError:
-        return "obstacles are not a sequence of SweptVolume"
-    return None
+#: kept for importers of the old private name; the public one is :func:`.base.volumes_problem`
+_volumes_problem = volumes_problem
 
 
 def _feasible(C: np.ndarray, lb: np.ndarray, ub: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:

@@ -23,13 +23,21 @@ check in step 4). Conservative in the same sense as the rows: ``w = 0`` always s
 
 This module depends only on robot-side code: the path is any object with ``position_velocity(t)``
 (m, m/s), ``rotation`` (3x3 tool orientation) and ``duration`` (s).
+
+**Interface** (:class:`~safe_traj.robot.controller.base.Controller`): ``step(q, qdot, occupancy,
+reference=None)``. The controller keeps its path internally (the path is what it scales), so
+``reference`` is accepted for the common signature and ignored; ``occupancy`` is a TimedOccupancy
+(rows from its union ``volumes``) or a sequence of volumes. Its brakes are not verified; for
+that put it behind :class:`~safe_traj.robot.controller.verified.VerifiedStop` (if a proposal is
+rejected there, the path clock has still advanced by ``k Δt``: the position feedback pulls the
+TCP back onto the path once motion resumes).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -38,17 +46,15 @@ from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.constraints.joint_limits import joint_box
 from safe_traj.robot.constraints.safety import SafetyConstraintBuilder, SafetyParameters
+from safe_traj.robot.controller.base import Occupancy, Status, StepResult, TickDiagnostics, union_volumes, volumes_problem
 from safe_traj.robot.controller.brake import brake_command
-from safe_traj.robot.controller.controller import (
-    BRAKE_EXCEPTION,
-    BRAKE_INFEASIBLE,
-    BRAKE_INVALID_INPUT,
-    SOLVED,
-    StepResult,
-    TickDiagnostics,
-    _volumes_problem,
-)
+from safe_traj.robot.controller.stop import check_braking_time
 from safe_traj.robot.model import RobotModel
+
+BRAKE_EXCEPTION = Status.BRAKE_EXCEPTION
+BRAKE_INFEASIBLE = Status.BRAKE_INFEASIBLE
+BRAKE_INVALID_INPUT = Status.BRAKE_INVALID_INPUT
+SOLVED = Status.SOLVED
 
 
 class TimedPath(Protocol):
@@ -97,6 +103,7 @@ class ScalingController:
         self.model = model
         self.path = path
         self.params = params or ScalingParameters()
+        check_braking_time(model.limits, self.params.safety.braking_time, "ScalingParameters.safety.braking_time")
         self.builder = SafetyConstraintBuilder(model, self.params.safety)
         self._ws = self.builder.create_workspace()
         self._links = self.builder.link_shapes()
@@ -109,20 +116,32 @@ class ScalingController:
     def done(self) -> bool:
         return self.path_time >= self.path.duration
 
-    def step(self, q: np.ndarray, qdot: np.ndarray, volumes: Sequence[SweptVolume]) -> StepResult:
-        """One tick; never raises (brakes with the reason instead)."""
+    @property
+    def dt(self) -> float:
+        """Control period Δt (s)."""
+        return self.params.dt
+
+    def reset(self) -> None:
+        """Back to the start of the path, at rest."""
+        self.path_time = 0.0
+        self.scale = 0.0
+        self.last_rows = None
+
+    def step(self, q: np.ndarray, qdot: np.ndarray, occupancy: Occupancy, reference: Any = None) -> StepResult:
+        """One tick; never raises (brakes with the reason instead). ``reference`` is ignored
+        (module docstring)."""
         t0 = time.perf_counter()
         diag = TickDiagnostics()
         try:
-            res = self._step(np.asarray(q, float), np.asarray(qdot, float), volumes, diag)
+            res = self._step(np.asarray(q, float), np.asarray(qdot, float), union_volumes(occupancy), diag)
         except Exception as exc:  # noqa: BLE001 - a tick never raises
             res = self._brake(np.asarray(q, float), np.asarray(qdot, float), diag, BRAKE_EXCEPTION, f"{type(exc).__name__}: {exc}")
         diag.total_ms = (time.perf_counter() - t0) * 1e3
         return res
 
-    def _step(self, q: np.ndarray, qdot: np.ndarray, volumes: Sequence[SweptVolume], diag: TickDiagnostics) -> StepResult:
+    def _step(self, q: np.ndarray, qdot: np.ndarray, volumes: list[SweptVolume], diag: TickDiagnostics) -> StepResult:
         p, model, dt = self.params, self.model, self.params.dt
-        problem = model.check_state(q, qdot) or _volumes_problem(volumes)
+        problem = model.check_state(q, qdot) or volumes_problem(volumes)
         if problem is not None:
             return self._brake(q, qdot, diag, BRAKE_INVALID_INPUT, problem)
         d = self.data

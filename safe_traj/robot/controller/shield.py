@@ -1,4 +1,9 @@
-"""``qp+shield``: failsafe verification of every command (Pereira & Althoff section II, Fig. 1).
+"""LEGACY ``qp+shield`` (superseded by :mod:`.verified`, kept importable until the simulation
+switches): failsafe verification of every command (Pereira & Althoff section II, Fig. 1).
+
+Differences from :class:`~safe_traj.robot.controller.verified.VerifiedStop`, which replaces it:
+it passes the inner controller's own brakes through unverified (issue 8's defect), checks the
+union of the volumes instead of time slices, and uses the eq. (67) brake only.
 
 A tick's command is executed only if it is *verified*: the robot's occupancy while executing it
 for one Δt and then running the failsafe manoeuvre (the brake of Ragaglia et al. eq. 67) until
@@ -39,11 +44,11 @@ from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.distance import VolumeCollisionCache, VolumeShape
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.controller.brake import brake_command
-from safe_traj.robot.controller.controller import SafeTrajectoryController, StepResult
+from safe_traj.robot.controller.base import Status, StepResult
 from safe_traj.robot.controller.reference import TaskReference
 from safe_traj.robot.model import RobotModel
 
-SHIELD_OVERRIDE = "brake_shield_override"
+SHIELD_OVERRIDE = Status.BRAKE_SHIELD_OVERRIDE
 
 
 @dataclass(frozen=True)
@@ -183,7 +188,7 @@ class ShieldedController:
     describe the last tick.
     """
 
-    def __init__(self, controller: SafeTrajectoryController, params: ShieldParameters | None = None) -> None:
+    def __init__(self, controller, params: ShieldParameters | None = None) -> None:
         self.controller = controller
         self.params = params or ShieldParameters(dt=controller.params.dt)
         if abs(self.params.dt - controller.params.dt) > 1e-15:

@@ -1,0 +1,309 @@
+"""Every executed command keeps a verified stop: the library's default controller.
+
+:class:`VerifiedStop` sits behind any :class:`~.base.Controller` (the QP of eq. 66, the speed
+scaling baseline, ...). Each tick (Pereira & Althoff section I, Fig. 1, applied to every tick):
+
+1. the inner controller proposes a command u (or brakes, e.g. on an infeasible QP);
+2. if it proposed a command, the stop that would follow it (one Δt of u, then a stopping
+   manoeuvre to rest, :mod:`.stop`) is verified against the occupancy valid over the time each
+   part of it takes (:mod:`.verification`), one candidate manoeuvre after the other
+   (``manoeuvres``, default ``("synchronised", "eq67")``); the first that verifies becomes the
+   *stop in force* and u is executed;
+3. otherwise (no candidate verified, or the inner controller braked) the proposal is NOT
+   executed: the stop in force continues, tick by tick, exactly as it was verified. It is
+   re-checked against the current occupancy; if it no longer verifies, fresh manoeuvres from
+   the current state are tried and the first that verifies replaces it. If none verifies (new
+   information contradicts the old proof, e.g. a person appeared inside its gap), the stop in
+   force is executed anyway: ``stop_verified = False``, status ``stop_unverified``, counted
+   in :attr:`VerifiedStop.unverified_stops` (only while moving: a robot at rest stays at rest,
+   verified when its capsules are clear of the occupancy).
+
+Continuing "exactly": the stop in force is stored as its tick-by-tick plan and its next
+acceleration is executed while the measured state equals the plan's (ideal tracking). If the
+state left the plan (tracking error), the same manoeuvre is recomputed from the measured state;
+both manoeuvres are memoryless (:mod:`.stop`), so under ideal tracking this is the same command,
+and for the eq. (67) brake "continue the verified stop" and "brake from here" coincide.
+
+**Soundness.** Assume (A1) every person moves within the human model's bounds and the estimate
+is within its bounds, so every occupancy handed to :meth:`VerifiedStop.step` encloses the
+humans over each of its slices (:mod:`safe_traj.geometry.occupancy`); (A2) ideal tracking of
+the commanded piecewise-constant accelerations; (A3) the link capsules enclose the robot.
+Claim: the robot is at rest before any contact, for every admissible human motion, including
+ticks where the QP is infeasible. Induction over ticks on the invariant "the stop in force was
+verified at some tick j against occupancy O_j and its remainder is what the robot executes if no
+new command is accepted": at tick k either a new command is executed together with a stop
+verified against O_k (the new stop in force), or the stop in force continues (verified against
+O_j, j < k, still enclosing the humans over the remaining interval by A1, which O_j covered since
+the stop's whole duration lay within its horizon) or is replaced by one verified against O_k.
+In every case the motion from now to rest is one whose swept volumes (sound by A2, A3,
+:mod:`.verification`) are disjoint from a sound occupancy over the same times: no contact while
+moving. The base case is a robot at rest (a verified stop of zero length). Ticks with an
+infeasible or failed QP are case 2 (the inner brake is never executed unverified: that was
+issue 8's defect). Outside the assumptions (a person appears inside an old proof's gap) the
+robot still executes the stop in force, and says so (``stop_verified = False``).
+
+The wrapper never raises inside a tick.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from safe_traj.errors import ConfigurationError
+from safe_traj.geometry.occupancy import TimedOccupancy
+from safe_traj.robot.controller.base import Controller, Occupancy, Status, StepResult, TickDiagnostics, as_timed
+from safe_traj.robot.controller.controller import ControllerParameters, QPController
+from safe_traj.robot.controller.stop import MANOEUVRES, StopPlan
+from safe_traj.robot.controller.verification import StopVerifier, Verification, VerificationParameters
+from safe_traj.robot.model import RobotModel
+
+
+@dataclass(frozen=True)
+class VerifiedStopParameters:
+    """``verification``: chunking and margin of the check; ``manoeuvres``: candidate stops in the
+    order tried (names of :data:`.stop.MANOEUVRES`); ``state_tolerance``: how far (rad, rad/s)
+    the measured state may be from the plan's and still count as on it."""
+
+    verification: VerificationParameters = field(default_factory=VerificationParameters)
+    manoeuvres: tuple[str, ...] = ("synchronised", "eq67")
+    state_tolerance: float = 1e-9
+
+    def __post_init__(self) -> None:
+        m = tuple(self.manoeuvres)
+        if not m or any(k not in MANOEUVRES for k in m) or len(set(m)) != len(m):
+            raise ConfigurationError(f"VerifiedStopParameters.manoeuvres must be distinct names among "
+                                     f"{sorted(MANOEUVRES)}, got {self.manoeuvres!r}")
+        object.__setattr__(self, "manoeuvres", m)
+        if not (np.isfinite(self.state_tolerance) and self.state_tolerance >= 0):
+            raise ConfigurationError(f"VerifiedStopParameters.state_tolerance must be finite and >= 0, got {self.state_tolerance!r}")
+
+
+class VerifiedStop:
+    """Any controller behind a verified stop (module docstring).
+
+    Counters (since construction or :meth:`reset`): :attr:`ticks`, :attr:`overrides` (proposals
+    not executed), :attr:`unverified_stops` (moving ticks with no verified stop).
+    :attr:`last_verification` is the check that decided the last tick.
+    """
+
+    def __init__(self, inner: Controller, stop_params: VerifiedStopParameters | None = None) -> None:
+        self.inner = inner
+        self.model: RobotModel = inner.model
+        self.stop_params = stop_params or VerifiedStopParameters()
+        self.verifier = StopVerifier(self.model, inner.dt, self.stop_params.verification)
+        self._amax = self.model.limits.accel_max
+        self._plan: StopPlan | None = None
+        self._k = 0
+        self.ticks = self.overrides = self.unverified_stops = 0
+        self.last_verification: Verification | None = None
+
+    @property
+    def dt(self) -> float:
+        return self.inner.dt
+
+    @property
+    def params(self) -> Any:
+        """The inner controller's parameters."""
+        return self.inner.params
+
+    @property
+    def stop_in_force(self) -> StopPlan | None:
+        """The verified stop the robot executes if no new command is accepted (from now)."""
+        return None if self._plan is None else self._plan.remainder(self._k)
+
+    def reset(self) -> None:
+        """Reset the inner controller, forget the stop in force and zero the counters."""
+        self.inner.reset()
+        self._plan = None
+        self._k = 0
+        self.ticks = self.overrides = self.unverified_stops = 0
+        self.last_verification = None
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, q: np.ndarray, qdot: np.ndarray, occupancy: Occupancy, reference: Any) -> StepResult:
+        """One tick: the inner proposal if its stop verifies, else the stop in force. Never raises."""
+        t0 = time.perf_counter()
+        res = self.inner.step(q, qdot, occupancy, reference)
+        diag = res.diagnostics
+        diag.proposal_status = str(diag.status)
+        self.ticks += 1
+        tv = time.perf_counter()
+        try:
+            out = self._decide(q, qdot, occupancy, res, diag)
+        except Exception as exc:  # noqa: BLE001 - the tick must never raise: continue the stop in force
+            out = self._continue_unchecked(q, qdot, res, diag, f"verification error {type(exc).__name__}: {exc}")
+        diag.stages_ms["verify"] = (time.perf_counter() - tv) * 1e3
+        diag.total_ms = (time.perf_counter() - t0) * 1e3
+        return out
+
+    def _decide(self, q, qdot, occupancy: Occupancy, res: StepResult, diag: TickDiagnostics) -> StepResult:
+        self.verifier.begin_tick()
+        self.last_verification = None
+        problem = self.model.check_state(q, qdot)
+        occ = as_timed(occupancy)
+        if isinstance(occ, TimedOccupancy):
+            problem = problem or _occupancy_problem(occ)
+        else:
+            problem = problem or occ
+        if problem is not None:
+            return self._continue_unchecked(q, qdot, res, diag, f"no check possible: {problem}")
+        q = np.asarray(q, float)
+        qdot = np.asarray(qdot, float)
+        dt = self.dt
+        proposal_reason = ""
+        if not diag.brake and res.command_valid:
+            q1, v1 = res.q_next, res.qdot_next
+            for kind in self.stop_params.manoeuvres:
+                plan = MANOEUVRES[kind](q1, v1, self._amax, dt)
+                ver = self.verifier.verify(q, qdot, res.u, plan, occ)
+                if ver.verified:
+                    self._plan, self._k = plan, 0
+                    self.last_verification = ver
+                    diag.stop_verified, diag.stop_kind, diag.min_stop_separation = True, kind, ver.min_separation
+                    return res
+                proposal_reason = proposal_reason or ver.reason
+                diag.min_stop_separation = _nanmin(diag.min_stop_separation, ver.min_separation)
+        else:
+            proposal_reason = f"inner controller: {diag.status}: {diag.reason}"
+        return self._override(q, qdot, occ, res, diag, proposal_reason)
+
+    def _override(self, q, qdot, occ: TimedOccupancy, res: StepResult, diag: TickDiagnostics, why: str) -> StepResult:
+        """The proposal is rejected: continue the stop in force (re-checked), or a fresh verified one."""
+        self.overrides += 1
+        cont = self._continuation(q, qdot)
+        candidates: list[StopPlan] = [cont] if cont is not None else []
+        for kind in self.stop_params.manoeuvres:
+            if cont is not None and kind == cont.kind and cont.ticks and np.array_equal(cont.Q[0], q):
+                continue  # the same manoeuvre from the same state: identical to the continuation
+            candidates.append(MANOEUVRES[kind](q, qdot, self._amax, self.dt))
+        chosen, ver = None, None
+        for plan in candidates:
+            v = self.verifier.verify(q, qdot, None, plan, occ)
+            diag.min_stop_separation = _nanmin(diag.min_stop_separation, v.min_separation)
+            if v.verified:
+                chosen, ver = plan, v
+                break
+            ver = ver or v
+        verified = chosen is not None
+        if chosen is None:
+            chosen = candidates[0]
+        self.last_verification = ver
+        moving = chosen.ticks > 0
+        if verified:
+            status = Status.STOP_CONTINUED
+        elif moving:
+            status = Status.STOP_UNVERIFIED
+            self.unverified_stops += 1
+        else:
+            status = Status.STOP_CONTINUED  # at rest: stays at rest (contact at rest is allowed)
+        diag.stop_reason = why if verified else f"{why}; no stop verifies: {ver.reason if ver else ''}"
+        return self._execute(chosen, res, diag, status, verified)
+
+    def _continuation(self, q: np.ndarray, qdot: np.ndarray) -> StopPlan | None:
+        """The stop in force from now: its remainder if the state is on it, else the same
+        manoeuvre recomputed from the measured state (memoryless, :mod:`.stop`)."""
+        if self._plan is None:
+            return None
+        rest = self._plan.remainder(self._k)
+        tol = self.stop_params.state_tolerance
+        if np.allclose(rest.Q[0], q, rtol=0.0, atol=tol) and np.allclose(rest.V[0], qdot, rtol=0.0, atol=tol):
+            return rest
+        return MANOEUVRES[rest.kind](q, qdot, self._amax, self.dt) if rest.kind in MANOEUVRES else None
+
+    def _execute(self, plan: StopPlan, res: StepResult, diag: TickDiagnostics, status: Status,
+                 verified: bool) -> StepResult:
+        """Execute the first tick of ``plan`` (from its own first state) and keep it in force."""
+        self._plan, self._k = plan, 1
+        diag.status, diag.brake, diag.override = status, True, True
+        diag.stop_verified, diag.stop_kind = verified, plan.kind if plan.ticks else "rest"
+        diag.reason = f"{diag.stop_reason}" if not diag.reason else f"{diag.reason}; {diag.stop_reason}"
+        if plan.ticks:
+            u, qn, vn = plan.U[0].copy(), plan.Q[1].copy(), plan.V[1].copy()
+        else:
+            u, qn, vn = np.zeros(plan.Q.shape[1]), plan.Q[0].copy(), np.zeros(plan.Q.shape[1])
+        return StepResult(u, qn, vn, diag, command_valid=True)
+
+    def _continue_unchecked(self, q, qdot, res: StepResult, diag: TickDiagnostics, why: str) -> StepResult:
+        """No check is possible (unusable state or occupancy, or an error): continue the stop in
+        force from the plan's own state (what was commanded last); with none, stop unverified
+        (the inner brake if it braked, else the first manoeuvre from the measured state)."""
+        self.overrides += 1
+        diag.stop_reason = why
+        if self._plan is not None:
+            plan = self._plan.remainder(self._k)
+        elif not diag.brake:  # an unchecked proposal is never executed (the inner accepted the state)
+            plan = MANOEUVRES[self.stop_params.manoeuvres[0]](np.asarray(q, float), np.asarray(qdot, float),
+                                                               self._amax, self.dt)
+        else:  # the inner brake (eq. 67 from the best state known), unverified
+            diag.stop_verified = False
+            if np.any(res.qdot_next != 0.0):
+                self.unverified_stops += 1
+            diag.reason = f"{diag.reason}; {why}" if diag.reason else why
+            return res
+        moving = plan.ticks > 0
+        if moving:
+            self.unverified_stops += 1
+        return self._execute(plan, res, diag, Status.STOP_UNVERIFIED if moving else Status.STOP_CONTINUED, False)
+
+
+class SafeTrajectoryController(VerifiedStop):
+    """The library default: the QP of Ragaglia et al. eq. (66) behind a verified stop.
+
+    ``SafeTrajectoryController(RobotModel.irb140())`` verifies every executed command's stop
+    (:mod:`.verified`); the unshielded QP is :class:`~.controller.QPController`.
+    ``params`` are the QP's, ``stop_params`` the verification's.
+    """
+
+    def __init__(self, model: RobotModel, params: ControllerParameters | None = None,
+                 stop_params: VerifiedStopParameters | None = None) -> None:
+        super().__init__(QPController(model, params), stop_params)
+
+    @property
+    def qp(self) -> QPController:
+        return self.inner
+
+    # pass-throughs for tools that inspect the QP (bench, metrics)
+    @property
+    def last_rows(self):
+        return self.inner.last_rows
+
+    @property
+    def record_qp(self) -> bool:
+        return self.inner.record_qp
+
+    @record_qp.setter
+    def record_qp(self, value: bool) -> None:
+        self.inner.record_qp = bool(value)
+
+    @property
+    def last_qp(self):
+        return self.inner.last_qp
+
+    @property
+    def builder(self):
+        return self.inner.builder
+
+
+def _occupancy_problem(occ: TimedOccupancy) -> str | None:
+    from safe_traj.robot.controller.base import volumes_problem
+
+    p = volumes_problem(occ.volumes)
+    if p is None:
+        for i, s in enumerate(occ.slices):
+            p = volumes_problem(s)
+            if p is not None:
+                return f"slice {i}: {p}"
+    return p
+
+
+def _nanmin(a: float, b: float) -> float:
+    if math.isnan(a):
+        return b
+    if math.isnan(b):
+        return a
+    return min(a, b)
