@@ -144,7 +144,8 @@ class VerifiedStop:
     def _decide(self, q, qdot, occupancy: Occupancy, res: StepResult, diag: TickDiagnostics) -> StepResult:
         self.verifier.begin_tick()
         self.last_verification = None
-        problem = self.model.check_state(q, qdot)
+        # geometry needs a finite state only: a q outside its joint limit (the QP's concern) is checked too
+        problem = self.model.check_state(q, qdot, position_tolerance=math.inf)
         occ = as_timed(occupancy)
         if isinstance(occ, TimedOccupancy):
             problem = problem or _occupancy_problem(occ)
