@@ -23,6 +23,44 @@ from safe_traj.robot.controller import ControllerParameters, QPController, TaskR
 PARAMS = SafetyParameters(braking_time=0.377, safety_margin=0.02)
 
 
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_rows_match_an_independent_eq1_formulation(irb140, seed):
+    """Every row value C w and bound f equals the oracle's (tests/robot/robot_eq1_oracle.py:
+    Pinocchio frame placements + finite differences + sampled numpy distances, no builder code).
+    A wrong margin sign, radius, Jacobian or row sign fails here."""
+    import robot_eq1_oracle as oracle
+
+    rng = np.random.default_rng(seed)
+    q, _, d = _setup(irb140, rng)
+    w = rng.uniform(-1, 1, irb140.nq) * irb140.limits.velocity_max * 0.5
+    builder = SafetyConstraintBuilder(irb140, PARAMS)
+    a, b = d.r_a, d.r_b
+    vols = []
+    for kind in ("ball", "capsule", "hull"):  # the closed-form and the coal paths
+        l = int(rng.choice(irb140.moving_capsules))
+        p = a[l] + rng.uniform() * (b[l] - a[l])
+        n = rng.normal(size=3)
+        c = p + n / np.linalg.norm(n) * (irb140.capsule_radii[l] + rng.uniform(0.1, 0.5))
+        r = float(rng.uniform(0.0, 0.06))
+        if kind == "ball":
+            vols.append(SweptVolume.ball(c, r))
+        elif kind == "capsule":
+            vols.append(SweptVolume.capsule(c, c + rng.normal(size=3) * 0.1, r))
+        else:
+            vols.append(SweptVolume(c + rng.normal(size=(6, 3)) * 0.05, r))
+    big = np.full(irb140.nq, 1e3)
+    rows = builder.build(builder.create_workspace(), builder.link_shapes(), d, vols, -big, big, preprocess=False)
+    r0, r1, f = oracle.rows_and_bounds(irb140, q, w, vols, PARAMS.braking_time, PARAMS.safety_margin)
+    N = r0.size
+    assert rows.n_rows == 2 * N
+    np.testing.assert_allclose(rows.C[:N] @ w, r0, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(rows.C[N:] @ w, r1, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(rows.f[:N], f, rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(rows.f[N:], f, rtol=1e-5, atol=1e-8)
+    assert np.count_nonzero(f > 0) > 0  # the bound really depends on the margin here
+
+
 def _setup(model, rng):
     lo = np.maximum(model.limits.position_min, -2.5)
     hi = np.minimum(model.limits.position_max, 2.5)
