@@ -18,6 +18,14 @@ scaling baseline, ...). Each tick (Pereira & Althoff section I, Fig. 1, applied 
    in :attr:`VerifiedStop.unverified_stops` (only while moving: a robot at rest stays at rest,
    verified when its capsules are clear of the occupancy).
 
+What ``unverified_stops`` counts: moving ticks whose executed stop is not verified against the
+*current* occupancy. That includes real contradictions (new information inside an old proof's
+gap) but also conservative re-check failures: the current occupancy's slices are not nested in
+the old ones (slice edges move with "now") and the remainder is re-chunked, so a stop verified
+tightly at tick j can fail its re-check at tick j+1 although its proof still holds under (A1).
+The counter is therefore an upper bound on assumption violations (measured: 0-35 per 100
+adversarial ticks with 20 ms slices, with 0 contacts while moving).
+
 Continuing "exactly": the stop in force is stored as its tick-by-tick plan and its next
 acceleration is executed while the measured state equals the plan's (ideal tracking). If the
 state left the plan (tracking error), the same manoeuvre is recomputed from the measured state;
