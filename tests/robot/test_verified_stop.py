@@ -111,6 +111,8 @@ def test_issue8_counterexample_plain_qp_penetrates_verified_does_not(irb140):
     # the second volume appeared touching the moving gripper: no stop can be proved clear of it,
     # so the stop in force continues and is counted as unverified (honest, not silent)
     assert ctrl.unverified_stops > 0 and st_v[1] == Status.STOP_UNVERIFIED
+    # ... while the stop in force keeps the proof it got at tick 0 (against the static obstacle)
+    assert ctrl.unproved_stops == 0
 
 
 def test_counterexample_with_an_admissible_second_volume_stays_verified(irb140):
@@ -118,7 +120,7 @@ def test_counterexample_with_an_admissible_second_volume_stays_verified(irb140):
     ctrl = SafeTrajectoryController(irb140)
     worst, statuses, at_rest = _counterexample_run(irb140, ctrl, gap=0.6)
     assert worst > 0.0
-    assert ctrl.unverified_stops == 0
+    assert ctrl.unverified_stops == 0 and ctrl.unproved_stops == 0
     assert "stop_unverified" not in statuses
 
 
@@ -238,6 +240,7 @@ def closed_loop(model, seed: int, ticks: int = 120, factory=SafeTrajectoryContro
         centres = centres + DT * vel
         q, v = res.q_next, res.qdot_next
     stats["unverified"] = ctrl.unverified_stops
+    stats["unproved"] = getattr(ctrl, "unproved_stops", 0)
     return stats
 
 
@@ -246,6 +249,7 @@ def closed_loop(model, seed: int, ticks: int = 120, factory=SafeTrajectoryContro
 def test_robot_at_rest_before_any_contact(irb140, seed):
     s = closed_loop(irb140, seed, ticks=100)
     assert s["moving_contacts"] == 0, s
+    assert s["unproved"] == 0, s  # the induction's invariant: every executed stop has a proof
 
 
 @pytest.mark.slow
@@ -254,6 +258,7 @@ def test_robot_at_rest_before_any_contact(irb140, seed):
 def test_robot_at_rest_before_any_contact_long(irb140, seed):
     s = closed_loop(irb140, seed, ticks=150)
     assert s["moving_contacts"] == 0, s
+    assert s["unproved"] == 0, s
 
 
 def test_closed_loop_exercises_infeasible_ticks_and_overrides(irb140):
@@ -320,6 +325,7 @@ def test_stop_longer_than_the_horizon_is_not_verified(irb140):
     ctrl = SafeTrajectoryController(irb140)
     res = ctrl.step(q, v, TimedOccupancy.single((), 0.02), _reference(irb140, data := irb140.create_data(), q, v))
     assert res.diagnostics.override and not res.diagnostics.stop_verified
+    assert ctrl.unproved_stops == 1  # moving with no stop in force and none verifiable: counted
 
 
 def test_verification_is_conservative_against_a_dense_independent_check(irb140):

@@ -74,6 +74,8 @@ class TickDiagnostics:
 
     - ``stop_verified``: the stop that follows the executed command is proved collision-free
       against the occupancy of this tick;
+    - ``stop_proved``: that stop was verified against the occupancy of this tick or of an earlier
+      one (the on-plan remainder of a stop in force keeps its proof);
     - ``override``: the proposed command was rejected and the previously verified stop continued;
     - ``stop_kind``: the manoeuvre of the stop in force (``"synchronised"``, ``"eq67"``, ``"rest"``);
     - ``stop_reason``: why a proposal was rejected / why no stop verified ("" otherwise);
@@ -100,6 +102,7 @@ class TickDiagnostics:
     stages_ms: dict[str, float] = field(default_factory=dict)
     total_ms: float = 0.0
     stop_verified: bool = False
+    stop_proved: bool = False
     override: bool = False
     stop_kind: str = ""
     stop_reason: str = ""

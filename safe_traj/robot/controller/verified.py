@@ -26,6 +26,12 @@ tightly at tick j can fail its re-check at tick j+1 although its proof still hol
 The counter is therefore an upper bound on assumption violations (measured: 0-35 per 100
 adversarial ticks with 20 ms slices, with 0 contacts while moving).
 
+``unproved_stops`` is the crisp count: moving ticks whose executed stop has no proof at all (no
+stop in force while moving, e.g. after :meth:`~VerifiedStop.reset` at speed; the state left the
+plan and the recomputed stop does not verify; unusable input with no stop in force). Under the
+assumptions, from a verified start, it is 0 (the invariant of the induction below);
+``diag.stop_proved`` says the same per tick.
+
 Continuing "exactly": the stop in force is stored as its tick-by-tick plan and its next
 acceleration is executed while the measured state equals the plan's (ideal tracking). If the
 state left the plan (tracking error), the same manoeuvre is recomputed from the measured state;
@@ -95,7 +101,9 @@ class VerifiedStop:
     """Any controller behind a verified stop (module docstring).
 
     Counters (since construction or :meth:`reset`): :attr:`ticks`, :attr:`overrides` (proposals
-    not executed), :attr:`unverified_stops` (moving ticks with no verified stop).
+    not executed), :attr:`unverified_stops` (moving ticks whose stop does not verify against the
+    current occupancy), :attr:`unproved_stops` (moving ticks whose stop was never verified against
+    any occupancy: the induction's invariant broken; 0 under the assumptions from a verified start).
     :attr:`last_verification` is the check that decided the last tick.
     """
 
@@ -107,7 +115,8 @@ class VerifiedStop:
         self._amax = self.model.limits.accel_max
         self._plan: StopPlan | None = None
         self._k = 0
-        self.ticks = self.overrides = self.unverified_stops = 0
+        self._proved = False
+        self.ticks = self.overrides = self.unverified_stops = self.unproved_stops = 0
         self.last_verification: Verification | None = None
 
     @property
@@ -129,7 +138,8 @@ class VerifiedStop:
         self.inner.reset()
         self._plan = None
         self._k = 0
-        self.ticks = self.overrides = self.unverified_stops = 0
+        self._proved = False
+        self.ticks = self.overrides = self.unverified_stops = self.unproved_stops = 0
         self.last_verification = None
 
     # ------------------------------------------------------------------ the tick
@@ -171,8 +181,9 @@ class VerifiedStop:
                 plan = MANOEUVRES[kind](q1, v1, self._amax, dt)
                 ver = self.verifier.verify(q, qdot, res.u, plan, occ)
                 if ver.verified:
-                    self._plan, self._k = plan, 0
+                    self._plan, self._k, self._proved = plan, 0, True
                     self.last_verification = ver
+                    diag.stop_proved = True
                     diag.stop_verified, diag.stop_kind, diag.min_stop_separation = True, kind, ver.min_separation
                     return res
                 proposal_reason = proposal_reason or ver.reason
@@ -184,7 +195,7 @@ class VerifiedStop:
     def _override(self, q, qdot, occ: TimedOccupancy, res: StepResult, diag: TickDiagnostics, why: str) -> StepResult:
         """The proposal is rejected: continue the stop in force (re-checked), or a fresh verified one."""
         self.overrides += 1
-        cont = self._continuation(q, qdot)
+        cont, on_plan = self._continuation(q, qdot)
         candidates: list[StopPlan] = [cont] if cont is not None else []
         for kind in self.stop_params.manoeuvres:
             if cont is not None and kind == cont.kind and cont.ticks and np.array_equal(cont.Q[0], q):
@@ -201,6 +212,8 @@ class VerifiedStop:
         verified = chosen is not None
         if chosen is None:
             chosen = candidates[0]
+        # proved: verified now, or the on-plan remainder of a stop verified earlier (its proof holds under A1)
+        proved = verified or (chosen is cont and on_plan and self._proved)
         self.last_verification = ver
         moving = chosen.ticks > 0
         if verified:
@@ -211,23 +224,26 @@ class VerifiedStop:
         else:
             status = Status.STOP_CONTINUED  # at rest: stays at rest (contact at rest is allowed)
         diag.stop_reason = why if verified else f"{why}; no stop verifies: {ver.reason if ver else ''}"
-        return self._execute(chosen, res, diag, status, verified)
+        return self._execute(chosen, res, diag, status, verified, proved)
 
-    def _continuation(self, q: np.ndarray, qdot: np.ndarray) -> StopPlan | None:
-        """The stop in force from now: its remainder if the state is on it, else the same
-        manoeuvre recomputed from the measured state (memoryless, :mod:`.stop`)."""
+    def _continuation(self, q: np.ndarray, qdot: np.ndarray) -> tuple[StopPlan | None, bool]:
+        """The stop in force from now and whether the state is on it: its remainder if so, else
+        the same manoeuvre recomputed from the measured state (memoryless, :mod:`.stop`)."""
         if self._plan is None:
-            return None
+            return None, False
         rest = self._plan.remainder(self._k)
         tol = self.stop_params.state_tolerance
         if np.allclose(rest.Q[0], q, rtol=0.0, atol=tol) and np.allclose(rest.V[0], qdot, rtol=0.0, atol=tol):
-            return rest
-        return MANOEUVRES[rest.kind](q, qdot, self._amax, self.dt) if rest.kind in MANOEUVRES else None
+            return rest, True
+        return MANOEUVRES[rest.kind](q, qdot, self._amax, self.dt), False
 
     def _execute(self, plan: StopPlan, res: StepResult, diag: TickDiagnostics, status: Status,
-                 verified: bool) -> StepResult:
+                 verified: bool, proved: bool) -> StepResult:
         """Execute the first tick of ``plan`` (from its own first state) and keep it in force."""
-        self._plan, self._k = plan, 1
+        self._plan, self._k, self._proved = plan, 1, proved
+        diag.stop_proved = proved
+        if plan.ticks and not proved:
+            self.unproved_stops += 1
         diag.status, diag.brake, diag.override = status, True, True
         diag.stop_verified, diag.stop_kind = verified, plan.kind if plan.ticks else "rest"
         diag.reason = f"{diag.stop_reason}" if not diag.reason else f"{diag.reason}; {diag.stop_reason}"
@@ -243,8 +259,10 @@ class VerifiedStop:
         (the inner brake if it braked, else the first manoeuvre from the measured state)."""
         self.overrides += 1
         diag.stop_reason = why
+        proved = False
         if self._plan is not None:
             plan = self._plan.remainder(self._k)
+            proved = self._proved  # what was commanded last: on it under ideal tracking
         elif not diag.brake:  # an unchecked proposal is never executed (the inner accepted the state)
             plan = MANOEUVRES[self.stop_params.manoeuvres[0]](np.asarray(q, float), np.asarray(qdot, float),
                                                                self._amax, self.dt)
@@ -252,12 +270,13 @@ class VerifiedStop:
             diag.stop_verified = False
             if np.any(res.qdot_next != 0.0):
                 self.unverified_stops += 1
+                self.unproved_stops += 1
             diag.reason = f"{diag.reason}; {why}" if diag.reason else why
             return res
         moving = plan.ticks > 0
         if moving:
             self.unverified_stops += 1
-        return self._execute(plan, res, diag, Status.STOP_UNVERIFIED if moving else Status.STOP_CONTINUED, False)
+        return self._execute(plan, res, diag, Status.STOP_UNVERIFIED if moving else Status.STOP_CONTINUED, False, proved)
 
 
 class SafeTrajectoryController(VerifiedStop):
