@@ -418,3 +418,44 @@ def test_braking_time_contradicting_the_acceleration_limits_is_rejected(irb140):
     with pytest.raises(ConfigurationError, match=r"0\.05"):
         SafeTrajectoryController(irb140, bad)
     QPController(irb140, replace(bad, safety=SafetyParameters(braking_time=0.5)))  # longer is only conservative
+
+
+def test_chunk_inflation_covers_the_path_between_chunk_ends(irb140):
+    """The robot's path bulges out of the hull of its chunk-end capsules: a point obstacle placed
+    on the true link at mid-chunk, just outside conv(chunk ends) + radius, must fail verification
+    (without the ε = τ²/8 max‖p̈‖ inflation it would pass)."""
+    from safe_traj.geometry.distance import point_hull_distance
+    from safe_traj.robot.controller import VerificationParameters
+
+    rng = np.random.default_rng(11)
+    lim = irb140.limits
+    data = irb140.create_data()
+    ver = StopVerifier(irb140, DT, VerificationParameters(chunk_ticks=16))
+    hits = 0
+    for _ in range(200):
+        q = rng.uniform(0.5 * lim.position_min, 0.5 * lim.position_max)
+        v = rng.choice([-1, 1], 6) * rng.uniform(0.7, 1.0, 6) * lim.velocity_max
+        plan = eq67_stop(q, v, lim.accel_max, DT)
+        if plan.ticks < 16:
+            continue
+        a0, b0 = (x.copy() for x in irb140.capsule_endpoints(data, plan.Q[0]))
+        a1, b1 = (x.copy() for x in irb140.capsule_endpoints(data, plan.Q[16]))
+        am, bm = (x.copy() for x in irb140.capsule_endpoints(data, plan.Q[8]))
+        l = 5
+        hull = np.vstack([a0[l], b0[l], a1[l], b1[l]])
+        dev = float(point_hull_distance(bm[l][None], hull)[0])  # tip at mid-chunk, outside the chord hull
+        if dev < 1e-3:
+            continue
+        # outward direction: from the tip's nearest hull point (dense sampling of the hull) to the tip
+        lam = rng.dirichlet(np.ones(4), size=4000)
+        pts = lam @ hull
+        n = bm[l] - pts[np.argmin(np.linalg.norm(pts - bm[l], axis=1))]
+        n /= np.linalg.norm(n)
+        obstacle = bm[l] + n * (irb140.capsule_radii[l] - 0.2 * dev)  # inside the true capsule at mid-chunk
+        assert _clearance_to_balls(irb140, data, plan.Q[8], obstacle, 0.0) < 0.0  # real contact
+        occ = TimedOccupancy.single([SweptVolume.ball(obstacle, 0.0)])
+        assert not ver.verify(q, v, None, plan, occ).verified
+        hits += 1
+        if hits >= 5:
+            break
+    assert hits >= 3, hits

@@ -198,8 +198,8 @@ class VerifiedStop:
         cont, on_plan = self._continuation(q, qdot)
         candidates: list[StopPlan] = [cont] if cont is not None else []
         for kind in self.stop_params.manoeuvres:
-            if cont is not None and kind == cont.kind and cont.ticks and np.array_equal(cont.Q[0], q):
-                continue  # the same manoeuvre from the same state: identical to the continuation
+            if cont is not None and kind == cont.kind:
+                continue  # on the plan, or recomputed from here: the same stop as the continuation
             candidates.append(MANOEUVRES[kind](q, qdot, self._amax, self.dt))
         chosen, ver = None, None
         for plan in candidates:
