@@ -271,3 +271,38 @@ def test_reused_vertex_buffer_cannot_fool_the_distance_cache(irb140):
     buf[:] = 0.0  # the caller reuses its buffer
     assert np.all(vol.vertices[:, 0] == 2.0)
     assert buf.flags.writeable
+
+
+def test_constraint_interface_gives_the_qp_tick_its_rows(irb140):
+    """Every constraint kind's ``compute_qp_inequalities(data, dt)`` stacked = the QP tick's own
+    rows (same feasible set; the tick normalises its rows)."""
+    from safe_traj.robot.constraints import CartesianConstraint, JointLimitConstraint, QPConstraint, SafetyConstraint
+
+    rng = np.random.default_rng(5)
+    checked = 0
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        q, v, vols, ref = _binding_case(irb140, rng, False)
+        ctrl = QPController(irb140)
+        ctrl.record_qp = True
+        res = ctrl.step(q, v, vols, ref)
+        if ctrl.last_qp is None or res.diagnostics.brake:
+            continue
+        _, _, C, lb, ub, lo, hi = ctrl.last_qp
+        p = ctrl.params
+        kinds = [JointLimitConstraint(irb140.limits), CartesianConstraint(p.cartesian), SafetyConstraint(irb140, p.safety, vols)]
+        assert all(isinstance(k, QPConstraint) for k in kinds)
+        d = irb140.create_data()
+        irb140.forward(d, q, v)
+        (G0, l0, u0), (G1, l1, u1), (G2, l2, u2) = (k.compute_qp_inequalities(d, p.dt) for k in kinds)
+        np.testing.assert_allclose(np.diag(G0), 1.0)
+        np.testing.assert_allclose(l0, lo)
+        np.testing.assert_allclose(u0, hi)
+        G = np.vstack([G1, G2])
+        n = np.linalg.norm(G, axis=1)
+        np.testing.assert_allclose(G / n[:, None], C, atol=1e-12)
+        np.testing.assert_allclose(np.concatenate([u1, u2]) / n, ub, atol=1e-12)
+        np.testing.assert_allclose(l1 / n[:6], lb[:6], atol=1e-12)
+        assert np.all(np.isneginf(l2))
+        checked += 1
+    assert checked >= 5

@@ -40,3 +40,16 @@ def tcp_rows(J_lin: np.ndarray, drift_lin: np.ndarray, vel_lin: np.ndarray, dt: 
     C[3:6] = J_lin
     l[3:6] = -lim.acceleration_max - drift_lin
     u[3:6] = lim.acceleration_max - drift_lin
+
+
+class CartesianConstraint:
+    """Eqs. (66g-h) as ``lower <= G u <= upper`` (:mod:`.base` interface)."""
+
+    def __init__(self, limits: CartesianLimits | None = None) -> None:
+        self.limits = limits or CartesianLimits()
+
+    def compute_qp_inequalities(self, data, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = data.tcp_jacobian.shape[1]
+        C, l, u = np.empty((6, n)), np.empty(6), np.empty(6)
+        tcp_rows(data.tcp_jacobian[:3], data.tcp_drift[:3], data.tcp_velocity[:3], dt, self.limits, C, l, u)
+        return C, l, u

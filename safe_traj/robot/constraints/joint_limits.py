@@ -52,3 +52,15 @@ def _max_next_velocity(R: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
     half = 0.5 * a * dt
     root = -half + np.sqrt(np.maximum(half * half + 2.0 * a * R, 0.0))
     return np.where(R >= 0.0, root, 2.0 * R / dt)
+
+
+class JointLimitConstraint:
+    """Eqs. (66d-f) (+ braking look-ahead) as ``lower <= I u <= upper`` (:mod:`.base` interface)."""
+
+    def __init__(self, limits: JointLimits, lookahead: bool = True) -> None:
+        self.limits = limits
+        self.lookahead = lookahead
+
+    def compute_qp_inequalities(self, data, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        lo, hi = joint_box(self.limits, data.q, data.v, dt, self.lookahead)
+        return np.eye(lo.size), lo, hi

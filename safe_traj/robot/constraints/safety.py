@@ -338,3 +338,30 @@ def direct_row_values(model: RobotModel, data: RobotData, link: int, point: np.n
     vb = data.J_b[link] @ qdot
     return (braking_time * float(va @ (point - data.r_a[link])),
             braking_time * float(vb @ (point - data.r_b[link])))
+
+
+class SafetyConstraint:
+    """Eq. (66i) for a given obstacle list as ``-inf <= G u <= upper`` (:mod:`.base` interface):
+    with w = qdot + Δt u, ``C w <= f`` becomes ``Δt C u <= f - C qdot``. Pre-processing uses the
+    joint box of ``limits`` (exact: it drops only rows that box makes inactive); set
+    ``preprocess=False`` for every row. ``volumes`` may be replaced between ticks."""
+
+    def __init__(self, model: RobotModel, params: SafetyParameters, volumes: Sequence[SweptVolume] = (),
+                 preprocess: bool = True, lookahead: bool = True) -> None:
+        self.model = model
+        self.builder = SafetyConstraintBuilder(model, params)
+        self._ws = self.builder.create_workspace()
+        self._links = self.builder.link_shapes()
+        self.volumes = list(volumes)
+        self.preprocess = preprocess
+        self.lookahead = lookahead
+        self.last_rows: SafetyRows | None = None
+
+    def compute_qp_inequalities(self, data: RobotData, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        from safe_traj.robot.constraints.joint_limits import joint_box
+
+        lo, hi = joint_box(self.model.limits, data.q, data.v, dt, self.lookahead)
+        rows = self.builder.build(self._ws, self._links, data, self.volumes, data.v + dt * lo, data.v + dt * hi,
+                                  preprocess=self.preprocess)
+        self.last_rows = rows
+        return dt * rows.C, np.full(rows.n_rows, -np.inf), rows.f - rows.C @ data.v
