@@ -3,7 +3,7 @@
     PYTHONPATH=. python tests/robot/measure_verified_stop.py [--ticks N] [--json FILE]
 
 IRB 140 on the demo pick-and-place path (progress clock), 3 balls (r = 0.1 m) on circles
-0.6-1.0 m from the base at 0.4-1.0 m/s through the work area; the occupancy handed to the
+0.45-0.75 m from the base at 0.4-1.0 m/s through the work area; the occupancy handed to the
 controller is sound from the balls' speed bound 1.0 m/s, 21 slices of 20 ms (horizon 0.42 s).
 Ideal tracking. Per controller: thread CPU (time.thread_time) of the whole tick and of the
 verification (tick minus the inner controller's own step), median/p99; fraction of ticks whose
@@ -35,7 +35,7 @@ R = 0.1
 
 class Balls:
     def __init__(self, rng):
-        self.orbits = [(rng.uniform(0.6, 1.0), rng.uniform(0, 2 * np.pi), rng.uniform(0.4, 1.0) / 1.0 * rng.choice([-1, 1]),
+        self.orbits = [(rng.uniform(0.45, 0.75), rng.uniform(0, 2 * np.pi), rng.uniform(0.4, 1.0) / 1.0 * rng.choice([-1, 1]),
                         rng.uniform(0.2, 0.8)) for _ in range(3)]
 
     def centres(self, t):
@@ -90,7 +90,7 @@ def run(name, make, ticks, seed):
     ms = lambda x, p: float(np.percentile(x, p) * 1e3)
     return {"controller": name, "ticks": ticks, "tick_cpu_ms_median": ms(tick_cpu, 50), "tick_cpu_ms_p99": ms(tick_cpu, 99),
             "verify_cpu_ms_median": ms(ver_cpu, 50), "verify_cpu_ms_p99": ms(ver_cpu, 99),
-            "override_fraction": overrides / ticks, "unverified_stops": int(getattr(ctrl, "unverified_stops", 0)),
+            "override_fraction": overrides / ticks, "unverified_stops": int(getattr(ctrl, "unverified_stops", 0)), "unproved_stops": int(getattr(ctrl, "unproved_stops", 0)),
             "path_progress_rate": clock.t / (ticks * DT), "moving_contacts": contacts}
 
 

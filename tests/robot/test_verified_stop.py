@@ -459,3 +459,14 @@ def test_chunk_inflation_covers_the_path_between_chunk_ends(irb140):
         if hits >= 5:
             break
     assert hits >= 3, hits
+
+
+def test_a_stop_crossing_a_joint_limit_is_not_verified(irb140):
+    lim = irb140.limits
+    q = lim.position_max - 0.05
+    v = np.zeros(6)
+    v[0] = 0.9 * lim.velocity_max[0]  # joint 1 runs into its limit while braking
+    v[3] = 0.3 * lim.velocity_max[3]
+    ver = StopVerifier(irb140, DT)
+    r = ver.verify(q, v, None, eq67_stop(q, v, lim.accel_max, DT), TimedOccupancy.single(()))
+    assert not r.verified and "limit" in r.reason

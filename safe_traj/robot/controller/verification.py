@@ -31,6 +31,10 @@ chunk's tick boundaries (q̇ is linear within a tick) and |q̈| is the largest |
 horizon). A motion that lasts beyond the occupancy's horizon is not verified (nothing is known
 there).
 
+**Executable.** A stop that takes a joint past its position limit is not verified (the
+synchronised stop decelerates the faster joints less than eq. (67), so it travels further than
+the QP's braking look-ahead of eq. (66d) provides for).
+
 **Check.** Bounding spheres first (robot chunk volume vs each human volume, vectorised over all
 chunks), then coal GJK on the pairs the spheres cannot separate; verified iff every separation
 exceeds ``margin``. Static capsules (moved by no joint) are not checked: they cannot approach.
@@ -54,6 +58,10 @@ from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.controller.stop import StopPlan
 from safe_traj.robot.model import RobotModel
+
+
+#: how far (rad) a stop may pass a joint position limit (the state check's tolerance)
+JOINT_LIMIT_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -145,6 +153,12 @@ class StopVerifier:
             t_edges = np.concatenate([[0.0], dt + t_edges]) if K else np.array([0.0, dt])
         duration = float(t_edges[-1])
         C = len(states) - 1
+        # ---- the stop must be executable: every joint stays within its position limits ---------
+        lim = self.model.limits
+        out = (plan.Q > lim.position_max + JOINT_LIMIT_TOLERANCE) | (plan.Q < lim.position_min - JOINT_LIMIT_TOLERANCE)
+        if out.any():
+            i = int(np.flatnonzero(out.any(axis=0))[0])
+            return Verification(False, -math.inf, duration, C, 0, f"{plan.kind} stop crosses the limit of joint {lim.names[i]}")
         # ---- human volumes per chunk (time slices) -------------------------------------------
         if duration > occupancy.horizon + 1e-12:
             return Verification(False, -math.inf, duration, C, 0,
