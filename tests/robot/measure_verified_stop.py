@@ -1,6 +1,12 @@
 """Cost and effect of the verified stop in a simple moving-obstacle closed loop (not a test).
 
     PYTHONPATH=. python tests/robot/measure_verified_stop.py [--ticks N] [--json FILE]
+    PYTHONPATH=. python tests/robot/measure_verified_stop.py --adversarial [--seeds N]
+
+``--adversarial``: instead, the closed loops of tests/robot/test_verified_stop.py (balls running
+at 1.6 m/s straight at the robot's nearest link, obstacles appearing mid-run), N seeds x 100
+ticks, default controller and eq. (67)-only: verification thread CPU split into accepted and
+overridden ticks, override fraction, unverified/unproved stops, moving contacts.
 
 IRB 140 on the demo pick-and-place path (progress clock), 3 balls (r = 0.1 m) on circles
 0.45-0.75 m from the base at 0.4-1.0 m/s through the work area; the occupancy handed to the
@@ -94,12 +100,63 @@ def run(name, make, ticks, seed):
             "path_progress_rate": clock.t / (ticks * DT), "moving_contacts": contacts}
 
 
+def adversarial(seeds: int) -> list[dict]:
+    from tests.robot.test_verified_stop import closed_loop
+
+    model = RobotModel.irb140()
+    out = []
+    for name, man in (("verified sync,eq67 (default)", ("synchronised", "eq67")), ("verified eq67 only", ("eq67",))):
+        ver_ms, ovr = [], []
+
+        def make(m, man=man):
+            ctrl = VerifiedStop(QPController(m), VerifiedStopParameters(manoeuvres=man))
+            inner_step, outer_step = ctrl.inner.step, ctrl.step
+            box = [0.0]
+
+            def timed_inner(*a):
+                t = time.thread_time()
+                r = inner_step(*a)
+                box[0] = time.thread_time() - t
+                return r
+
+            def timed_outer(*a):
+                t = time.thread_time()
+                r = outer_step(*a)
+                ver_ms.append((time.thread_time() - t - box[0]) * 1e3)
+                ovr.append(bool(r.diagnostics.override))
+                return r
+            ctrl.inner.step, ctrl.step = timed_inner, timed_outer
+            return ctrl
+        tot = dict(ticks=0, overrides=0, unverified=0, unproved=0, moving_contacts=0, infeasible=0)
+        for seed in range(seeds):
+            st = closed_loop(model, seed, ticks=100, factory=make)
+            for k in tot:
+                tot[k] += st[k]
+        v, o = np.array(ver_ms), np.array(ovr)
+        tot.update(controller=name, override_fraction=tot["overrides"] / tot["ticks"],
+                   verify_cpu_ms_median=float(np.median(v)), verify_cpu_ms_p99=float(np.percentile(v, 99)),
+                   verify_cpu_ms_accepted_median=float(np.median(v[~o])), verify_cpu_ms_accepted_p99=float(np.percentile(v[~o], 99)),
+                   verify_cpu_ms_override_median=float(np.median(v[o])), verify_cpu_ms_override_p99=float(np.percentile(v[o], 99)))
+        out.append(tot)
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
+    ap.add_argument("--adversarial", action="store_true")
+    ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--ticks", type=int, default=1500)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
+    if a.adversarial:
+        out = adversarial(a.seeds)
+        for r in out:
+            print(json.dumps(r))
+        if a.json:
+            with open(a.json, "w") as fh:
+                json.dump(out, fh, indent=1)
+        return
     variants = [
         ("qp (unverified)", lambda m: QPController(m)),
         ("verified sync,eq67 (default)", lambda m: VerifiedStop(QPController(m))),
