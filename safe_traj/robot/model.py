@@ -19,6 +19,7 @@ LOCAL_WORLD_ALIGNED)[:3]`` (tested) but avoids one Python call per point.
 
 from __future__ import annotations
 
+import importlib.resources
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,8 +30,8 @@ import pinocchio as pin
 
 from safe_traj.errors import ConfigurationError, ModelError
 
-#: repository directory holding robot descriptions (``robots/`` next to the package).
-ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+#: robot descriptions shipped inside the package (``safe_traj/robots``, package data).
+ROBOTS_DIR = Path(str(importlib.resources.files("safe_traj") / "robots"))
 
 
 @dataclass(frozen=True)
