@@ -5,7 +5,7 @@
 # runtime versions so the ABI matches. No -march=native: Eigen objects cross into the wheels'
 # libraries, which are built for baseline x86-64; other alignment/vector flags break their ABI.
 cmake_minimum_required(VERSION 3.18)
-project(safe_traj_core LANGUAGES CXX)
+project(safe_traj_core LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -43,9 +43,13 @@ find_wheel_lib(LIB_PIN_PARSERS pinocchio_parsers)
 find_wheel_lib(LIB_COAL coal)
 find_wheel_lib(LIB_URDF_MODEL urdfdom_model)
 
-nanobind_add_module(_core NB_STATIC NOMINSIZE src/core.cpp)
+# DAQP 0.11.0 (MIT, vendored C sources): certifies (in)feasibility when ProxQP fails
+file(GLOB DAQP_SOURCES "${CMAKE_CURRENT_SOURCE_DIR}/src/daqp/src/*.c")
+set_source_files_properties(${DAQP_SOURCES} PROPERTIES COMPILE_OPTIONS "-w")
+
+nanobind_add_module(_core NB_STATIC NOMINSIZE src/core.cpp src/tick.cpp ${DAQP_SOURCES})
 target_include_directories(_core SYSTEM PRIVATE ${CORE_INCLUDES})
-target_include_directories(_core PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
+target_include_directories(_core PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src" "${CMAKE_CURRENT_SOURCE_DIR}/src/daqp/include")
 # the definitions the wheels' CMake targets export (pinocchio_parsers, coal)
 target_compile_definitions(_core PRIVATE
   PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION PINOCCHIO_WITH_URDFDOM
@@ -56,7 +60,7 @@ target_compile_definitions(_core PRIVATE
   COAL_BACKWARD_COMPATIBILITY_WITH_HPP_FCL COAL_HAS_OCTOMAP COAL_HAVE_OCTOMAP
   OCTOMAP_MAJOR_VERSION=1 OCTOMAP_MINOR_VERSION=10 OCTOMAP_PATCH_VERSION=0
   SAFE_TRAJ_VERSION="${SKBUILD_PROJECT_VERSION}")
-target_compile_options(_core PRIVATE -Wall -Wno-unused-parameter -Wno-deprecated-declarations)
+target_compile_options(_core PRIVATE $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off> -Wall -Wno-unused-parameter -Wno-deprecated-declarations)
 target_link_libraries(_core PRIVATE ${LIB_PIN_DEFAULT} ${LIB_PIN_PARSERS} ${LIB_COAL} ${LIB_URDF_MODEL})
 # Installed next to the wheels' libraries: site-packages/safe_traj/_core*.so -> site-packages/cmeel.prefix/lib
 set_target_properties(_core PROPERTIES

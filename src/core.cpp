@@ -1,31 +1,37 @@
-// safe_traj._core: nanobind module of the compiled control tick.
+// safe_traj._core: nanobind bindings of the compiled control tick (tick.hpp).
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/eigen/dense.h>
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
 
-#include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/frames.hpp>
-#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/parsers/urdf.hpp>
 
-#include <coal/collision_object.h>
-#include <coal/distance.h>
-#include <coal/shape/geometric_shapes.h>
-
-#include <proxsuite/proxqp/dense/dense.hpp>
+#include <proxsuite/config.hpp>
 
 #include <stdexcept>
 #include <string>
 
+#include "tick.hpp"
+
 namespace nb = nanobind;
+using safe_traj::Tick;
 
-using Vec = nb::ndarray<double, nb::numpy, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using InI = nb::ndarray<const int64_t, nb::c_contig, nb::device::cpu>;
+using Out = nb::ndarray<nb::numpy, double>;
 
-static nb::tuple frame_position(const std::string& urdf, const std::string& frame,
-                                nb::ndarray<const double, nb::shape<-1>, nb::c_contig, nb::device::cpu> q) {
+static size_t numel(const In& a) {
+  size_t s = 1;
+  for (size_t i = 0; i < a.ndim(); ++i) s *= a.shape(i);
+  return s;
+}
+
+static nb::tuple frame_position(const std::string& urdf, const std::string& frame, In q) {
   pinocchio::Model model;
   pinocchio::urdf::buildModel(urdf, model);
-  if (static_cast<long>(q.shape(0)) != model.nq) throw std::invalid_argument("q has the wrong size");
+  if (static_cast<long>(numel(q)) != model.nq) throw std::invalid_argument("q has the wrong size");
   pinocchio::Data data(model);
   Eigen::Map<const Eigen::VectorXd> qm(q.data(), model.nq);
   pinocchio::framesForwardKinematics(model, data, qm);
@@ -34,23 +40,103 @@ static nb::tuple frame_position(const std::string& urdf, const std::string& fram
   return nb::make_tuple(t[0], t[1], t[2]);
 }
 
-static double capsule_sphere_distance(double r_capsule, double length, double r_sphere, double z) {
-  coal::Capsule cap(r_capsule, length);
-  coal::Sphere sph(r_sphere);
-  coal::Transform3s tf1 = coal::Transform3s::Identity();
-  coal::Transform3s tf2 = coal::Transform3s::Identity();
-  tf2.setTranslation(coal::Vec3s(0.0, 0.0, z));
-  coal::DistanceRequest req;
-  coal::DistanceResult res;
-  return coal::distance(&cap, tf1, &sph, tf2, req, res);
+template <typename T>
+static Out view(T* data, std::initializer_list<size_t> shape, nb::handle owner) {
+  return Out(data, shape.size(), shape.begin(), owner);
 }
 
 NB_MODULE(_core, m) {
-  m.doc() = "safe_traj's compiled control tick (Pinocchio, coal and ProxQP from C++).";
+  m.doc() = "safe_traj's compiled control tick (Pinocchio, coal, ProxQP and DAQP from C++).";
   m.attr("__version__") = SAFE_TRAJ_VERSION;
   m.attr("proxsuite_version") = PROXSUITE_VERSION;
+  m.attr("DIAG_COUNT") = static_cast<int>(safe_traj::D_COUNT);
   m.def("frame_position", &frame_position, nb::arg("urdf"), nb::arg("frame"), nb::arg("q"),
         "World position (m) of a URDF frame at q (loads the URDF; a build/link smoke test).");
-  m.def("capsule_sphere_distance", &capsule_sphere_distance,
-        "coal distance between a z-axis capsule at the origin and a sphere at (0, 0, z) (smoke test).");
+
+  nb::class_<safe_traj::Params>(m, "Params")
+      .def(nb::init<>())
+      .def_rw("dt", &safe_traj::Params::dt)
+      .def_rw("braking_time", &safe_traj::Params::braking_time)
+      .def_rw("safety_margin", &safe_traj::Params::safety_margin)
+      .def_rw("coal_for_all", &safe_traj::Params::coal_for_all)
+      .def_rw("tcp_velocity_max", &safe_traj::Params::tcp_velocity_max)
+      .def_rw("tcp_acceleration_max", &safe_traj::Params::tcp_acceleration_max)
+      .def_rw("weight_velocity", &safe_traj::Params::weight_velocity)
+      .def_rw("weight_position", &safe_traj::Params::weight_position)
+      .def_rw("weight_orientation", &safe_traj::Params::weight_orientation)
+      .def_rw("position_gain", &safe_traj::Params::position_gain)
+      .def_rw("orientation_gain", &safe_traj::Params::orientation_gain)
+      .def_rw("regularisation", &safe_traj::Params::regularisation)
+      .def_rw("position_lookahead", &safe_traj::Params::position_lookahead)
+      .def_rw("preprocess", &safe_traj::Params::preprocess)
+      .def_rw("qp_eps_abs", &safe_traj::Params::qp_eps_abs)
+      .def_rw("qp_max_iter", &safe_traj::Params::qp_max_iter)
+      .def_rw("verify_tolerance", &safe_traj::Params::verify_tolerance)
+      .def_rw("max_safety_rows", &safe_traj::Params::max_safety_rows);
+
+  nb::class_<Tick>(m, "Tick")
+      .def(nb::init<const std::string&, const std::string&, const std::vector<int>&, const safe_traj::RowMat&,
+                    const safe_traj::RowMat&, const safe_traj::Vec&, const safe_traj::Vec&, const std::vector<int>&,
+                    const safe_traj::Vec&, const safe_traj::Vec&, const safe_traj::Vec&, const safe_traj::Vec&,
+                    const safe_traj::Params&>(),
+           nb::arg("urdf"), nb::arg("tcp_frame"), nb::arg("point_parent"), nb::arg("point_local"), nb::arg("support"),
+           nb::arg("radii"), nb::arg("lengths"), nb::arg("moving"), nb::arg("qmin"), nb::arg("qmax"), nb::arg("vmax"),
+           nb::arg("amax"), nb::arg("params"))
+      .def(
+          "step",
+          [](Tick& t, In q, In v, In rp, In rv, In rr, In ra, In verts, InI counts, In radius, InI group) -> int {
+            const size_t n = static_cast<size_t>(t.nq());
+            // shape problems: status invalid input, what = 0 (the wrapper writes the reason)
+            if (numel(q) != n || numel(v) != n || numel(rp) != 3 || numel(rv) != 3 || numel(rr) != 9 || numel(ra) != 3 ||
+                (verts.ndim() != 2 && numel(verts) != 0) || (verts.ndim() == 2 && verts.shape(1) != 3) ||
+                counts.size() != radius.size() || counts.size() != group.size()) {
+              t.diag.fill(0.0);
+              t.diag[safe_traj::D_INVALID_WHAT] = 0;
+              return safe_traj::BRAKE_INVALID_INPUT;
+            }
+            const int K = verts.ndim() == 2 ? static_cast<int>(verts.shape(0)) : 0;
+            return t.step(q.data(), v.data(), rp.data(), rv.data(), rr.data(), ra.data(), verts.data(), K,
+                          counts.data(), radius.data(), group.data(), static_cast<int>(counts.size()));
+          },
+          nb::arg("q"), nb::arg("qdot"), nb::arg("ref_position"), nb::arg("ref_velocity"), nb::arg("ref_rotation"),
+          nb::arg("ref_angular_velocity"), nb::arg("vertices"), nb::arg("counts"), nb::arg("radii"), nb::arg("groups"),
+          "One control tick (no Python inside). Returns the status code; outputs in the views.")
+      .def("reset", &Tick::reset)
+      .def_prop_ro("nq", &Tick::nq)
+      .def_prop_ro("reason", [](const Tick& t) { return std::string(t.reason); })
+      .def_prop_ro("qp_status", [](const Tick& t) { return t.qp_status_name; })
+      .def_prop_ro("has_last", [](const Tick& t) { return t.has_last; })
+      .def_prop_ro("joint_names", [](const Tick& t) { return t.names; })
+      .def("views",
+           [](nb::handle self) {
+             Tick& t = nb::cast<Tick&>(self);
+             const size_t n = static_cast<size_t>(t.nq());
+             return nb::make_tuple(view(t.u_out.data(), {n}, self), view(t.q_next.data(), {n}, self),
+                                   view(t.qdot_next.data(), {n}, self),
+                                   view(t.diag.data(), {static_cast<size_t>(safe_traj::D_COUNT)}, self),
+                                   view(t.last_q.data(), {n}, self), view(t.last_v.data(), {n}, self),
+                                   view(t.box_lo.data(), {n}, self), view(t.box_hi.data(), {n}, self));
+           })
+      .def("last_rows",
+           [](const Tick& t) {
+             const int N = t.n_rows, n = t.nq();
+             safe_traj::RowMat C = t.rows_C.topRows(N);
+             safe_traj::Vec f = t.rows_f.head(N);
+             std::vector<int64_t> link(t.rows_link.begin(), t.rows_link.begin() + N);
+             std::vector<int64_t> vol(t.rows_volume.begin(), t.rows_volume.begin() + N);
+             (void)n;
+             return nb::make_tuple(C, f, link, vol);
+           })
+      .def("kinematics", [](const Tick& t) {
+        const int np = t.n_points(), n = t.nq();
+        safe_traj::RowMat P = t.points;
+        Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> J(np * 3, n);
+        for (int i = 0; i < np * 3; ++i)
+          for (int c = 0; c < n; ++c) J(i, c) = t.point_jac[static_cast<size_t>(i) * n + c];
+        Eigen::Matrix<double, 6, Eigen::Dynamic> TJ = t.tcp_jacobian;
+        Eigen::Vector3d tp = t.tcp_position;
+        Eigen::Matrix3d tr = t.tcp_rotation;
+        Eigen::Matrix<double, 6, 1> tv = t.tcp_velocity, td = t.tcp_drift;
+        return nb::make_tuple(P, J, tp, tr, TJ, tv, td);
+      });
 }
