@@ -5,8 +5,10 @@ The robot follows the pick-and-place path while a realistic obstacle set moves a
 0.55-1.3 m from the base, so pre-processing keeps some pairs and drops others. Volumes are
 built outside the timed tick (that is the occupancy predictor's cost, see ``bench occupancy``).
 
-A sample of the tick QPs is recorded and re-solved, one-shot, through ``qpsolvers`` with
-ProxQP, DAQP and quadprog for comparison (the tick itself uses ProxQP directly, warm-started).
+Both controller backends run the same closed loop: ``compiled`` (safe_traj._core, the default)
+and ``reference`` (the numpy oracle); times are thread CPU (``time.thread_time``) and wall.
+A sample of the reference's tick QPs is recorded and re-solved, one-shot, through ``qpsolvers``
+with ProxQP, DAQP and quadprog for comparison (the tick itself uses ProxQP directly, warm-started).
 """
 
 from __future__ import annotations
@@ -58,25 +60,29 @@ class _ObstacleField:
         return out
 
 
-def _stats(x: np.ndarray) -> dict[str, float]:
+def _stats(x: np.ndarray) -> dict[str, float | None]:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"median": None, "p90": None, "p99": None, "max": None, "mean": None}
     return {"median": float(np.median(x)), "p90": float(np.percentile(x, 90)), "p99": float(np.percentile(x, 99)),
             "max": float(np.max(x)), "mean": float(np.mean(x))}
 
 
-def run(args: argparse.Namespace) -> int:
-    from safe_traj.errors import ConfigurationError
+def _run_backend(backend: str, args: argparse.Namespace, prepacked: bool = False) -> tuple[dict, list]:
+    """Closed loop over the obstacle field with one backend; per-tick thread CPU and wall time."""
     from safe_traj.experiment.demo import initial_configuration
     from safe_traj.experiment.path import ProgressClock, irb140_demo_path
-    from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController
+    from safe_traj.robot.controller.compiled import ControllerParameters, CompiledController, VolumeArrays
     from safe_traj.robot.model import RobotModel
 
-    if args.ticks < 100:
-        raise ConfigurationError(f"--ticks must be >= 100, got {args.ticks}")
     rng = np.random.default_rng(args.seed)
     model = RobotModel.irb140()
     params = ControllerParameters()
-    ctrl = SafeTrajectoryController(model, params)
-    ctrl.record_qp = True
+    ctrl = CompiledController(model, params, backend=backend)
+    reference = ctrl._reference if backend == "reference" else None
+    if reference is not None:
+        reference.record_qp = True
     field = _ObstacleField(rng)
     path = irb140_demo_path(cycles=3)
     q = initial_configuration(model, path)
@@ -85,64 +91,118 @@ def run(args: argparse.Namespace) -> int:
     model.forward(data, q, v)
     clock = ProgressClock(path)
     n = args.ticks
-    tick = np.empty(n)
-    stages = {k: np.empty(n) for k in ("kinematics", "distances", "constraints", "assembly", "solve")}
+    cpu = np.empty(n)
+    wall = np.empty(n)
+    stages = {k: np.full(n, np.nan) for k in ("kinematics", "distances", "constraints", "assembly", "solve")}
     rows_b = np.empty(n)
     rows_a = np.empty(n)
+    brake_cpu = []
     brakes = retries = 0
     recorded = []
+    statuses: dict[str, int] = {}
     for k in range(n):
         t = k * params.dt
         if clock.done:
             clock = ProgressClock(path)
         ref = clock.reference(params.dt, data.tcp_position)
         vols = field.volumes(t)
+        if prepacked:
+            vols = VolumeArrays.from_volumes(vols)  # what an array-producing occupancy stage hands over
+        c0, w0 = time.thread_time(), time.perf_counter()
         res = ctrl.step(q, v, vols, ref)
+        w1, c1 = time.perf_counter(), time.thread_time()
+        cpu[k], wall[k] = (c1 - c0) * 1e3, (w1 - w0) * 1e3
         d = res.diagnostics
-        tick[k] = d.total_ms
         for s in stages:
             stages[s][k] = d.stages_ms.get(s, np.nan)
         rows_b[k], rows_a[k] = d.rows_before, d.rows_after
         brakes += d.brake
         retries += d.retried
-        if not d.brake and k % args.record_every == 0 and ctrl.last_qp is not None:
-            recorded.append(ctrl.last_qp)
+        statuses[d.status] = statuses.get(d.status, 0) + 1
+        if d.brake:
+            brake_cpu.append(cpu[k])
+        if reference is not None and not d.brake and k % args.record_every == 0 and reference.last_qp is not None:
+            recorded.append(reference.last_qp)
         q, v = res.q_next, res.qdot_next
         model.forward(data, q, v)
+    out = {
+        "tick_cpu_ms": _stats(cpu),
+        "tick_wall_ms": _stats(wall),
+        "stages_wall_ms_median": {s: _stats(x)["median"] for s, x in stages.items()},
+        "stages_wall_ms_p99": {s: _stats(x)["p99"] for s, x in stages.items()},
+        "rows": {"before": float(np.mean(rows_b)), "after": float(np.mean(rows_a)), "after_max": int(rows_a.max())},
+        "brake_ticks": int(brakes),
+        "brake_tick_cpu_ms": _stats(np.array(brake_cpu)) if brake_cpu else None,
+        "retries": int(retries),
+        "statuses": statuses,
+        "fallback_ticks": int(ctrl.fallback_ticks),
+    }
+    if not brake_cpu:
+        out["brake_tick_cpu_ms_reason"] = "no brake tick in this run"
+    return out, recorded
 
-    solvers = _compare_solvers(recorded)
+
+def run(args: argparse.Namespace) -> int:
+    from safe_traj.errors import ConfigurationError
+
+    if args.ticks < 100:
+        raise ConfigurationError(f"--ticks must be >= 100, got {args.ticks}")
+    backends: dict[str, dict] = {}
+    notes: dict[str, str] = {}
+    from safe_traj.robot.controller.compiled import load_core
+
+    try:
+        load_core()
+        have_core = True
+    except ConfigurationError as exc:
+        have_core = False
+        notes["compiled"] = str(exc)
+    if have_core:
+        backends["compiled"], _ = _run_backend("compiled", args)
+        backends["compiled_prepacked_volumes"], _ = _run_backend("compiled", args, prepacked=True)
+    else:
+        backends["compiled"] = None
+    backends["reference"], recorded = _run_backend("reference", args)
+    solvers, missing = _compare_solvers(recorded)
+    ratio = None
+    if have_core:
+        rc, cc = backends["reference"]["tick_cpu_ms"]["median"], backends["compiled"]["tick_cpu_ms"]["median"]
+        ratio = rc / cc if rc and cc else None
     out = {
         "benchmark": "tick",
         "robot": "abb_irb140",
-        "ticks": n,
+        "ticks": args.ticks,
         "obstacles": {"convex_volumes": 6, "vertices_each": 30, "capsules": 8, "moving": True},
-        "tick_ms": _stats(tick),
-        "stages_ms": {s: float(np.nanmedian(x)) for s, x in stages.items()},
-        "stages_ms_p99": {s: float(np.nanpercentile(x, 99)) for s, x in stages.items()},
-        "rows": {"before": float(np.mean(rows_b)), "after": float(np.mean(rows_a)), "after_max": int(rows_a.max())},
-        "brake_ticks": int(brakes),
-        "retries": int(retries),
+        "timing": "tick_cpu_ms: time.thread_time around CompiledController.step (the thread's CPU); tick_wall_ms: "
+                  "time.perf_counter; 'compiled' packs the SweptVolume list into arrays inside the timed call, "
+                  "'compiled_prepacked_volumes' receives the arrays (packing outside the timer)",
+        "backends": backends,
+        "speedup_cpu_median_reference_over_compiled": ratio,
         "solvers_ms": solvers,
-        "solvers_note": "median one-shot solve of the same recorded QPs through qpsolvers; "
-                        "'proxqp_warm_direct' is the tick's own warm-started dense ProxQP",
-        "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(), "platform": platform.platform()},
+        "solvers_missing": missing,
+        "solvers_note": "median one-shot solve of the same recorded QPs (reference backend) through qpsolvers; "
+                        "null = solver not installed (pip install -e '.[bench]')",
+        "notes": notes,
+        "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(), "platform": platform.platform(),
+                    "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None},
     }
-    out["solvers_ms"]["proxqp_warm_direct"] = float(np.nanmedian(stages["solve"]))
     _print_table(out)
     if args.json:
         _write_json(args.json, out)
     return 0
 
 
-def _compare_solvers(recorded: list) -> dict[str, float]:
+def _compare_solvers(recorded: list) -> tuple[dict[str, float | None], dict[str, str]]:
+    missing: dict[str, str] = {}
     try:
         import qpsolvers
     except ImportError:  # pragma: no cover
-        return {}
-    res: dict[str, float] = {}
+        return {}, {"qpsolvers": "not installed"}
+    res: dict[str, float | None] = {}
     for name in ("proxqp", "daqp", "quadprog"):
         if name not in qpsolvers.available_solvers:
-            res[name] = float("nan")
+            res[name] = None
+            missing[name] = "not installed (pip install -e '.[bench]')"
             continue
         times = []
         for H, g, C, lb, ub, lo, hi in recorded:
@@ -152,22 +212,47 @@ def _compare_solvers(recorded: list) -> dict[str, float]:
             t0 = time.perf_counter()
             qpsolvers.solve_qp(H, g, G, h, lb=lo, ub=hi, solver=name)
             times.append((time.perf_counter() - t0) * 1e3)
-        res[name] = float(np.median(times)) if times else float("nan")
-    return res
+        res[name] = float(np.median(times)) if times else None
+        if not times:
+            missing[name] = "no recorded QP (every tick braked)"
+    return res, missing
+
+
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.3f}"
 
 
 def _print_table(out: dict) -> None:
-    t = out["tick_ms"]
     print(f"safe-traj bench tick: {out['ticks']} ticks, IRB 140, 6 hulls x 30 vertices + 8 capsules (moving)")
-    print(f"  tick            median {t['median']:.3f} ms   p90 {t['p90']:.3f}   p99 {t['p99']:.3f}   max {t['max']:.3f}")
-    print("  stages (median) " + "   ".join(f"{k} {v:.3f}" for k, v in out["stages_ms"].items()))
-    r = out["rows"]
-    print(f"  safety rows     {r['before']:.0f} before, {r['after']:.1f} after pre-processing (max {r['after_max']})")
-    print(f"  brake ticks     {out['brake_ticks']}   cold retries {out['retries']}")
-    print("  solvers (ms)    " + "   ".join(f"{k} {v:.3f}" for k, v in out["solvers_ms"].items()))
+    for name, b in out["backends"].items():
+        if b is None:
+            print(f"  {name:<27} not available: {out['notes'].get(name, '')}")
+            continue
+        c, w = b["tick_cpu_ms"], b["tick_wall_ms"]
+        print(f"  {name:<27} cpu median {_fmt(c['median'])} ms  p90 {_fmt(c['p90'])}  p99 {_fmt(c['p99'])}  "
+              f"max {_fmt(c['max'])}   wall median {_fmt(w['median'])}  p99 {_fmt(w['p99'])}")
+        print("  " + " " * 27 + " stages (wall median) " +
+              "  ".join(f"{k} {_fmt(v)}" for k, v in b["stages_wall_ms_median"].items()))
+        r = b["rows"]
+        print("  " + " " * 27 + f" rows {r['before']:.0f} before, {r['after']:.1f} after (max {r['after_max']});  "
+              f"brake ticks {b['brake_ticks']}  retries {b['retries']}")
+    if out["speedup_cpu_median_reference_over_compiled"]:
+        print(f"  reference / compiled (CPU median): {out['speedup_cpu_median_reference_over_compiled']:.1f}x")
+    print("  solvers (ms)    " + "   ".join(f"{k} {_fmt(v)}" for k, v in out["solvers_ms"].items()))
+
+
+def _json_safe(obj):
+    """NaN/inf -> null (strict JSON); every place a figure can be missing carries a reason."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
 
 
 def _write_json(path: str, obj: dict) -> None:
     from safe_traj.atomic_file import write_json_file_atomic
 
-    write_json_file_atomic(path, obj)
+    write_json_file_atomic(path, _json_safe(obj))

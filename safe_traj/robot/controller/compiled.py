@@ -49,6 +49,8 @@ StepResult = _ref.StepResult
 TickDiagnostics = _ref.TickDiagnostics
 
 BACKENDS = ("compiled", "reference")
+#: QP solvers of the compiled backend: ProxQP dense (the design's choice, default) or DAQP
+SOLVERS = ("proxqp", "daqp")
 
 _STATUS = {
     0: _ref.SOLVED,
@@ -64,7 +66,7 @@ _STATUS = {
 (D_ROWS_BEFORE, D_ROWS_AFTER, D_PAIRS_TOTAL, D_PAIRS_SKIPPED, D_DISTANCE_QUERIES, D_MIN_DISTANCE,
  D_MIN_DISTANCE_LINK, D_MIN_DISTANCE_VOLUME, D_MAX_VIOLATION, D_QP_ITERATIONS, D_RETRIED, D_ACTIVE_ROWS,
  D_QP_STATUS, D_T_KINEMATICS, D_T_DISTANCES, D_T_CONSTRAINTS, D_T_ASSEMBLY, D_T_SOLVE, D_T_TOTAL, D_STAGES_SET,
- D_INVALID_WHAT, D_INVALID_INDEX, D_TIER, D_CERT_ITERATIONS) = range(24)
+ D_INVALID_WHAT, D_INVALID_INDEX, D_TIER, D_CERT_ITERATIONS, D_CERT_EXITFLAG) = range(25)
 _STAGES = (("kinematics", D_T_KINEMATICS, 1), ("distances", D_T_DISTANCES, 2), ("constraints", D_T_CONSTRAINTS, 4),
            ("assembly", D_T_ASSEMBLY, 8), ("solve", D_T_SOLVE, 16))
 _INVALID_TOO_MANY_VERTICES = 10
@@ -131,14 +133,22 @@ _EMPTY = VolumeArrays(np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0)
 class CompiledController:
     """The controller tick of eq. (66)/(67); ``backend="compiled"`` (default) or ``"reference"``.
 
+    ``solver="daqp"`` (compiled backend only) solves the tick's QP with DAQP instead of ProxQP
+    (same rows, same verification and brake; it allocates DAQP's workspace per tick).
+
     Same constructor and :meth:`step` as the numpy controller. ``model`` must come from a URDF
     (``RobotModel.from_urdf``/``from_files``): the core loads the same file with Pinocchio's C++
     parser and checks at construction that its kinematics equal the Python model's.
     """
 
-    def __init__(self, model: RobotModel, params: ControllerParameters | None = None, backend: str = "compiled") -> None:
+    def __init__(self, model: RobotModel, params: ControllerParameters | None = None, backend: str = "compiled",
+                 solver: str = "proxqp") -> None:
         if backend not in BACKENDS:
             raise ConfigurationError(f"controller backend must be one of {BACKENDS}, got {backend!r}")
+        if solver not in SOLVERS or (backend == "reference" and solver != "proxqp"):
+            raise ConfigurationError(f"controller solver must be one of {SOLVERS} (the reference backend: 'proxqp'), "
+                                     f"got {solver!r}")
+        self.solver = solver
         self.model = model
         self.params = params or ControllerParameters()
         self.backend = backend
@@ -172,6 +182,8 @@ class CompiledController:
         cp.qp_max_iter = p.qp_max_iter
         cp.verify_tolerance = p.verify_tolerance
         cp.max_safety_rows = p.max_safety_rows
+        if solver != "proxqp":
+            cp.solver = SOLVERS.index(solver)
         builder = SafetyConstraintBuilder(model, p.safety)
         lim = model.limits
         try:
@@ -222,8 +234,16 @@ class CompiledController:
             arrays = volumes if isinstance(volumes, VolumeArrays) else VolumeArrays.from_volumes(volumes)
             if not isinstance(reference, TaskReference):
                 raise TypeError("reference is not a TaskReference")
-            code = self._core.step(q, qdot, reference.position, reference.velocity, reference.rotation,
-                                   reference.angular_velocity, arrays.vertices, arrays.counts, arrays.radii, arrays.groups)
+            try:
+                code = self._core.step(q, qdot, reference.position, reference.velocity, reference.rotation,
+                                       reference.angular_velocity, arrays.vertices, arrays.counts, arrays.radii,
+                                       arrays.groups)
+            except TypeError:  # not float64 arrays (lists, other dtypes): convert as the reference does
+                f = np.asarray
+                code = self._core.step(f(q, dtype=float), f(qdot, dtype=float), f(reference.position, dtype=float),
+                                       f(reference.velocity, dtype=float), f(reference.rotation, dtype=float),
+                                       f(reference.angular_velocity, dtype=float), arrays.vertices, arrays.counts,
+                                       arrays.radii, arrays.groups)
         except (TypeError, ValueError):  # not arrays of the right kind: the reference's reasons
             result = self._invalid(q, qdot, volumes, reference, diag, None)
         else:
@@ -272,7 +292,7 @@ class CompiledController:
         if problem is None:
             problem = (reference.problem(None) if isinstance(reference, TaskReference)
                        else "reference is not a TaskReference")
-        if problem is None:
+        if problem is None and not isinstance(volumes, VolumeArrays):
             problem = _ref._volumes_problem(volumes)
         if problem is None and arrays is not None:
             problem = _arrays_problem(arrays, volumes, int(self._diag[D_INVALID_WHAT]), int(self._diag[D_INVALID_INDEX]))
