@@ -72,7 +72,8 @@ NB_MODULE(_core, m) {
       .def_rw("qp_eps_abs", &safe_traj::Params::qp_eps_abs)
       .def_rw("qp_max_iter", &safe_traj::Params::qp_max_iter)
       .def_rw("verify_tolerance", &safe_traj::Params::verify_tolerance)
-      .def_rw("max_safety_rows", &safe_traj::Params::max_safety_rows);
+      .def_rw("max_safety_rows", &safe_traj::Params::max_safety_rows)
+      .def_rw("solver", &safe_traj::Params::solver);
 
   nb::class_<Tick>(m, "Tick")
       .def(nb::init<const std::string&, const std::string&, const std::vector<int>&, const safe_traj::RowMat&,

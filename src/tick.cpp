@@ -657,8 +657,16 @@ void Tick::build_rows(const double* verts, int K, const int64_t* counts, const d
     }
   if (nund > 0) {
     t_d = now_ms();
-    std::stable_sort(undecided_.begin(), undecided_.begin() + nund,
-                     [&](int64_t a, int64_t b) { return sep_lb_[a] < sep_lb_[b]; });
+    // stable insertion sort by the lower bound (std::stable_sort would allocate a buffer)
+    for (int a = 1; a < nund; ++a) {
+      const int64_t key = undecided_[a];
+      int b = a - 1;
+      while (b >= 0 && sep_lb_[undecided_[b]] > sep_lb_[key]) {
+        undecided_[b + 1] = undecided_[b];
+        --b;
+      }
+      undecided_[b + 1] = key;
+    }
     grow(one_, LV);
     std::fill(one_.begin(), one_.begin() + LV, 0);
     for (int u = 0; u < nund; ++u) {
@@ -791,8 +799,8 @@ int Tick::solve(int m, bool& retried, int& iterations, int& status) {
   return solved ? 1 : 0;
 }
 
-// DAQP (exact dual active-set) on the tick's own QP: 1 feasible, 0 infeasible, -1 undecided
-int Tick::certify(int m) {
+// DAQP problem data from this tick's QP (box first, then the rows); least_norm: H = I, f = 0
+int Tick::fill_daqp(int m, bool least_norm) {
   const int n = n_;
   const int mt = n + m;
   grow(cert_A_, static_cast<size_t>(m) * n);
@@ -806,8 +814,8 @@ int Tick::certify(int m) {
   for (int i = 0; i < n; ++i) {
     cert_bu_[i] = box_hi[i];
     cert_bl_[i] = box_lo[i];
-    cert_f_[i] = g_[i];
-    for (int j = 0; j < n; ++j) cert_H_[i * n + j] = H_(i, j);
+    cert_f_[i] = least_norm ? 0.0 : g_[i];
+    for (int j = 0; j < n; ++j) cert_H_[i * n + j] = least_norm ? (i == j ? 1.0 : 0.0) : H_(i, j);
   }
   for (int r = 0; r < m; ++r) {
     for (int c = 0; c < n; ++c) cert_A_[static_cast<size_t>(r) * n + c] = C_(r, c);
@@ -815,31 +823,66 @@ int Tick::certify(int m) {
     cert_bl_[n + r] = lb_[r] > -1e19 ? lb_[r] : -DAQP_INF;
   }
   std::fill(cert_sense_.begin(), cert_sense_.begin() + mt, 0);
+  return mt;
+}
+
+static int run_daqp(int n, int mt, std::vector<double>& H, std::vector<double>& f, std::vector<double>& A,
+                    std::vector<double>& bu, std::vector<double>& bl, std::vector<int>& sense, std::vector<double>& x,
+                    std::vector<double>& lam, int& iters) {
   DAQPProblem qp;
   std::memset(&qp, 0, sizeof(qp));
   qp.n = n;
   qp.m = mt;
   qp.ms = n;
-  qp.H = cert_H_.data();
-  qp.f = cert_f_.data();
-  qp.A = cert_A_.data();
-  qp.bupper = cert_bu_.data();
-  qp.blower = cert_bl_.data();
-  qp.sense = cert_sense_.data();
+  qp.H = H.data();
+  qp.f = f.data();
+  qp.A = A.data();
+  qp.bupper = bu.data();
+  qp.blower = bl.data();
+  qp.sense = sense.data();
   qp.break_points = nullptr;
   qp.nh = 0;
   qp.problem_type = 0;
   DAQPResult res;
   std::memset(&res, 0, sizeof(res));
-  res.x = cert_x_.data();
-  res.lam = cert_lam_.data();
+  res.x = x.data();
+  res.lam = lam.data();
   DAQPSettings settings;
   daqp_default_settings(&settings);
   daqp_quadprog(&res, &qp, &settings);
-  diag[D_CERT_ITERATIONS] = res.iter;
-  if (res.exitflag == DAQP_EXIT_INFEASIBLE) return 0;
-  if (res.exitflag >= 1) return 1;
+  iters += res.iter;
+  return res.exitflag;
+}
+
+// DAQP (exact dual active set): 1 feasible, 0 infeasible, -1 undecided. Feasibility does not
+// depend on the cost: the least-norm problem (H = I, f = 0) is the best conditioned question;
+// the tick's own cost is the second opinion if DAQP cycles on it.
+int Tick::certify(int m) {
+  int iters = 0;
+  int mt = fill_daqp(m, true);
+  int flag = run_daqp(n_, mt, cert_H_, cert_f_, cert_A_, cert_bu_, cert_bl_, cert_sense_, cert_x_, cert_lam_, iters);
+  if (flag != DAQP_EXIT_INFEASIBLE && flag < 1) {
+    mt = fill_daqp(m, false);
+    flag = run_daqp(n_, mt, cert_H_, cert_f_, cert_A_, cert_bu_, cert_bl_, cert_sense_, cert_x_, cert_lam_, iters);
+  }
+  diag[D_CERT_ITERATIONS] = iters;
+  diag[D_CERT_EXITFLAG] = flag;
+  if (flag == DAQP_EXIT_INFEASIBLE) return 0;
+  if (flag >= 1) return 1;
   return -1;
+}
+
+// The tick's QP solved by DAQP instead of ProxQP (selectable; allocates its workspace per call)
+int Tick::solve_daqp(int m, int& iterations, int& status) {
+  iterations = 0;
+  const int mt = fill_daqp(m, false);
+  status = run_daqp(n_, mt, cert_H_, cert_f_, cert_A_, cert_bu_, cert_bl_, cert_sense_, cert_x_, cert_lam_, iterations);
+  diag[D_CERT_EXITFLAG] = status;
+  if (status >= 1) {
+    for (int i = 0; i < n_; ++i) x_[i] = cert_x_[i];
+    return 1;
+  }
+  return 0;
 }
 
 // ----------------------------------------------------------------------------- brake / finish
@@ -1017,7 +1060,7 @@ int Tick::step(const double* q, const double* v, const double* ref_pos, const do
   const double t_asm = now_ms();
   bool retried = false;
   int iters = 0, qst = -1;
-  const int ok = solve(m, retried, iters, qst);
+  const int ok = p_.solver == 1 ? solve_daqp(m, iters, qst) : solve(m, retried, iters, qst);
   const double t_solve = now_ms();
   diag[D_T_ASSEMBLY] = t_asm - t_rows;
   diag[D_T_SOLVE] = t_solve - t_asm;
@@ -1025,9 +1068,18 @@ int Tick::step(const double* q, const double* v, const double* ref_pos, const do
   diag[D_RETRIED] = retried;
   diag[D_QP_STATUS] = qst;
   diag[D_QP_ITERATIONS] = iters;
-  qp_status_name = proxqp_status_name(qst);
+  if (p_.solver == 1) {
+    static const char* names[] = {"DAQP_EXIT_UNSUPPORTED", "DAQP_EXIT_TIMELIMIT", "DAQP_EXIT_OVERDETERMINED_INITIAL",
+                                  "DAQP_EXIT_NONCONVEX", "DAQP_EXIT_ITERLIMIT", "DAQP_EXIT_UNBOUNDED", "DAQP_EXIT_CYCLE",
+                                  "DAQP_EXIT_INFEASIBLE", "DAQP_EXIT_UNKNOWN", "DAQP_EXIT_OPTIMAL", "DAQP_EXIT_SOFT_OPTIMAL",
+                                  "DAQP_EXIT_CONSTRAINED_POINT", "DAQP_EXIT_OPTIMAL_INEXACT", "DAQP_EXIT_FEASIBLE"};
+    qp_status_name = (qst >= -8 && qst <= 5) ? names[qst + 8] : "DAQP_EXIT_UNKNOWN";
+    diag[D_QP_STATUS] = -1;
+  } else {
+    qp_status_name = proxqp_status_name(qst);
+  }
   if (!ok) {
-    const int feasible = certify(m);
+    const int feasible = (p_.solver == 1 && qst == DAQP_EXIT_INFEASIBLE) ? 0 : certify(m);
     const bool infeasible = feasible == 0;
     std::snprintf(reason, sizeof(reason), "QP %s after %s: %s", qp_status_name.c_str(),
                   retried ? "cold retry" : "first solve",

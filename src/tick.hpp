@@ -65,6 +65,7 @@ enum Diag : int {
   D_INVALID_INDEX,
   D_TIER,
   D_CERT_ITERATIONS,
+  D_CERT_EXITFLAG,
   D_COUNT
 };
 
@@ -84,6 +85,7 @@ struct Params {
   int qp_max_iter = 100;
   double verify_tolerance = 1e-6;
   int max_safety_rows = 2048;
+  int solver = 0;  // 0: ProxQP dense (the design's solver), 1: DAQP (dual active set, selectable)
 };
 
 // One reusable coal convex set of <= 32 points (no faces: GJK uses the brute-force support).
@@ -166,6 +168,8 @@ class Tick {
                    const std::vector<uint8_t>& need, std::vector<double>& sep, int& queries);
   void assemble_cost(const double* ref_pos, const double* ref_vel, const double* ref_rot, const double* ref_angvel);
   int solve(int m, bool& retried, int& iterations, int& status);
+  int solve_daqp(int m, int& iterations, int& status);
+  int fill_daqp(int m, bool least_norm);
   int brake(const double* q, const double* v, int status);
   void finish(const double* q, const double* v);
   const coal::CollisionGeometry* volume_shape(int j, const double* verts, int64_t start, int64_t k, double radius,

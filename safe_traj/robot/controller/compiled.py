@@ -182,8 +182,7 @@ class CompiledController:
         cp.qp_max_iter = p.qp_max_iter
         cp.verify_tolerance = p.verify_tolerance
         cp.max_safety_rows = p.max_safety_rows
-        if solver != "proxqp":
-            cp.solver = SOLVERS.index(solver)
+        cp.solver = SOLVERS.index(solver)
         builder = SafetyConstraintBuilder(model, p.safety)
         lim = model.limits
         try:
