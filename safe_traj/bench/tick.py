@@ -69,7 +69,8 @@ def _stats(x: np.ndarray) -> dict[str, float | None]:
             "max": float(np.max(x)), "mean": float(np.mean(x))}
 
 
-def _run_backend(backend: str, args: argparse.Namespace, prepacked: bool = False) -> tuple[dict, list]:
+def _run_backend(backend: str, args: argparse.Namespace, prepacked: bool = False,
+                 solver: str = "proxqp") -> tuple[dict, list]:
     """Closed loop over the obstacle field with one backend; per-tick thread CPU and wall time."""
     from safe_traj.experiment.demo import initial_configuration
     from safe_traj.experiment.path import ProgressClock, irb140_demo_path
@@ -79,7 +80,7 @@ def _run_backend(backend: str, args: argparse.Namespace, prepacked: bool = False
     rng = np.random.default_rng(args.seed)
     model = RobotModel.irb140()
     params = ControllerParameters()
-    ctrl = CompiledController(model, params, backend=backend)
+    ctrl = CompiledController(model, params, backend=backend, solver=solver)
     reference = ctrl._reference if backend == "reference" else None
     if reference is not None:
         reference.record_qp = True
@@ -160,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
     if have_core:
         backends["compiled"], _ = _run_backend("compiled", args)
         backends["compiled_prepacked_volumes"], _ = _run_backend("compiled", args, prepacked=True)
+        backends["compiled_daqp"], _ = _run_backend("compiled", args, solver="daqp")
     else:
         backends["compiled"] = None
     backends["reference"], recorded = _run_backend("reference", args)
@@ -175,7 +177,8 @@ def run(args: argparse.Namespace) -> int:
         "obstacles": {"convex_volumes": 6, "vertices_each": 30, "capsules": 8, "moving": True},
         "timing": "tick_cpu_ms: time.thread_time around CompiledController.step (the thread's CPU); tick_wall_ms: "
                   "time.perf_counter; 'compiled' packs the SweptVolume list into arrays inside the timed call, "
-                  "'compiled_prepacked_volumes' receives the arrays (packing outside the timer)",
+                  "'compiled_prepacked_volumes' receives the arrays (packing outside the timer); 'compiled_daqp' "
+                  "solves the same QP with DAQP instead of ProxQP",
         "backends": backends,
         "speedup_cpu_median_reference_over_compiled": ratio,
         "solvers_ms": solvers,

@@ -315,7 +315,9 @@ def test_solver_failure_and_infeasibility_match(irb140):
     assert b.diagnostics.status == "brake_solver_failure" and "feasible problem" in b.diagnostics.reason
     data = irb140.create_data()
     irb140.forward(data, q, v)
-    touching = SweptVolume.ball(data.r_b[3], 0.05)
+    # not exactly on a link end point: there a row is exactly zero in one backend and 1e-17 in the
+    # other (rounding of the forward kinematics), a tie the exact pre-processing may break either way
+    touching = SweptVolume.ball(data.r_b[3] + np.array([2e-3, -1e-3, 1.5e-3]), 0.05)
     cc, rc = CompiledController(irb140), CompiledController(irb140, backend="reference")
     b = compare(cc, rc, q, v * 3, [touching], ref, where="infeasible")
     assert b.diagnostics.status == "brake_infeasible" and "certificate" in b.diagnostics.reason
