@@ -18,7 +18,14 @@ Differences from the reference, each on the safe side:
 - a NaN/inf written into a volume's vertex array after construction brakes
   (``brake_invalid_input`` with the volume named) instead of being dropped silently;
 - infeasibility of a failed QP is certified by DAQP (an exact dual active-set solver, vendored
-  C) inside the core instead of a SciPy LP; the reason text is the reference's;
+  C) inside the core instead of a SciPy LP; the reason text is the reference's. Why DAQP and
+  not a hand-written phase-1 LP for n = 6: the ticks that fail are exactly the degenerate ones
+  (many rows through one point when f = 0), where a new simplex needs its own anti-cycling and
+  tolerance work; DAQP is a maintained, MIT-licensed, plain-C solver whose dual active set gives
+  an infeasibility certificate directly. The core asks it the cost-free question (least-norm
+  point, H = I, f = 0: feasibility does not depend on the cost, and that problem is the best
+  conditioned) and the tick's own QP as a second opinion if DAQP reports cycling;
+  ``daqp_quadprog`` allocates its workspace, so a failed tick allocates (a solved one does not);
 - a volume with more than 32 vertices needs a hull with faces (coal's hill-climbing support);
   such a tick is run by the reference implementation (counted in :attr:`fallback_ticks`).
 
