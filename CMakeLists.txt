@@ -35,7 +35,9 @@ foreach(p IN LISTS CMEEL_PREFIXES)
   list(APPEND CORE_LIBDIRS "${p}/lib")
 endforeach()
 
+# never trust a cached path: pip's isolated build environment is a new folder every build
 function(find_wheel_lib var name)
+  unset(${var} CACHE)
   find_library(${var} NAMES ${name} PATHS ${CORE_LIBDIRS} NO_DEFAULT_PATH REQUIRED)
 endfunction()
 find_wheel_lib(LIB_PIN_DEFAULT pinocchio_default)
