@@ -155,20 +155,24 @@ def test_obstacle_field_stream_matches_the_reference(irb140, pair):
 
 
 def test_recorded_simulation_ticks_match_the_reference(irb140, monkeypatch):
-    """Ticks recorded from the closed-loop simulation (default scenario, ragaglia occupancy)."""
-    from safe_traj.experiment import simulation
+    """Ticks recorded from the closed-loop simulation (default scenario, ragaglia occupancy):
+    the QP tick inside the default verified controller sees exactly these inputs."""
+    from safe_traj.geometry.occupancy import TimedOccupancy
+    from safe_traj.robot.controller import verified
+    from safe_traj.sim.loop import run_simulation
     from safe_traj.sim.scenario import default_scenario
 
     recorded = []
-    base = simulation.SafeTrajectoryController
+    base = verified.QPController
 
     class Recording(base):  # type: ignore[misc, valid-type]
-        def step(self, q, qdot, volumes, reference):
-            recorded.append((np.array(q), np.array(qdot), list(volumes), reference))
-            return super().step(q, qdot, volumes, reference)
+        def step(self, q, qdot, occupancy, reference):
+            vols = occupancy.volumes if isinstance(occupancy, TimedOccupancy) else occupancy
+            recorded.append((np.array(q), np.array(qdot), list(vols), reference))
+            return super().step(q, qdot, occupancy, reference)
 
-    monkeypatch.setattr(simulation, "SafeTrajectoryController", Recording)
-    simulation.run_simulation(default_scenario(), seed=0, max_duration_s=1.2)
+    monkeypatch.setattr(verified, "QPController", Recording)
+    run_simulation(default_scenario(), seed=0, max_duration_s=1.2)
     monkeypatch.undo()
     assert len(recorded) > 200
     cc = CompiledController(irb140)
