@@ -15,7 +15,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from safe_traj.validation import check_integer, check_positive
-from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES
+from safe_traj.robot.presets import ROBOT_NAMES
+from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES, RobotConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"override every worker's behaviour: {', '.join(BEHAVIOURS)} "
                              f"(scripted:{{{','.join(SCRIPTED_VARIANTS)}}})")
     parser.add_argument("--sensing", choices=SENSING_MODES, help="override [sensing].mode")
+    parser.add_argument("--robot", choices=ROBOT_NAMES, help="override [robot] with a preset (ur5, panda: example-robot-data)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (sensor noise); a run is a pure function of config and seed")
     parser.add_argument("--duration", type=float, metavar="S", help="cap the simulated time (s)")
     parser.add_argument("--out", metavar="DIR", help="run folder (default ./runs/<timestamp>)")
@@ -43,6 +45,8 @@ def build_scenario(args: argparse.Namespace):
     sc = sc.with_overrides(controller=args.controller, predictor=args.predictor, behaviour=args.behaviour)
     if getattr(args, "sensing", None):
         sc = replace(sc, sensing=replace(sc.sensing, mode=args.sensing))
+    if getattr(args, "robot", None):
+        sc = replace(sc, robot=RobotConfig(name=args.robot))
     return sc
 
 

@@ -48,7 +48,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import pinocchio as pin
 
 from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.occupancy import TimedOccupancy
@@ -56,14 +55,14 @@ from safe_traj.human.limits import HumanLimits
 from safe_traj.human.state import HumanEstimate
 from safe_traj.robot.constraints.safety import SafetyParameters
 from safe_traj.robot.controller.controller import BRAKE_EXCEPTION, BRAKE_INFEASIBLE, BRAKE_NONFINITE, BRAKE_SOLVER_FAILURE, BRAKE_VERIFICATION
-from safe_traj.robot.inverse_kinematics import IKError, solve_ik
-from safe_traj.robot.model import RobotModel
+from safe_traj.robot.presets import load_robot
 from safe_traj.sim import metrics as M
 from safe_traj.sim.agents import HumanAgent, body_volumes
 from safe_traj.sim.controllers import ControlOutput, make_controller
 from safe_traj.sim.occupancy import DEFAULT_OCCUPANCY_SLICES, OccupancyStage, make_predictors
 from safe_traj.sim.output import tick_columns, volume_json, write_run, write_start
-from safe_traj.sim.records import TICK_COLUMNS, TickRecord, human_columns
+from safe_traj.sim.reach import fit_task_to_robot
+from safe_traj.sim.records import TICK_COLUMNS, TickRecord, extra_joint_columns, human_columns, split_joints
 from safe_traj.sim.scenario import Scenario
 from safe_traj.sim.sensing import Sensing
 from safe_traj.sim.task import PickPlaceTracker, TaskState
@@ -102,18 +101,18 @@ class ClosedLoop:
     """One run's stages and state; :meth:`tick` is one 4 ms cycle (module docstring)."""
 
     def __init__(self, scenario: Scenario, seed: int, occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES) -> None:
-        self.scenario = sc = scenario
-        self.dt = dt = sc.run.dt
-        ctrl, pred = sc.controller, sc.predictor
-        self.model = model = RobotModel.irb140()
+        self.dt = dt = scenario.run.dt
+        ctrl, pred = scenario.controller, scenario.predictor
+        rb = scenario.robot  # [robot]: preset / URDF / links file; the task fitted to its reach
+        self.robot = robot = load_robot(rb.name, urdf=rb.urdf, links=rb.links, tcp_frame=rb.tcp_frame,
+                                        braking_time=ctrl.braking_time, seed=rb.seed, margin=rb.capsule_margin_m)
+        self.scenario, self.q, self.reach_note = fit_task_to_robot(scenario, robot)
+        sc = self.scenario
+        self.model = model = robot.model
         self.path = path = sc.task_path()
         limits = HumanLimits.ragaglia2018(backward_speed=pred.backward_speed)
         predictors = make_predictors(pred.name, limits)
         self.agents = [HumanAgent(h, i, limits) for i, h in enumerate(sc.humans)]
-        try:
-            self.q = solve_ik(model, pin.SE3(path.rotation, path.waypoints[0]), IRB140_SEED)
-        except IKError as exc:
-            raise ConfigurationError(f"the first waypoint {path.waypoints[0].tolist()} is not reachable: {exc}") from exc
         self.v = np.zeros(model.nq)
         self.controller = make_controller(ctrl.name, model, path, sc)
         self.sensing = Sensing(sc, self.agents, limits, np.random.SeedSequence(seed), dt)
@@ -129,8 +128,9 @@ class ClosedLoop:
         self.base_meta = {"controller": ctrl.name, "predictor": pred.name, "behaviour": sc.behaviour_label(),
                           "seed": seed, "pieces_total": self.task.pieces_total, "sensing": sc.sensing.mode,
                           "scenario_source": sc.source, "n_humans": len(self.agents), "dt": dt,
-                          "braking_time_s": ctrl.braking_time, "prediction_horizon_s": self.horizon}
-        self.header = list(TICK_COLUMNS) + human_columns(len(self.agents))
+                          "braking_time_s": ctrl.braking_time, "prediction_horizon_s": self.horizon,
+                          "robot": model.name, "cell_adapted": self.reach_note}
+        self.header = list(TICK_COLUMNS) + extra_joint_columns(model.nq) + human_columns(len(self.agents))
         self.rows: list[list[Any]] = []
         self.snapshots: list[dict[str, Any]] = []
         self.max_dev = -1.0
@@ -206,11 +206,12 @@ class ClosedLoop:
                 contact: bool, out: ControlOutput, qp_failure: bool, violation: bool, viol: float,
                 occupancy: TimedOccupancy, n_tracks: int, oob: bool, truth_pts: list, snaps: tuple) -> None:
         q, v, dg = self.q, self.v, out.result.diagnostics
-        rec = TickRecord(t, pt, *q, *v, *tcp, tcp_speed, task.deviation, task.stopped, task.in_dwell, task.done,
+        (q6, q_extra), (v6, v_extra) = split_joints(q), split_joints(v)
+        rec = TickRecord(t, pt, *q6, *v6, *tcp, tcp_speed, task.deviation, task.stopped, task.in_dwell, task.done,
                          dg.min_distance, true_d, contact, dg.brake, dg.status, dg.retried, qp_failure, violation,
                          viol if math.isfinite(viol) else float("nan"), out.override, out.scale, dg.rows_after,
                          len(occupancy.volumes), n_tracks, oob, self.tick_ms[-1], self.occ_ms[-1], self.fus_ms[-1])
-        row = rec.values()
+        row = rec.values() + q_extra + v_extra
         for pts, snap in zip(truth_pts, snaps):
             row += pts.reshape(-1).tolist() + list(snap.p) + list(snap.pdot)
         self.rows.append(row)
@@ -255,7 +256,7 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     t_end = scenario.run.max_duration_s if max_duration_s is None else float(max_duration_s)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
-        write_start(out, scenario, seed, loop.base_meta)
+        write_start(out, loop.scenario, seed, loop.base_meta)
     bar = _progress_bar(t_end) if progress else None
     finished = False
     try:
@@ -274,7 +275,7 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
         cols = tick_columns(loop.header, loop.rows)
         metrics = loop.metrics(finished, cols)
         if out is not None:
-            write_run(out, scenario, loop.model, loop.path, loop.header, loop.rows, loop.snapshots,
+            write_run(out, loop.scenario, loop.model, loop.path, loop.header, loop.rows, loop.snapshots,
                       loop.max_dev_snapshot, metrics)
     return RunResult(metrics, out, cols)
 

@@ -77,3 +77,20 @@ def human_columns(n_humans: int) -> list[str]:
         cols += [f"h{i}_{pt}_{c}" for pt in POINTS for c in "xyz"]
         cols += [f"h{i}_p{j}" for j in range(N_DOF)] + [f"h{i}_pd{j}" for j in range(N_DOF)]
     return cols
+
+
+#: joints held by the fixed columns q0..q5 / qd0..qd5 of :class:`TickRecord`
+FIXED_JOINTS = 6
+
+
+def extra_joint_columns(nq: int) -> list[str]:
+    """Columns ``q6.. qd6..`` of a robot with more than 6 joints (after the fixed columns); a robot
+    with fewer joints writes 0 in the unused fixed ones."""
+    return [f"q{j}" for j in range(FIXED_JOINTS, nq)] + [f"qd{j}" for j in range(FIXED_JOINTS, nq)]
+
+
+def split_joints(x: Any) -> tuple[list[float], list[float]]:
+    """``(first 6 padded with 0, the rest)`` of a joint vector, for the fixed and extra columns."""
+    vals = [float(v) for v in x]
+    head = (vals + [0.0] * FIXED_JOINTS)[:FIXED_JOINTS]
+    return head, vals[FIXED_JOINTS:]

@@ -282,6 +282,20 @@ class HumanConfig:
 
 
 @dataclass(frozen=True)
+class RobotConfig:
+    """``[robot]``: a preset ``name`` (:data:`safe_traj.robot.presets.ROBOT_NAMES`), or ``urdf``
+    (+ ``tcp_frame``; capsules fitted to its meshes) or ``links`` (a links TOML, + optional ``urdf``);
+    ``seed``: optional IK seed (rad) of the first waypoint; ``capsule_margin_m`` for fitted capsules."""
+
+    name: str = "irb140"
+    urdf: str | None = None
+    links: str | None = None
+    tcp_frame: str | None = None
+    seed: tuple[float, ...] | None = None
+    capsule_margin_m: float = 0.01
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete, validated experiment description (a run is a pure function of it and a seed)."""
 
@@ -293,6 +307,7 @@ class Scenario:
     sensing: SensingConfig
     humans: tuple[HumanConfig, ...]
     source: str = "<default>"
+    robot: RobotConfig = RobotConfig()
 
     # ------------------------------------------------------------------ derived objects
     def box_slots(self) -> list[np.ndarray]:
@@ -401,6 +416,8 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
                     record_every=t.integer("record_every", 25, 1, 100000))
     t.done()
 
+    robot = _parse_robot(root.table("robot"), source)
+
     t = root.table("cell")
 
     def box(key: str, default: tuple[tuple[float, ...], tuple[float, ...]]) -> BoxGeometry:
@@ -422,7 +439,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         sub = _Table({"p": pc}, f"[cell].pieces[{i}]", source)
         v = sub.vector("p", (0, 0, 0), 3, -2.0, 2.0)
         r = math.hypot(v[0], v[1])
-        if not 0.25 <= math.hypot(r, v[2] - 0.352) <= 0.80:
+        if robot == RobotConfig() and not 0.25 <= math.hypot(r, v[2] - 0.352) <= 0.80:
             raise ConfigurationError(f"{source}: [cell].pieces[{i}]: {list(v)} is outside the IRB 140 reach "
                                      "(0.25..0.80 m from the shoulder at z = 0.352 m)")
         pieces.append(v)
@@ -498,7 +515,31 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
             if hc.behaviour != "none":
                 humans.append(hc)
     root.done()
-    return Scenario(run, cell, task, ctrl, pred, sens, tuple(humans), source)
+    return Scenario(run, cell, task, ctrl, pred, sens, tuple(humans), source, robot)
+
+
+def _parse_robot(t: _Table, source: str) -> RobotConfig:
+    """``[robot]`` (other robots' reach is checked by :mod:`safe_traj.sim.reach` when the run starts)."""
+    from safe_traj.robot.presets import ROBOT_NAMES
+
+    name = t.choice("name", "irb140", ROBOT_NAMES)
+    urdf, links, tcp = t.string("urdf", None), t.string("links", None), t.string("tcp_frame", None)
+    raw_seed = t.raw("seed", None)
+    seed = None
+    if raw_seed is not None:
+        if not isinstance(raw_seed, list) or not 1 <= len(raw_seed) <= 12:
+            raise ConfigurationError(f"{source}: [robot].seed: must be a list of joint angles (rad), got {raw_seed!r}")
+        seed = t.vector("seed", (), len(raw_seed), -10.0, 10.0)
+    margin = t.number("capsule_margin_m", 0.01, 0.0, 0.2, unit="m")
+    t.done()
+    if (urdf or links) and "name" in t.data:
+        raise ConfigurationError(f"{source}: [robot]: give either name or urdf/links, not both")
+    if urdf and not links and not tcp:
+        raise ConfigurationError(f"{source}: [robot].tcp_frame: required with [robot].urdf")
+    if tcp and links:
+        raise ConfigurationError(f"{source}: [robot].tcp_frame: the links file names its own tcp_frame")
+    return RobotConfig(name="custom" if (urdf or links) else name, urdf=urdf, links=links, tcp_frame=tcp,
+                       seed=seed, capsule_margin_m=margin)
 
 
 def default_scenario() -> Scenario:
@@ -521,4 +562,7 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     sc = parse_scenario(text, repr(str(p)))
     humans = tuple(replace(h, file=str((p.parent / h.file).resolve())) if h.file and not Path(h.file).is_absolute() else h
                    for h in sc.humans)
-    return replace(sc, humans=humans)
+    rb = sc.robot
+    rb = replace(rb, **{k: str((p.parent / getattr(rb, k)).resolve()) for k in ("urdf", "links")
+                        if getattr(rb, k) and not Path(getattr(rb, k)).is_absolute()})
+    return replace(sc, humans=humans, robot=rb)
