@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "campaign": ("safe_traj.cli.campaign", "many runs in parallel, one comparison table"),
     "conformance": ("safe_traj.cli.conformance", "check occupancy predictions against recorded motion"),
     "fit": ("safe_traj.cli.fit", "fit human velocity/acceleration bounds from recordings"),
+    "capsules": ("safe_traj.cli.capsules", "fit link capsules to a URDF's meshes, write links.toml"),
 }
 
 #: bench target -> (module, one-line help)
