@@ -1,8 +1,11 @@
 """meshcat viewer: the robot's link capsules, the workers as capsules, the predicted volumes as
 translucent hulls coloured by model, the nominal path and the cell.
 
-The IRB 140 URDF has no meshes, so every link is drawn as its safety capsule (a cylinder plus two
-spheres), which is exactly the geometry the controller reasons about. Two modes:
+The robot is the run's (``[robot]`` of its scenario, :func:`safe_traj.robot.presets.load_robot`).
+When its URDF has visual (else collision) meshes they are drawn, with the safety capsules as
+translucent shells around them; otherwise (the IRB 140 URDF has none) every link is drawn as its
+safety capsule (a cylinder plus two spheres), exactly the geometry the controller reasons about.
+Two modes:
 
 - live (:class:`LiveViewer`, ``safe-traj run --view``): a meshcat server, updated while the run goes;
 - replay (:func:`replay_run`, ``safe-traj view RUN_DIR``): a meshcat animation of a finished run
@@ -12,6 +15,10 @@ spheres), which is exactly the geometry the controller reasons about. Two modes:
 
 Volumes are animated by visibility: each recorded snapshot gets its own hull objects, shown only
 during its time slot.
+
+A meshcat server started here is a subprocess in its own session: :func:`close_visualizer` kills
+it (``safe-traj view`` calls it on SIGTERM/SIGINT, :class:`LiveViewer` at exit), so a stopped
+viewer never leaves a server holding the port.
 """
 
 from __future__ import annotations
@@ -125,7 +132,7 @@ def static_visualizer() -> meshcat.Visualizer:
 
 # ============================================================================ scene drawing
 def draw_static_scene(vis: Any, waypoints: np.ndarray, cell: dict[str, Any] | None, capsule_radii: Sequence[float],
-                      n_humans: int) -> None:
+                      n_humans: int, capsule_opacity: float = 1.0) -> None:
     """Cell boxes, the nominal path, and one robot capsule / human capsule object each (unit length)."""
     vis["/Background"].set_property("top_color", [0.95, 0.95, 0.97])
     vis["/Background"].set_property("bottom_color", [0.75, 0.78, 0.82])
@@ -146,7 +153,7 @@ def draw_static_scene(vis: Any, waypoints: np.ndarray, cell: dict[str, Any] | No
             vis["cell"]["pieces"][str(i)].set_object(g.Box([0.04, 0.04, 0.04]), _material(0x32CD32))
             vis["cell"]["pieces"][str(i)].set_transform(tf.translation_matrix(np.asarray(p) - [0, 0, 0.02]))
     for l, r in enumerate(capsule_radii):
-        _capsule_object(vis["robot"][f"link{l}"], float(r), ROBOT_COLOUR)
+        _capsule_object(vis["robot"][f"link{l}"], float(r), ROBOT_COLOUR, capsule_opacity)
     for h in range(n_humans):
         for part, r in HUMAN_PARTS:
             _capsule_object(vis["humans"][f"h{h}"][part], r, HUMAN_COLOUR)
@@ -160,10 +167,127 @@ HUMAN_SEGMENTS = {"head": (1, 0), "thorax": (2, 1), "r_upper_arm": (3, 4), "r_fo
                   "l_upper_arm": (6, 7), "l_forearm": (7, 8), "shoulders": (3, 6)}
 
 
-def _capsule_object(node: Any, radius: float, colour: int) -> None:
-    node["cyl"].set_object(g.Cylinder(1.0, radius), _material(colour))
-    node["a"].set_object(g.Sphere(radius), _material(colour))
-    node["b"].set_object(g.Sphere(radius), _material(colour))
+def _capsule_object(node: Any, radius: float, colour: int, opacity: float = 1.0) -> None:
+    node["cyl"].set_object(g.Cylinder(1.0, radius), _material(colour, opacity))
+    node["a"].set_object(g.Sphere(radius), _material(colour, opacity))
+    node["b"].set_object(g.Sphere(radius), _material(colour, opacity))
+
+
+# ============================================================================ robot meshes
+class RobotMeshes:
+    """The URDF's visual (else collision) geometry as meshcat objects under ``robot/meshes``;
+    :meth:`transforms` places them at a configuration. ``empty`` when the URDF has no geometry
+    or its meshes cannot be loaded (the viewer then draws capsules only)."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+        self.items: list[tuple[str, int, np.ndarray, Any]] = []  # (name, joint, 4x4 in joint, meshcat geometry)
+        if model.urdf_path is None:
+            return
+        from safe_traj.errors import ModelError
+        from safe_traj.robot.capsules import load_geometry
+
+        try:
+            _, gm, _ = load_geometry(model.urdf_path, model.package_dirs, "display", pin_model=model.pin_model)
+        except ModelError:
+            return
+        for go in gm.geometryObjects:
+            geom = _meshcat_geometry(go)
+            if geom is None:
+                continue
+            T = go.placement.homogeneous @ np.diag([*np.asarray(go.meshScale, float), 1.0]) \
+                if _is_mesh_file(go) else go.placement.homogeneous
+            self.items.append((f"g{len(self.items)}", int(go.parentJoint), T, geom))
+
+    @property
+    def empty(self) -> bool:
+        return not self.items
+
+    def draw(self, node: Any) -> None:
+        for name, _, _, geom in self.items:
+            node[name].set_object(geom, _material(0xB0B4BA) if not isinstance(geom, g.MeshGeometry) else None)
+
+    def transforms(self, q: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        import pinocchio as pin
+
+        d = self.model.pin_model.createData()
+        pin.forwardKinematics(self.model.pin_model, d, np.asarray(q, float))
+        return [(name, d.oMi[j].homogeneous @ T) for name, j, T, _ in self.items]
+
+
+def _is_mesh_file(go: Any) -> bool:
+    return str(go.meshPath).lower().endswith((".dae", ".stl", ".obj"))
+
+
+def _meshcat_geometry(go: Any) -> Any:
+    """A meshcat geometry for a Pinocchio geometry object (mesh file or primitive), or None."""
+    import coal
+
+    path = str(go.meshPath)
+    low = path.lower()
+    try:
+        if low.endswith(".dae"):
+            return g.DaeMeshGeometry.from_file(path)
+        if low.endswith(".stl"):
+            return g.StlMeshGeometry.from_file(path)
+        if low.endswith(".obj"):
+            return g.ObjMeshGeometry.from_file(path)
+    except OSError:
+        return None
+    shape = go.geometry
+    if isinstance(shape, coal.Box):
+        return g.Box(list(2 * np.asarray(shape.halfSide, float)))
+    if isinstance(shape, coal.Sphere):
+        return g.Sphere(float(shape.radius))
+    return None  # cylinders/capsules: their link's safety capsule is drawn anyway
+
+
+def set_robot(node: Any, model: Any, data: Any, meshes: RobotMeshes | None, q: np.ndarray) -> None:
+    """Place the robot's capsules (and meshes, if any) at ``q`` under ``node`` (a frame or the vis)."""
+    model.forward(data, q, np.zeros(model.nq))
+    for l in range(len(model.capsule_radii)):
+        set_capsule(node["robot"][f"link{l}"], data.r_a[l], data.r_b[l])
+    if meshes is not None and not meshes.empty:
+        for name, T in meshes.transforms(q):
+            node["robot"]["meshes"][name].set_transform(T)
+
+
+def robot_for_run(scenario: dict[str, Any] | None) -> Any:
+    """The RobotModel of a run (its scenario dict's ``robot`` table; the IRB 140 when absent)."""
+    from safe_traj.robot.presets import load_robot
+
+    rb = (scenario or {}).get("robot") or {}
+    ctrl = (scenario or {}).get("controller") or {}
+    return load_robot(rb.get("name", "irb140"), urdf=rb.get("urdf"), links=rb.get("links"),
+                      tcp_frame=rb.get("tcp_frame"), braking_time=float(ctrl.get("braking_time", 0.377)),
+                      margin=float(rb.get("capsule_margin_m", 0.01))).model
+
+
+def _draw_robot(vis: Any, model: Any) -> RobotMeshes:
+    meshes = RobotMeshes(model)
+    if not meshes.empty:
+        meshes.draw(vis["robot"]["meshes"])
+    return meshes
+
+
+def close_visualizer(vis: Any) -> None:
+    """Kill the meshcat server subprocess this visualizer started (if any) and close its socket."""
+    window = getattr(vis, "window", None)
+    proc = getattr(window, "server_proc", None)
+    sock = getattr(window, "zmq_socket", None)
+    if sock is not None:
+        sock.close(linger=0)
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait(timeout=10)
+
+
+def server_port(vis: Any) -> int | None:
+    """The web port of the visualizer's server (from its URL), None for a static recording."""
+    import re
+
+    m = re.search(r":(\d+)/", str(getattr(getattr(vis, "window", None), "web_url", "")))
+    return int(m.group(1)) if m else None
 
 
 def capsule_transforms(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -197,14 +321,17 @@ def _read_run(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
 
 def build_replay(vis: Any, run_dir: str | Path, max_frames: int = 300, max_snapshots: int = 60) -> Animation:
     """Draw a run folder into ``vis`` and return its animation (robot, workers, volume slots)."""
-    from safe_traj.robot.model import RobotModel
-
     run_dir = Path(run_dir)
     cols, vj = _read_run(run_dir)
-    model = RobotModel.irb140()
+    cfg = run_dir / "config.json"
+    model = robot_for_run(json.loads(cfg.read_text()).get("scenario") if cfg.is_file() else None)
     data = model.create_data()
     n_h = len([k for k in cols if k.endswith("_head_x")])
-    draw_static_scene(vis, np.asarray(vj["path"]["waypoints"]), vj.get("cell"), model.capsule_radii, n_h)
+    meshes = RobotMeshes(model)
+    draw_static_scene(vis, np.asarray(vj["path"]["waypoints"]), vj.get("cell"), model.capsule_radii, n_h,
+                      capsule_opacity=1.0 if meshes.empty else 0.25)
+    if not meshes.empty:
+        meshes.draw(vis["robot"]["meshes"])
     T = cols["t"].size
     step = max(1, int(math.ceil(T / max_frames)))
     frames = list(range(0, T, step))
@@ -219,10 +346,8 @@ def build_replay(vis: Any, run_dir: str | Path, max_frames: int = 300, max_snaps
     ts = cols["t"]
     for fi, k in enumerate(frames):
         q = np.array([cols[f"q{j}"][k] for j in range(model.nq)])
-        model.forward(data, q, np.zeros(model.nq))
         with anim.at_frame(vis, fi) as fr:
-            for l in range(len(model.capsule_radii)):
-                set_capsule(fr["robot"][f"link{l}"], data.r_a[l], data.r_b[l])
+            set_robot(fr, model, data, meshes, q)
             for h in range(n_h):
                 pts = np.array([[cols[f"h{h}_{p}_{c}"][k] for c in "xyz"] for p in _POINT_NAMES])
                 for part, (i0, i1) in HUMAN_SEGMENTS.items():
@@ -248,12 +373,35 @@ def write_static_html(run_dir: str | Path, out: str | Path, **kw: Any) -> Path:
     return write_text_atomic(out, html)
 
 
-def replay_run(run_dir: str | Path) -> meshcat.Visualizer:
-    """Open a meshcat server and play the run folder as an animation."""
-    vis = meshcat.Visualizer()
-    anim = build_replay(vis, run_dir)
+#: meshcat's first web port (it moves to the next free one when this is taken)
+DEFAULT_PORT = 7000
+
+
+def start_server() -> meshcat.Visualizer:
+    """A meshcat visualizer with its own server subprocess (close with :func:`close_visualizer`);
+    meshcat's own "You can open the visualizer" banner goes to stderr."""
+    import contextlib
+    import sys
+
+    with contextlib.redirect_stdout(sys.stderr):
+        return meshcat.Visualizer()
+
+
+def replay_into(vis: Any, run_dir: str | Path, **kw: Any) -> Any:
+    """Play the run folder in ``vis`` as an animation."""
+    anim = build_replay(vis, run_dir, **kw)
     vis.set_animation(anim, play=True, repetitions=0)
     return vis
+
+
+def replay_run(run_dir: str | Path) -> meshcat.Visualizer:
+    """Open a meshcat server and play the run folder as an animation."""
+    vis = start_server()
+    try:
+        return replay_into(vis, run_dir)
+    except BaseException:
+        close_visualizer(vis)
+        raise
 
 
 # ============================================================================ live view
@@ -261,21 +409,27 @@ class LiveViewer:
     """Observer for :func:`~safe_traj.sim.loop.run_simulation` (``--view``)."""
 
     def __init__(self, scenario: Any, vis: Any | None = None) -> None:
-        from safe_traj.robot.model import RobotModel
+        import atexit
 
         self.vis = vis if vis is not None else meshcat.Visualizer()
         self.url = self.vis.url() if hasattr(self.vis, "url") else ""
-        model = RobotModel.irb140()
+        self.port = server_port(self.vis)
+        atexit.register(close_visualizer, self.vis)
         sd = scenario.to_dict()
-        draw_static_scene(self.vis, scenario.task_path().waypoints, sd["cell"], model.capsule_radii, len(scenario.humans))
+        model = robot_for_run(sd)
+        self.meshes = RobotMeshes(model)
+        draw_static_scene(self.vis, scenario.task_path().waypoints, sd["cell"], model.capsule_radii, len(scenario.humans),
+                          capsule_opacity=1.0 if self.meshes.empty else 0.25)
+        if not self.meshes.empty:
+            self.meshes.draw(self.vis["robot"]["meshes"])
         self._vol_ids: tuple[int, ...] = ()
+
+    def close(self) -> None:
+        close_visualizer(self.vis)
 
     def __call__(self, state: dict[str, Any]) -> None:
         model = state["model"]
-        d = model.create_data()
-        model.forward(d, state["q"], np.zeros(model.nq))
-        for l in range(len(model.capsule_radii)):
-            set_capsule(self.vis["robot"][f"link{l}"], d.r_a[l], d.r_b[l])
+        set_robot(self.vis, model, model.create_data(), self.meshes if self.meshes.model is model else None, state["q"])
         for h, pts in enumerate(state["humans"]):
             for part, (i0, i1) in HUMAN_SEGMENTS.items():
                 set_capsule(self.vis["humans"][f"h{h}"][part], pts[i0], pts[i1])

@@ -3,6 +3,8 @@
 ``safe-traj view RUN_DIR`` opens a meshcat server and plays the run as an animation (the robot's
 link capsules, the workers, the predicted volumes coloured by model, the nominal path);
 ``--html FILE`` writes the same scene to FILE instead, which any browser opens without a server.
+The server's URL (and port) is printed; SIGTERM or SIGINT (Ctrl-C) stops it: the meshcat server
+subprocess is killed before the command exits, so the port is free for the next viewer.
 """
 
 from __future__ import annotations
@@ -32,10 +34,33 @@ def run(args: argparse.Namespace) -> int:
         out = viewer.write_static_html(rd, args.html, max_frames=args.frames)
         print(f"safe-traj view: wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
         return 0
-    vis = viewer.replay_run(rd)
-    print(f"safe-traj view: {vis.url()} (Ctrl-C to stop)")
+    import signal
+
+    stop = {"signal": None}
+
+    def _stop(signum, _frame):
+        stop["signal"] = signum
+        raise KeyboardInterrupt
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    vis = None
     try:
+        vis = viewer.start_server()
+        port = viewer.server_port(vis)
+        print(f"safe-traj view: meshcat server at {vis.url()} (port {port}, server pid "
+              f"{vis.window.server_proc.pid}); Ctrl-C or SIGTERM stops it", flush=True)
+        if port is not None and port != viewer.DEFAULT_PORT:
+            print(f"safe-traj view: note: port {viewer.DEFAULT_PORT} is taken (another viewer still running?), "
+                  f"using {port}", flush=True)
+        viewer.replay_into(vis, rd, max_frames=args.frames)
+        print("safe-traj view: replay loaded", flush=True)
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
         return 0
+    finally:
+        if vis is not None:
+            viewer.close_visualizer(vis)
+            print("safe-traj view: meshcat server stopped", flush=True)
+        for s_, h in old.items():
+            signal.signal(s_, h)

@@ -170,7 +170,8 @@ def fit_link_capsules(pin_model: pin.Model, geom_model: pin.GeometryModel, margi
 def load_geometry(urdf: str | Path, package_dirs: Sequence[str | Path] = (), kind: str = "auto",
                   pin_model: pin.Model | None = None) -> tuple[pin.Model, pin.GeometryModel, str]:
     """The URDF's kinematic model and its ``collision`` (or ``visual``) geometry model, meshes
-    loaded with coal. ``kind``: collision | visual | auto (collision, else visual)."""
+    loaded with coal. ``kind``: collision | visual | auto (collision, else visual) | display
+    (visual, else collision)."""
     path = Path(urdf)
     if not path.is_file():
         raise ModelError(f"URDF not found: {str(path)!r}")
@@ -179,9 +180,10 @@ def load_geometry(urdf: str | Path, package_dirs: Sequence[str | Path] = (), kin
         pm = pin_model if pin_model is not None else pin.buildModelFromUrdf(str(path))
     except (ValueError, RuntimeError) as exc:
         raise ModelError(f"URDF {str(path)!r} does not load: {exc}") from exc
-    kinds = {"collision": [pin.COLLISION], "visual": [pin.VISUAL], "auto": [pin.COLLISION, pin.VISUAL]}
+    kinds = {"collision": [pin.COLLISION], "visual": [pin.VISUAL], "auto": [pin.COLLISION, pin.VISUAL],
+             "display": [pin.VISUAL, pin.COLLISION]}
     if kind not in kinds:
-        raise ConfigurationError(f"geometry kind must be collision, visual or auto, got {kind!r}")
+        raise ConfigurationError(f"geometry kind must be one of {', '.join(kinds)}, got {kind!r}")
     for gt in kinds[kind]:
         try:
             gm = pin.buildGeomFromUrdf(pm, str(path), gt, dirs)
@@ -190,7 +192,7 @@ def load_geometry(urdf: str | Path, package_dirs: Sequence[str | Path] = (), kin
                              f"(package dirs {dirs}): {exc}") from exc
         if len(gm.geometryObjects):
             return pm, gm, "collision" if gt == pin.COLLISION else "visual"
-    raise ModelError(f"URDF {str(path)!r} has no {'collision or visual' if kind == 'auto' else kind} geometry")
+    raise ModelError(f"URDF {str(path)!r} has no {kind if kind in ('collision', 'visual') else 'collision or visual'} geometry")
 
 
 def _default_package_dirs(urdf: Path) -> list[Path]:
