@@ -1,7 +1,7 @@
 """Replay a finished run folder in meshcat, or export it as a self-contained HTML file.
 
-``safe-traj view RUN_DIR`` opens a meshcat server and plays the run as an animation (the robot's
-link capsules, the workers, the predicted volumes coloured by model, the nominal path);
+``safe-traj view RUN_DIR`` opens a meshcat server and plays the run as an animation (the run's
+robot: its URDF meshes with translucent safety capsules, or the capsules alone; the workers, the predicted volumes coloured by model, the nominal path);
 ``--html FILE`` writes the same scene to FILE instead, which any browser opens without a server.
 The server's URL (and port) is printed; SIGTERM or SIGINT (Ctrl-C) stops it: the meshcat server
 subprocess is killed before the command exits, so the port is free for the next viewer.

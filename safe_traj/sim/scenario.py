@@ -24,6 +24,11 @@ fusion; ``truth``: the documented fallback, ground truth + bounded noise), ``sen
 ``variant`` (scripted: :data:`SCRIPTED_VARIANTS`), ``start`` ``[x, y]`` (m), ``heading_deg``,
 ``t_start_s``, ``stature_m``, ``standoff_m`` (adversarial), ``file``/``format``/``translation``/
 ``yaw_deg``/``time_offset_s`` (replay).
+``[robot]``: ``name`` (``irb140`` default | ``ur5`` | ``panda``, :mod:`safe_traj.robot.presets`) or
+``urdf`` + ``tcp_frame`` (capsules fitted to its meshes) or ``links`` (a links TOML from
+``safe-traj capsules``); ``seed`` (IK seed of the first waypoint, rad), ``capsule_margin_m``.
+The reach of robots other than the IRB 140 is checked when the run starts
+(:mod:`safe_traj.sim.reach`: the default cell is moved into reach, a user's cell is rejected).
 
 The behaviours themselves (scripted keyframes, replay, the adversary) are motion sources in
 :mod:`safe_traj.sim.motion`; this module is configuration and parsing only.

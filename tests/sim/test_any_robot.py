@@ -153,3 +153,23 @@ def test_view_frees_its_meshcat_server_on_sigterm(tmp_path):
     else:
         os.kill(server_pid, signal.SIGKILL)  # do not leak it from the test itself
         pytest.fail(f"meshcat server {server_pid} still running after the viewer's SIGTERM")
+
+
+@needs_erd
+def test_robot_from_a_urdf_or_a_links_file(tmp_path):
+    """[robot] urdf = ... (capsules fitted at load) and links = ... (written by `safe-traj capsules`)."""
+    from safe_traj.sim.loop import ClosedLoop
+    from safe_traj.sim.scenario import load_scenario
+
+    urdf = example_robot_data_dir() / "ur_description" / "urdf" / "ur5_robot.urdf"
+    links = tmp_path / "links.toml"
+    r = subprocess.run([sys.executable, "-m", "safe_traj.cli", "capsules", str(urdf), "--out", str(links),
+                        "--tcp-frame", "tool0"], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert r.returncode == 0, r.stderr
+    for body in (f'urdf = "{urdf}"\ntcp_frame = "tool0"\n', 'links = "links.toml"\n'):
+        cfg = tmp_path / "scenario.toml"
+        cfg.write_text("[robot]\n" + body)
+        loop = ClosedLoop(load_scenario(cfg), 0)
+        assert loop.model.nq == 6 and loop.model.tcp_frame == "tool0"
+        np.testing.assert_allclose(loop.model.tcp_pose(loop.q).translation, loop.path.waypoints[0], atol=1e-6)
