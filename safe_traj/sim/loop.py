@@ -49,7 +49,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.state import HumanEstimate
