@@ -64,3 +64,4 @@ set_target_properties(_core PROPERTIES
   INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib"
   SKIP_BUILD_RPATH ON)
 install(TARGETS _core LIBRARY DESTINATION safe_traj)
+target_sources(_core PRIVATE src/human/bind_human.cpp)

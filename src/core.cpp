@@ -45,6 +45,8 @@ static double capsule_sphere_distance(double r_capsule, double length, double r_
   return coal::distance(&cap, tf1, &sph, tf2, req, res);
 }
 
+void bind_human(nb::module_& m);  // src/human/bind_human.cpp
+
 NB_MODULE(_core, m) {
   m.doc() = "safe_traj's compiled control tick (Pinocchio, coal and ProxQP from C++).";
   m.attr("__version__") = SAFE_TRAJ_VERSION;
@@ -53,4 +55,5 @@ NB_MODULE(_core, m) {
         "World position (m) of a URDF frame at q (loads the URDF; a build/link smoke test).");
   m.def("capsule_sphere_distance", &capsule_sphere_distance,
         "coal distance between a z-axis capsule at the origin and a sphere at (0, 0, z) (smoke test).");
+  bind_human(m);
 }

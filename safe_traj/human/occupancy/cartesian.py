@@ -87,7 +87,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -128,6 +128,61 @@ MODELS: tuple[str, ...] = ("acc", "vel", "pos")
 
 #: ISO 13855:2010 approach speed of the upper body used by Pereira & Althoff, m/s
 ISO13855_APPROACH_SPEED = 1.6
+
+#: backends of :class:`CartesianPredictor`: the C++ kernel of ``safe_traj._core``
+#: (``src/human/cartesian_occupancy.hpp``) and this module's numpy code, its reference oracle
+BACKENDS: tuple[str, ...] = ("compiled", "reference")
+
+try:  # the compiled extension is optional at import time (a source tree without a build)
+    from safe_traj._core import CartesianCore as _CartesianCore
+except ImportError:  # pragma: no cover - depends on the build
+    _CartesianCore = None
+
+#: whether the compiled backend is importable (``safe_traj._core`` built)
+COMPILED_AVAILABLE: bool = _CartesianCore is not None
+
+
+def default_backend() -> str:
+    """``"compiled"`` when ``safe_traj._core`` is built, else ``"reference"``."""
+    return "compiled" if COMPILED_AVAILABLE else "reference"
+
+
+def _resolve_backend(backend: str | None) -> str:
+    if backend is None:
+        return default_backend()
+    if backend not in BACKENDS:
+        raise ConfigurationError(f"unknown Cartesian occupancy backend {backend!r} (compiled, reference)")
+    if backend == "compiled" and not COMPILED_AVAILABLE:
+        raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package: "
+                                 "pip install -e .)")
+    return backend
+
+
+class CartesianArrays(NamedTuple):
+    """One frame's volumes as flat arrays, the hand-off to the controller (no object per volume).
+
+    Volume ``i`` is ``conv(vertices[offsets[i]:offsets[i+1]]) ⊕ B(radii[i])`` (m), exactly the
+    ``SweptVolume`` :meth:`CartesianPredictor.predict` returns at position ``i`` (same vertices
+    after merging, same radius). ``parts[i]`` indexes :data:`PARTS`: with ``human_id`` it is the
+    alternatives group ``h{human_id}/{PARTS[parts[i]]}``; ``models[i]`` is the volume's model label.
+    """
+
+    vertices: np.ndarray  # (K, 3) float64, m
+    offsets: np.ndarray  # (V + 1,) int64
+    radii: np.ndarray  # (V,) float64, m
+    parts: np.ndarray  # (V,) int64 index into PARTS
+    models: tuple[str, ...]  # (V,) model labels
+    human_id: int
+
+    @property
+    def counts(self) -> np.ndarray:
+        """``(V,)`` vertex count of each volume."""
+        return np.diff(self.offsets)
+
+    @property
+    def groups(self) -> list[str]:
+        """``(V,)`` alternatives group names ``h{human_id}/{part}``."""
+        return [f"h{int(self.human_id)}/{PARTS[int(k)]}" for k in self.parts]
 
 
 def _check_positive(owner: str, name: str, value: float, allow_zero: bool = True) -> float:
@@ -366,7 +421,9 @@ class CartesianPredictor:
         models: Sequence[str] = MODELS,
         name: str = "cartesian",
         labels: Mapping[str, str] | None = None,
+        backend: str | None = None,
     ) -> None:
+        self.backend = _resolve_backend(backend)
         self.params = params if params is not None else CartesianParameters.pereira2017()
         models = tuple(models)
         for m in models:
@@ -442,6 +499,38 @@ class CartesianPredictor:
         self._keep_list = keep
         self._labels_seq = [(self.labels[models[i // N_PARTS]], PARTS[i % N_PARTS]) for i in keep]
         self._group_cache: dict[int, list[str]] = {}
+        self._keep_models = [m for m, _ in self._labels_seq]
+        self._keep_parts = [pt for _, pt in self._labels_seq]
+        self._keep_part_idx = np.array([i % N_PARTS for i in keep], dtype=np.int64)
+        self._keep_part_idx.setflags(write=False)
+        self._keep_model_labels = tuple(self._keep_models)
+        self._core = self._make_core() if self.backend == "compiled" else None
+
+    def _make_core(self) -> Any:
+        """The compiled kernel with this predictor's tables (the same arrays the numpy path uses)."""
+        has_pos = bool(self._pos_slots.size)
+        core = _CartesianCore(
+            sets=[{"acc": 0, "vel": 1}[s] for s in self._sets],
+            models=[MODELS.index(m) for m in self.models],
+            v_max=self._v.tolist(), a_half=self._a_half.tolist(),
+            gp=self._gp.tolist(), gd=self._gd.tolist(), thick=self._thick.tolist(),
+            th_slots=self._th_slots.tolist(), th_idx=self._th_idx.ravel().tolist(),
+            thorax_radius=self.params.thorax_radius,
+            dy_floor=self.params.position_error_bound, dv_floor=self.params.velocity_error_bound,
+            pos_slots=self._pos_slots.tolist() if has_pos else [],
+            pos_sh_slots=self._pos_sh_slots.tolist() if has_pos else [],
+            pos_len_slots=self._pos_len_slots.tolist() if has_pos else [],
+            len_map=self._len_map.ravel().tolist() if has_pos else [],
+            err_map=self._err_map.ravel().tolist() if has_pos else [],
+            pos_thick=self._pos_thick.tolist() if has_pos else [],
+            pos_vsh=self._pos_vsh.tolist() if has_pos else [],
+            keep=self._keep_list, merge_tol=MERGE_TOLERANCE_M,
+        )
+        # the single-frame buffers, allocated once in the kernel; views made once here
+        self._buf_vertices = core.vertices_buffer()
+        self._buf_offsets = core.offsets_buffer()
+        self._buf_radii = core.radii_buffer()
+        return core
 
     # ------------------------------------------------------------ kernel
     def _point_ball_arrays(self, y: np.ndarray, v: np.ndarray, ta: float, tb: float,
@@ -595,8 +684,43 @@ class CartesianPredictor:
         and balls repeat their last vertex (``[a, b, b, b]``, a ball when ``a == b``); the
         thorax uses all four (hip, neck and shoulder reachable-ball centres). The arrays are
         views of coordinate-major storage (copy if you need them contiguous). Frames are
-        processed in chunks of ``chunk`` so temporaries stay in cache.
+        processed in chunks of ``chunk`` so temporaries stay in cache (reference backend).
+
+        The compiled backend returns the same values (``tests/human/test_compiled_cartesian.py``)
+        in C-contiguous arrays; input it cannot take goes through the reference validation,
+        which raises the :class:`InputError`.
         """
+        if self._core is not None:
+            out = self._predict_arrays_compiled(points, velocities, t_a, t_b,
+                                                position_error_bound, velocity_error_bound)
+            if out is not None:
+                return out
+        return self._predict_arrays_reference(points, velocities, t_a, t_b,
+                                              position_error_bound, velocity_error_bound, chunk)
+
+    def _predict_arrays_compiled(self, points: Any, velocities: Any, t_a: float, t_b: float,
+                                 dy: Any, dv: Any) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+        y = np.ascontiguousarray(points, dtype=np.float64)
+        v = np.ascontiguousarray(velocities, dtype=np.float64)
+        n = y.shape[0] if y.ndim == 3 else 1
+        S = len(self.models) * N_PARTS
+        store = np.empty((n, S, 4, 3))
+        rad = np.empty((n, S))
+        if not isinstance(dy, (int, float)) and dy is not None:
+            dy = np.ascontiguousarray(dy, dtype=np.float64)
+        if not isinstance(dv, (int, float)) and dv is not None:
+            dv = np.ascontiguousarray(dv, dtype=np.float64)
+        if self._core.batched(y, v, t_a, t_b, dy, dv, store, rad) != 0:
+            return None  # the reference validation raises the InputError with its message
+        M = len(self.models)
+        seg = store.reshape(n, M, N_PARTS, 4, 3)
+        rr = rad.reshape(n, M, N_PARTS)
+        return {self.labels[m]: (seg[:, k], rr[:, k]) for k, m in enumerate(self.models)}
+
+    def _predict_arrays_reference(self, points: Any, velocities: Any, t_a: float, t_b: float,
+                                  position_error_bound: Any = 0.0, velocity_error_bound: Any = 0.0,
+                                  chunk: int = 128) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """:meth:`predict_arrays` in numpy (the reference oracle)."""
         y, v, ta, tb, dy, dv = self._prepare(points, velocities, t_a, t_b,
                                              position_error_bound, velocity_error_bound)
         n = y.shape[1]
@@ -625,7 +749,50 @@ class CartesianPredictor:
         ``estimate``: a :class:`~safe_traj.human.state.HumanEstimate` (uses ``points``,
         ``point_velocities``, ``position_error_bound``, ``velocity_error_bound``, ``human_id``).
         Returns one volume per model and part (see the class docstring for the one omission).
+        The compiled backend builds the same volumes (equal vertices, equal radii) in C++: one
+        read-only vertex array per call, each volume's ``vertices`` a view of it.
         """
+        core = self._core
+        if core is not None and _FAST:
+            e = estimate
+            if core.single(e.points, e.point_velocities, t_a, t_b,
+                           e.position_error_bound, e.velocity_error_bound) >= 0:
+                return core.volumes(SweptVolume, self._buf_vertices, self._keep_models, self._keep_parts, self._groups(e))
+        return self._predict_reference(estimate, t_a, t_b)
+
+    def predict_packed(self, estimate: Any, t_a: float, t_b: float, copy: bool = False) -> CartesianArrays:
+        """:meth:`predict` as flat arrays (:class:`CartesianArrays`), no Python object per volume.
+
+        Compiled backend: the arrays are views of buffers the kernel allocated once, overwritten
+        by the next ``predict_packed`` call of this predictor (``copy=True`` for owned arrays).
+        """
+        hid = int(getattr(estimate, "human_id", 0))
+        core = self._core
+        if core is not None:
+            K = core.single(estimate.points, estimate.point_velocities, t_a, t_b,
+                            estimate.position_error_bound, estimate.velocity_error_bound)
+            if K >= 0:
+                verts, offs, rad = self._buf_vertices[:K], self._buf_offsets, self._buf_radii
+                if copy:
+                    verts, offs, rad = verts.copy(), offs.copy(), rad.copy()
+                return CartesianArrays(verts, offs, rad, self._keep_part_idx, self._keep_model_labels, hid)
+        vols = self._predict_reference(estimate, t_a, t_b)
+        counts = [v.n_vertices for v in vols]
+        offs = np.zeros(len(vols) + 1, dtype=np.int64)
+        np.cumsum(counts, out=offs[1:])
+        return CartesianArrays(np.concatenate([v.vertices for v in vols]), offs,
+                               np.array([v.radius for v in vols]), self._keep_part_idx,
+                               self._keep_model_labels, hid)
+
+    def _groups(self, estimate: Any) -> list[str]:
+        hid = int(getattr(estimate, "human_id", 0))
+        groups = self._group_cache.get(hid)
+        if groups is None:
+            groups = self._group_cache[hid] = [f"h{hid}/{part}" for _, part in self._labels_seq]
+        return groups
+
+    def _predict_reference(self, estimate: Any, t_a: float, t_b: float) -> list[SweptVolume]:
+        """:meth:`predict` in numpy (the reference oracle)."""
         y, v, ta, tb, dy, dv = self._prepare(estimate.points, estimate.point_velocities, t_a, t_b,
                                              estimate.position_error_bound, estimate.velocity_error_bound)
         a, b, r, ball, tv = self._kernel(y, v, ta, tb, dy, dv)
@@ -637,10 +804,7 @@ class CartesianPredictor:
         merge = ((dd * dd).sum(axis=2).min(axis=1) <= MERGE_TOLERANCE_M**2).tolist()
         radii = r[0].tolist()
         balls = ball[0].tolist()
-        hid = int(getattr(estimate, "human_id", 0))
-        groups = self._group_cache.get(hid)
-        if groups is None:
-            groups = self._group_cache[hid] = [f"h{hid}/{part}" for _, part in self._labels_seq]
+        groups = self._groups(estimate)
         return build_volumes(seg, radii, balls, self._keep_list, self._labels_seq, groups,
                              dict(zip(self._th_slots.tolist(), zip(thorax, merge))))
 

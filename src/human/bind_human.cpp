@@ -1,0 +1,364 @@
+// Bindings of the human-side kernels into safe_traj._core (called from NB_MODULE in core.cpp).
+//
+// CartesianCore: the Cartesian occupancy models of one CartesianPredictor (tables built by its
+// Python constructor), single frame into buffers it owns (allocated once) and batched into
+// caller-owned arrays. Status codes instead of exceptions for bad input: the Python layer
+// re-runs the reference validation, which raises the package's InputError with the message.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/vector.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "human/cartesian_occupancy.hpp"
+
+namespace nb = nanobind;
+using namespace safe_traj::human;
+
+namespace {
+
+using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+
+// An error bound argument: Python scalar / None, or a float64 array of shape (), (9,), (1, 9), (N, 9).
+struct Bound {
+  double scalar = 0.0;
+  const double* data = &scalar;
+  long fstride = 0, pstride = 0;
+  In keep;  // holds a converted array alive
+};
+
+bool parse_bound(nb::handle h, long n, Bound& out) {
+  PyObject* o = h.ptr();
+  if (o == Py_None) {
+    out.scalar = 0.0;
+    return true;
+  }
+  if (PyFloat_Check(o)) {
+    out.scalar = PyFloat_AS_DOUBLE(o);
+    return true;
+  }
+  if (PyLong_Check(o)) {
+    out.scalar = PyLong_AsDouble(o);
+    if (PyErr_Occurred()) {
+      PyErr_Clear();
+      return false;
+    }
+    return true;
+  }
+  if (!nb::try_cast<In>(h, out.keep, true)) return false;
+  const In& a = out.keep;
+  out.data = a.data();
+  if (a.ndim() == 0) {
+    out.scalar = a.data()[0];
+    out.data = &out.scalar;
+    return true;
+  }
+  if (a.ndim() == 1 && a.shape(0) == kPoints) {
+    out.pstride = 1;
+    return true;
+  }
+  if (a.ndim() == 2 && a.shape(1) == kPoints && (a.shape(0) == 1 || static_cast<long>(a.shape(0)) == n)) {
+    out.pstride = 1;
+    out.fstride = a.shape(0) == 1 ? 0 : kPoints;
+    return true;
+  }
+  return false;
+}
+
+bool points_shape(const In& a, long& n) {
+  if (a.ndim() == 2 && a.shape(0) == kPoints && a.shape(1) == 3) {
+    n = 1;
+    return true;
+  }
+  if (a.ndim() == 3 && a.shape(1) == kPoints && a.shape(2) == 3) {
+    n = static_cast<long>(a.shape(0));
+    return true;
+  }
+  return false;
+}
+
+template <class V, class A>
+void fill(A& dst, const std::vector<V>& src, const char* what) {
+  if (src.size() > dst.size()) throw std::invalid_argument(std::string("CartesianCore: too many ") + what);
+  for (size_t i = 0; i < src.size(); ++i) dst[i] = src[i];
+}
+
+class CartesianCore {
+ public:
+  CartesianCore(const std::vector<int>& sets, const std::vector<int>& models, const std::vector<double>& v_max,
+                const std::vector<double>& a_half, const std::vector<int>& gp, const std::vector<int>& gd,
+                const std::vector<double>& thick, const std::vector<int>& th_slots, const std::vector<int>& th_idx,
+                double thorax_radius, double dy_floor, double dv_floor, const std::vector<int>& pos_slots,
+                const std::vector<int>& pos_sh_slots, const std::vector<int>& pos_len_slots,
+                const std::vector<double>& len_map, const std::vector<double>& err_map,
+                const std::vector<double>& pos_thick, const std::vector<double>& pos_vsh,
+                const std::vector<int>& keep, double merge_tol) {
+    T_.n_sets = static_cast<int>(sets.size());
+    fill(T_.sets, sets, "sets");
+    T_.n_models = static_cast<int>(models.size());
+    fill(T_.models, models, "models");
+    if (v_max.size() != kPoints || a_half.size() != kPoints) throw std::invalid_argument("CartesianCore: 9 points");
+    fill(T_.v_max, v_max, "points");
+    fill(T_.a_half, a_half, "points");
+    const size_t S = static_cast<size_t>(T_.n_slots());
+    if (gp.size() != S || gd.size() != S || thick.size() != S) throw std::invalid_argument("CartesianCore: slot tables");
+    fill(T_.gp, gp, "slots");
+    fill(T_.gd, gd, "slots");
+    fill(T_.thick, thick, "slots");
+    if (th_slots.size() != models.size() || th_idx.size() != 4 * models.size())
+      throw std::invalid_argument("CartesianCore: thorax tables");
+    fill(T_.th_slots, th_slots, "models");
+    for (size_t m = 0; m < models.size(); ++m)
+      for (int q = 0; q < 4; ++q) T_.th_idx[m][q] = th_idx[4 * m + q];
+    T_.thorax_radius = thorax_radius;
+    T_.dy_floor = dy_floor;
+    T_.dv_floor = dv_floor;
+    T_.has_pos = !pos_slots.empty();
+    if (T_.has_pos) {
+      if (pos_slots.size() != 6 || pos_sh_slots.size() != 6 || pos_len_slots.size() != 4 || len_map.size() != 24 ||
+          err_map.size() != 6 * kPoints || pos_thick.size() != 6 || pos_vsh.size() != 6)
+        throw std::invalid_argument("CartesianCore: position-model tables");
+      fill(T_.pos_slots, pos_slots, "pos");
+      fill(T_.pos_sh_slots, pos_sh_slots, "pos");
+      fill(T_.pos_len_slots, pos_len_slots, "pos");
+      fill(T_.pos_thick, pos_thick, "pos");
+      fill(T_.pos_vsh, pos_vsh, "pos");
+      for (int k = 0; k < 4; ++k)
+        for (int j = 0; j < 6; ++j) T_.len_map[k][j] = len_map[6 * k + j];
+      for (int q = 0; q < kPoints; ++q)
+        for (int j = 0; j < 6; ++j) T_.err_map[q][j] = err_map[6 * q + j];
+    }
+    T_.n_keep = static_cast<int>(keep.size());
+    fill(T_.keep, keep, "keep");
+    for (int s = 0; s < T_.n_sets; ++s)
+      for (int i = 0; i < static_cast<int>(S); ++i)
+        if (T_.gp[i] < 0 || T_.gp[i] >= T_.n_sets * kPoints || T_.gd[i] < 0 || T_.gd[i] >= T_.n_sets * kPoints)
+          throw std::invalid_argument("CartesianCore: ball index out of range");
+    merge_tol_ = merge_tol;
+    verts_.assign(static_cast<size_t>(T_.n_keep) * 4 * 3, 0.0);
+    counts_.assign(T_.n_keep, 0);
+    offsets_.assign(T_.n_keep + 1, 0);
+    radii_.assign(T_.n_keep, 0.0);
+  }
+
+  int n_slots() const { return T_.n_slots(); }
+  int n_keep() const { return T_.n_keep; }
+
+  // One frame into the owned buffers. Returns the total vertex count K (>= 0) or -status.
+  int single(In y, In v, double ta, double tb, nb::handle dy_h, nb::handle dv_h) {
+    if (!interval_ok(ta, tb)) return -kBadInterval;
+    long n = 0;
+    if (!points_shape(y, n) || n != 1 || !points_shape(v, n) || n != 1) return -kBadShape;
+    if (!finite_sum(y.data(), v.data(), 3 * kPoints)) return -kNonFinite;
+    Bound bdy, bdv;
+    if (!parse_bound(dy_h, 1, bdy) || !parse_bound(dv_h, 1, bdv)) return -kBadErrorBound;
+    double dy[kPoints], dv[kPoints];
+    if (!floored_bounds(bdy.data, 0, bdy.pstride, 0, T_.dy_floor, dy) ||
+        !floored_bounds(bdv.data, 0, bdv.pstride, 0, T_.dv_floor, dv))
+      return -kBadErrorBound;
+    cartesian_frame(T_, y.data(), v.data(), ta, tb, dy, dv, a_, b_, rad_, ball_, tv_);
+    return pack();
+  }
+
+  // Batched into verts_out (N, S, 4, 3) and rad_out (N, S). Returns 0 or the status.
+  int batched(In y, In v, double ta, double tb, nb::handle dy_h, nb::handle dv_h, Out verts_out, Out rad_out) {
+    if (!interval_ok(ta, tb)) return kBadInterval;
+    long n = 0, nv = 0;
+    if (!points_shape(y, n) || !points_shape(v, nv) || n != nv) return kBadShape;
+    const long S = T_.n_slots();
+    if (verts_out.size() != static_cast<size_t>(n * S * 12) || rad_out.size() != static_cast<size_t>(n * S))
+      return kBadShape;
+    if (!finite_sum(y.data(), v.data(), 3 * kPoints * n)) return kNonFinite;
+    Bound bdy, bdv;
+    if (!parse_bound(dy_h, n, bdy) || !parse_bound(dv_h, n, bdv)) return kBadErrorBound;
+    const double* Y = y.data();
+    const double* Vv = v.data();
+    double* VO = verts_out.data();
+    double* RO = rad_out.data();
+    {
+      nb::gil_scoped_release release;
+      double dy[kPoints], dv[kPoints];
+      for (long f = 0; f < n; ++f) {
+        if (!floored_bounds(bdy.data, bdy.fstride, bdy.pstride, f, T_.dy_floor, dy) ||
+            !floored_bounds(bdv.data, bdv.fstride, bdv.pstride, f, T_.dv_floor, dv))
+          return kBadErrorBound;
+        double a[kMaxSlots * 3], b[kMaxSlots * 3], tv[kMaxModels * 12];
+        uint8_t ball[kMaxSlots];
+        cartesian_frame(T_, Y + 27 * f, Vv + 27 * f, ta, tb, dy, dv, a, b, RO + S * f, ball, tv);
+        double* out = VO + f * S * 12;
+        for (long s = 0; s < S; ++s) {
+          double* o = out + 12 * s;
+          for (int c = 0; c < 3; ++c) {
+            o[c] = a[3 * s + c];
+            o[3 + c] = o[6 + c] = o[9 + c] = b[3 * s + c];
+          }
+        }
+        for (int m = 0; m < T_.n_models; ++m) {
+          double* o = out + 12 * T_.th_slots[m];
+          for (int k = 0; k < 12; ++k) o[k] = tv[12 * m + k];
+        }
+      }
+    }
+    return kOk;
+  }
+
+  // Views of the single-frame buffers (valid until the next call of single()).
+  nb::ndarray<nb::numpy, double, nb::ndim<2>> vertices_buffer(nb::handle self) {
+    size_t shape[2] = {verts_.size() / 3, 3};
+    return nb::ndarray<nb::numpy, double, nb::ndim<2>>(verts_.data(), 2, shape, self);
+  }
+  nb::ndarray<nb::numpy, int64_t, nb::ndim<1>> counts_buffer(nb::handle self) {
+    size_t shape[1] = {counts_.size()};
+    return nb::ndarray<nb::numpy, int64_t, nb::ndim<1>>(counts_.data(), 1, shape, self);
+  }
+  nb::ndarray<nb::numpy, int64_t, nb::ndim<1>> offsets_buffer(nb::handle self) {
+    size_t shape[1] = {offsets_.size()};
+    return nb::ndarray<nb::numpy, int64_t, nb::ndim<1>>(offsets_.data(), 1, shape, self);
+  }
+  nb::ndarray<nb::numpy, double, nb::ndim<1>> radii_buffer(nb::handle self) {
+    size_t shape[1] = {radii_.size()};
+    return nb::ndarray<nb::numpy, double, nb::ndim<1>>(radii_.data(), 1, shape, self);
+  }
+
+  // The volumes of the last single() call as a Python list of SweptVolume objects, built without
+  // running the validating constructor (the values come from this kernel on validated input):
+  // one read-only (K, 3) array, each volume's vertices a view of it. Any volume whose vertex
+  // set has coincident vertices was already merged by pack() as the constructor would.
+  nb::list volumes(nb::handle sv_type, nb::handle buffer, nb::list models, nb::list parts, nb::list groups) {
+    if (nb::len(models) != static_cast<size_t>(T_.n_keep) || nb::len(parts) != static_cast<size_t>(T_.n_keep) ||
+        nb::len(groups) != static_cast<size_t>(T_.n_keep))
+      throw std::invalid_argument("CartesianCore.volumes: one model, part and group per kept volume");
+    const long K = static_cast<long>(offsets_[T_.n_keep]);
+    // a read-only owned copy of the packed vertices (buffer[:K].copy()); volumes hold views of it
+    static PyObject* k_copy = PyUnicode_InternFromString("copy");
+    static PyObject* k_flags = PyUnicode_InternFromString("flags");
+    static PyObject* k_writeable = PyUnicode_InternFromString("writeable");
+    nb::object head = nb::steal(PySequence_GetSlice(buffer.ptr(), 0, K));
+    if (!head.is_valid()) throw nb::python_error();
+    nb::object base = nb::steal(PyObject_CallMethodNoArgs(head.ptr(), k_copy));
+    if (!base.is_valid()) throw nb::python_error();
+    {
+      nb::object flags = nb::steal(PyObject_GetAttr(base.ptr(), k_flags));
+      if (!flags.is_valid() || PyObject_SetAttr(flags.ptr(), k_writeable, Py_False)) throw nb::python_error();
+    }
+    PyTypeObject* tp = reinterpret_cast<PyTypeObject*>(sv_type.ptr());
+    static PyObject* k_vertices = PyUnicode_InternFromString("vertices");
+    static PyObject* k_radius = PyUnicode_InternFromString("radius");
+    static PyObject* k_part = PyUnicode_InternFromString("part");
+    static PyObject* k_model = PyUnicode_InternFromString("model");
+    static PyObject* k_group = PyUnicode_InternFromString("group");
+    static PyObject* k_checked = PyUnicode_InternFromString("_checked");
+    PyObject* lst = PyList_New(T_.n_keep);
+    if (!lst) throw nb::python_error();
+    nb::list out = nb::steal<nb::list>(lst);
+    for (int i = 0; i < T_.n_keep; ++i) {
+      nb::object view = nb::steal(PySequence_GetSlice(base.ptr(), offsets_[i], offsets_[i + 1]));
+      if (!view.is_valid()) throw nb::python_error();
+      PyObject* o = tp->tp_alloc(tp, 0);
+      if (!o) throw nb::python_error();
+      nb::object obj = nb::steal(o);
+      // object.__setattr__ semantics (the frozen dataclass's own __setattr__ refuses): the
+      // instance keeps Python's shared-key attribute storage
+      nb::object r = nb::steal(PyFloat_FromDouble(radii_[i]));
+      if (PyObject_GenericSetAttr(o, k_vertices, view.ptr()) || PyObject_GenericSetAttr(o, k_radius, r.ptr()) ||
+          PyObject_GenericSetAttr(o, k_part, PyList_GET_ITEM(parts.ptr(), i)) ||
+          PyObject_GenericSetAttr(o, k_model, PyList_GET_ITEM(models.ptr(), i)) ||
+          PyObject_GenericSetAttr(o, k_group, PyList_GET_ITEM(groups.ptr(), i)) ||
+          PyObject_GenericSetAttr(o, k_checked, Py_True))
+        throw nb::python_error();
+      PyList_SET_ITEM(lst, i, obj.release().ptr());
+    }
+    return out;
+  }
+
+ private:
+  // Emits the kept slots into verts_/counts_/offsets_/radii_; returns the vertex count.
+  int pack() {
+    int K = 0;
+    for (int i = 0; i < T_.n_keep; ++i) {
+      const int s = T_.keep[i];
+      double* o = verts_.data() + 3 * K;
+      int k = 0;
+      int th = -1;
+      for (int m = 0; m < T_.n_models; ++m)
+        if (T_.th_slots[m] == s) th = m;
+      if (th >= 0) {
+        for (int j = 0; j < 12; ++j) o[j] = tv_[12 * th + j];
+        k = 4;
+        // the reference lets the constructor merge when two vertices are within the tolerance
+        double dmin = INFINITY;
+        for (int p = 0; p < 4; ++p)
+          for (int q = p + 1; q < 4; ++q) {
+            const double e0 = o[3 * p] - o[3 * q], e1 = o[3 * p + 1] - o[3 * q + 1], e2 = o[3 * p + 2] - o[3 * q + 2];
+            dmin = std::fmin(dmin, e0 * e0 + e1 * e1 + e2 * e2);
+          }
+        if (dmin <= merge_tol_ * merge_tol_) k = merge_coincident(o, 4, merge_tol_);
+      } else {
+        for (int c = 0; c < 3; ++c) o[c] = a_[3 * s + c];
+        k = 1;
+        if (!ball_[s]) {
+          for (int c = 0; c < 3; ++c) o[3 + c] = b_[3 * s + c];
+          k = 2;
+        }
+      }
+      counts_[i] = k;
+      offsets_[i] = K;
+      radii_[i] = rad_[s];
+      K += k;
+    }
+    offsets_[T_.n_keep] = K;
+    return K;
+  }
+
+  CartesianTables T_;
+  double merge_tol_ = 1e-9;
+  double a_[kMaxSlots * 3]{}, b_[kMaxSlots * 3]{}, rad_[kMaxSlots]{}, tv_[kMaxModels * 12]{};
+  uint8_t ball_[kMaxSlots]{};
+  std::vector<double> verts_;
+  std::vector<int64_t> counts_, offsets_;
+  std::vector<double> radii_;
+};
+
+}  // namespace
+
+void bind_human(nb::module_& m) {
+  nb::class_<CartesianCore>(m, "CartesianCore",
+                            "Compiled Cartesian occupancy (Pereira & Althoff Γ_ACC/Γ_VEL/Γ_POS) of one "
+                            "CartesianPredictor; built by safe_traj.human.occupancy.cartesian.")
+      .def(nb::init<const std::vector<int>&, const std::vector<int>&, const std::vector<double>&,
+                    const std::vector<double>&, const std::vector<int>&, const std::vector<int>&,
+                    const std::vector<double>&, const std::vector<int>&, const std::vector<int>&, double, double,
+                    double, const std::vector<int>&, const std::vector<int>&, const std::vector<int>&,
+                    const std::vector<double>&, const std::vector<double>&, const std::vector<double>&,
+                    const std::vector<double>&, const std::vector<int>&, double>(),
+           nb::arg("sets"), nb::arg("models"), nb::arg("v_max"), nb::arg("a_half"), nb::arg("gp"), nb::arg("gd"),
+           nb::arg("thick"), nb::arg("th_slots"), nb::arg("th_idx"), nb::arg("thorax_radius"), nb::arg("dy_floor"),
+           nb::arg("dv_floor"), nb::arg("pos_slots"), nb::arg("pos_sh_slots"), nb::arg("pos_len_slots"),
+           nb::arg("len_map"), nb::arg("err_map"), nb::arg("pos_thick"), nb::arg("pos_vsh"), nb::arg("keep"),
+           nb::arg("merge_tol"))
+      .def_prop_ro("n_slots", &CartesianCore::n_slots)
+      .def_prop_ro("n_keep", &CartesianCore::n_keep)
+      .def("single", &CartesianCore::single, nb::arg("points"), nb::arg("velocities"), nb::arg("t_a"),
+           nb::arg("t_b"), nb::arg("dy").none(), nb::arg("dv").none(),
+           "One frame into the owned buffers; returns the vertex count, or -status on bad input.")
+      .def("batched", &CartesianCore::batched, nb::arg("points"), nb::arg("velocities"), nb::arg("t_a"),
+           nb::arg("t_b"), nb::arg("dy").none(), nb::arg("dv").none(), nb::arg("verts_out"), nb::arg("rad_out"),
+           "Frames (N, 9, 3) into verts_out (N, S, 4, 3), rad_out (N, S); returns 0 or the status.")
+      .def("vertices_buffer", [](nb::handle self) { return nb::cast<CartesianCore&>(self).vertices_buffer(self); },
+           nb::rv_policy::reference_internal)
+      .def("counts_buffer", [](nb::handle self) { return nb::cast<CartesianCore&>(self).counts_buffer(self); },
+           nb::rv_policy::reference_internal)
+      .def("offsets_buffer", [](nb::handle self) { return nb::cast<CartesianCore&>(self).offsets_buffer(self); },
+           nb::rv_policy::reference_internal)
+      .def("radii_buffer", [](nb::handle self) { return nb::cast<CartesianCore&>(self).radii_buffer(self); },
+           nb::rv_policy::reference_internal)
+      .def("volumes", &CartesianCore::volumes, nb::arg("sv_type"), nb::arg("buffer"), nb::arg("models"), nb::arg("parts"),
+           nb::arg("groups"),
+           "The last single() call's volumes as SweptVolume objects (one read-only vertex array, views).");
+}
