@@ -166,6 +166,26 @@ class CartesianCore {
     return pack();
   }
 
+  // single() on the attributes of a HumanEstimate (points, point_velocities, position_error_bound,
+  // velocity_error_bound): one call from Python per frame.
+  int single_estimate(nb::handle e, double ta, double tb) {
+    static PyObject* k_points = PyUnicode_InternFromString("points");
+    static PyObject* k_vel = PyUnicode_InternFromString("point_velocities");
+    static PyObject* k_dy = PyUnicode_InternFromString("position_error_bound");
+    static PyObject* k_dv = PyUnicode_InternFromString("velocity_error_bound");
+    nb::object y = nb::steal(PyObject_GetAttr(e.ptr(), k_points));
+    nb::object v = nb::steal(PyObject_GetAttr(e.ptr(), k_vel));
+    nb::object dy = nb::steal(PyObject_GetAttr(e.ptr(), k_dy));
+    nb::object dv = nb::steal(PyObject_GetAttr(e.ptr(), k_dv));
+    if (!y.is_valid() || !v.is_valid() || !dy.is_valid() || !dv.is_valid()) {
+      PyErr_Clear();
+      return -kBadShape;
+    }
+    In ya, va;
+    if (!nb::try_cast<In>(y, ya, true) || !nb::try_cast<In>(v, va, true)) return -kBadShape;
+    return single(ya, va, ta, tb, dy, dv);
+  }
+
   // Batched into verts_out (N, S, 4, 3) and rad_out (N, S). Returns 0 or the status.
   int batched(In y, In v, double ta, double tb, nb::handle dy_h, nb::handle dv_h, Out verts_out, Out rad_out) {
     if (!interval_ok(ta, tb)) return kBadInterval;
@@ -347,6 +367,8 @@ void bind_human(nb::module_& m) {
       .def("single", &CartesianCore::single, nb::arg("points"), nb::arg("velocities"), nb::arg("t_a"),
            nb::arg("t_b"), nb::arg("dy").none(), nb::arg("dv").none(),
            "One frame into the owned buffers; returns the vertex count, or -status on bad input.")
+      .def("single_estimate", &CartesianCore::single_estimate, nb::arg("estimate"), nb::arg("t_a"), nb::arg("t_b"),
+           "single() on a HumanEstimate's points, point_velocities and error bounds.")
       .def("batched", &CartesianCore::batched, nb::arg("points"), nb::arg("velocities"), nb::arg("t_a"),
            nb::arg("t_b"), nb::arg("dy").none(), nb::arg("dv").none(), nb::arg("verts_out"), nb::arg("rad_out"),
            "Frames (N, 9, 3) into verts_out (N, S, 4, 3), rad_out (N, S); returns 0 or the status.")

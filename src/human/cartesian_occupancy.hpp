@@ -70,6 +70,11 @@ struct CartesianTables {
   int n_slots() const { return n_models * kParts; }
 };
 
+// np.minimum / np.maximum for the finite operands here (std::fmin/fmax are library calls
+// without -ffast-math; equal operands give the same value either way).
+inline double mn(double a, double b) { return b < a ? b : a; }
+inline double mx(double a, double b) { return b > a ? b : a; }
+
 // One frame, all slots. Inputs point-major: y, v (9, 3); dy, dv (9,) already floored.
 // Outputs: a, b (S, 3) capsule ends, rad (S,), ball (S,) [a == b], tv (M, 4, 3) thorax vertices.
 inline void cartesian_frame(const CartesianTables& T, const double* y, const double* v, double ta, double tb,
@@ -90,10 +95,10 @@ inline void cartesian_frame(const CartesianTables& T, const double* y, const dou
         double nx = std::sqrt(vp[0] * vp[0] + vp[1] * vp[1] + vp[2] * vp[2]);
         nx *= h;
         const double dr = dv[p] * h + T.a_half[p] * dt2;
-        const double ratio = std::fmin(dr, nx) / std::fmax(nx, 1e-300);
+        const double ratio = mn(dr, nx) / mx(nx, 1e-300);
         const double k = ratio * hh + ta_half;
         for (int c = 0; c < 3; ++c) C[off + p][c] = vp[c] * k + y[3 * p + c];
-        double r = std::fmax(dr, nx);
+        double r = mx(dr, nx);
         r += dr;
         r *= 0.5;
         r += dy[p];
@@ -117,9 +122,9 @@ inline void cartesian_frame(const CartesianTables& T, const double* y, const dou
     const double n = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
     nd[i] = n;
     const bool s = r2 > r1;
-    double r = std::fmax(r1, r2);
-    const double dr = r - std::fmin(r1, r2);
-    const double f = std::fmin(dr, n) / std::fmax(n, 1e-300);
+    double r = mx(r1, r2);
+    const double dr = r - mn(r1, r2);
+    const double f = mn(dr, n) / mx(n, 1e-300);
     const double coef = s ? f : 1.0 - f;
     const double sf = s ? 1.0 : 0.0;
     a[3 * i + 0] = d0 * sf + p1[0];
@@ -137,7 +142,7 @@ inline void cartesian_frame(const CartesianTables& T, const double* y, const dou
     for (int q = 0; q < 4; ++q) {
       const int bi = T.th_idx[m][q];
       for (int c = 0; c < 3; ++c) tv[(m * 4 + q) * 3 + c] = C[bi][c];
-      rmax = std::fmax(rmax, R[bi]);
+      rmax = mx(rmax, R[bi]);
     }
     const int sl = T.th_slots[m];
     rad[sl] = rmax + T.thorax_radius;
@@ -173,7 +178,7 @@ inline bool floored_bounds(const double* base, long frame_stride, long point_str
   for (int q = 0; q < kPoints; ++q) {
     const double x = p[q * point_stride];
     if (!(x >= 0.0) || !std::isfinite(x)) return false;
-    out[q] = std::fmax(x, floor);
+    out[q] = mx(x, floor);
   }
   return true;
 }

@@ -78,7 +78,16 @@ The δy, δẏ used per point are ``max(parameter floor, estimate bound)``.
 Two call paths: :meth:`CartesianPredictor.predict` (one estimate -> ``list[SweptVolume]``,
 all balls of all requested models in one vectorised pass) and
 :meth:`CartesianPredictor.predict_arrays` (a batch of frames -> arrays ``(N, parts, 2, 3)``
-capsule endpoints and ``(N, parts)`` radii per model, no Python objects).
+capsule endpoints and ``(N, parts)`` radii per model, no Python objects), plus
+:meth:`CartesianPredictor.predict_packed` (one estimate -> :class:`CartesianArrays`, the flat
+vertices / offsets / radii / part indices the controller takes without a Python object per volume).
+
+Two backends (``CartesianPredictor(backend=...)``): ``"compiled"``, the C++ kernel of
+``safe_traj._core`` (``src/human/cartesian_occupancy.hpp``, the same operations in the same
+order; the default when the extension is built), and ``"reference"``, this module's numpy code,
+kept as the oracle the compiled one is tested against (tests/human/test_compiled_cartesian.py:
+identical volume lists, coordinates and radii within 1e-12 m). Speed: ``safe-traj bench
+occupancy`` (both backends side by side).
 """
 
 from __future__ import annotations
@@ -504,6 +513,7 @@ class CartesianPredictor:
         self._keep_part_idx = np.array([i % N_PARTS for i in keep], dtype=np.int64)
         self._keep_part_idx.setflags(write=False)
         self._keep_model_labels = tuple(self._keep_models)
+        self._packed_cache: dict[tuple[int, int], CartesianArrays] = {}
         self._core = self._make_core() if self.backend == "compiled" else None
 
     def _make_core(self) -> Any:
@@ -754,10 +764,8 @@ class CartesianPredictor:
         """
         core = self._core
         if core is not None and _FAST:
-            e = estimate
-            if core.single(e.points, e.point_velocities, t_a, t_b,
-                           e.position_error_bound, e.velocity_error_bound) >= 0:
-                return core.volumes(SweptVolume, self._buf_vertices, self._keep_models, self._keep_parts, self._groups(e))
+            if core.single_estimate(estimate, t_a, t_b) >= 0:
+                return core.volumes(SweptVolume, self._buf_vertices, self._keep_models, self._keep_parts, self._groups(estimate))
         return self._predict_reference(estimate, t_a, t_b)
 
     def predict_packed(self, estimate: Any, t_a: float, t_b: float, copy: bool = False) -> CartesianArrays:
@@ -766,16 +774,18 @@ class CartesianPredictor:
         Compiled backend: the arrays are views of buffers the kernel allocated once, overwritten
         by the next ``predict_packed`` call of this predictor (``copy=True`` for owned arrays).
         """
-        hid = int(getattr(estimate, "human_id", 0))
         core = self._core
         if core is not None:
-            K = core.single(estimate.points, estimate.point_velocities, t_a, t_b,
-                            estimate.position_error_bound, estimate.velocity_error_bound)
+            K = core.single_estimate(estimate, t_a, t_b)
             if K >= 0:
-                verts, offs, rad = self._buf_vertices[:K], self._buf_offsets, self._buf_radii
+                out = self._packed_cache.get((K, estimate.human_id))
+                if out is None:
+                    out = self._packed_view(K, int(estimate.human_id))
                 if copy:
-                    verts, offs, rad = verts.copy(), offs.copy(), rad.copy()
-                return CartesianArrays(verts, offs, rad, self._keep_part_idx, self._keep_model_labels, hid)
+                    out = out._replace(vertices=out.vertices.copy(), offsets=out.offsets.copy(),
+                                       radii=out.radii.copy())
+                return out
+        hid = int(getattr(estimate, "human_id", 0))
         vols = self._predict_reference(estimate, t_a, t_b)
         counts = [v.n_vertices for v in vols]
         offs = np.zeros(len(vols) + 1, dtype=np.int64)
@@ -783,6 +793,14 @@ class CartesianPredictor:
         return CartesianArrays(np.concatenate([v.vertices for v in vols]), offs,
                                np.array([v.radius for v in vols]), self._keep_part_idx,
                                self._keep_model_labels, hid)
+
+    def _packed_view(self, K: int, hid: int) -> CartesianArrays:
+        """The CartesianArrays viewing the kernel's buffers for ``K`` vertices (cached per K, id)."""
+        out = CartesianArrays(self._buf_vertices[:K], self._buf_offsets, self._buf_radii,
+                              self._keep_part_idx, self._keep_model_labels, hid)
+        if len(self._packed_cache) < 256:
+            self._packed_cache[(K, hid)] = out
+        return out
 
     def _groups(self, estimate: Any) -> list[str]:
         hid = int(getattr(estimate, "human_id", 0))
