@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "human/balls.hpp"
 #include "human/cartesian_occupancy.hpp"
 
 namespace nb = nanobind;
@@ -345,9 +346,22 @@ class CartesianCore {
   std::vector<double> radii_;
 };
 
+// CE/BE terms over n ball pairs (inputs already broadcast and C-contiguous; outputs caller-owned).
+void ce_be_terms_py(In p1, In r1, In p2, In r2, Out p_i, Out p_k, Out r_i, Out r_j, Out alpha) {
+  const size_t n = r1.size();
+  if (r2.size() != n || p1.size() != 3 * n || p2.size() != 3 * n || p_i.size() != 3 * n || p_k.size() != 3 * n ||
+      r_i.size() != n || r_j.size() != n || alpha.size() != n)
+    throw std::invalid_argument("ce_be_terms: arrays of n balls (n, 3) / (n,) expected");
+  safe_traj::human::ce_be_terms(static_cast<long>(n), p1.data(), r1.data(), p2.data(), r2.data(), p_i.data(),
+                                p_k.data(), r_i.data(), r_j.data(), alpha.data());
+}
+
 }  // namespace
 
 void bind_human(nb::module_& m) {
+  m.def("ce_be_terms", &ce_be_terms_py, nb::arg("p1"), nb::arg("r1"), nb::arg("p2"), nb::arg("r2"), nb::arg("p_i"),
+        nb::arg("p_k"), nb::arg("r_i"), nb::arg("r_j"), nb::arg("alpha"),
+        "Pereira & Althoff CE/BE terms for n ball pairs into the given output arrays.");
   nb::class_<CartesianCore>(m, "CartesianCore",
                             "Compiled Cartesian occupancy (Pereira & Althoff Γ_ACC/Γ_VEL/Γ_POS) of one "
                             "CartesianPredictor; built by safe_traj.human.occupancy.cartesian.")

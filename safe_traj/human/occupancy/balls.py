@@ -22,11 +22,24 @@ Degenerate cases, defined so that the operators stay sound:
 
 All functions are vectorised: centres ``(..., 3)`` (m), radii ``(...)`` (m), with numpy
 broadcasting over the leading axes. Results are exact up to floating-point rounding.
+
+Backends (``backend=`` of :func:`ce_be_terms`, :func:`capsule_enclose`, :func:`ball_enclose`):
+``"compiled"`` runs the C++ loop of ``safe_traj._core`` (``src/human/balls.hpp``, the same
+operations, numpy's NaN propagation) on the broadcast inputs, ``"reference"`` the numpy code
+below, the oracle it is tested against (tests/human/test_compiled_balls.py). Default: compiled
+when the extension is built.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from safe_traj.errors import ConfigurationError
+
+try:  # the compiled extension is optional at import time (a source tree without a build)
+    from safe_traj._core import ce_be_terms as _ce_be_terms_compiled
+except ImportError:  # pragma: no cover - depends on the build
+    _ce_be_terms_compiled = None
 
 __all__ = [
     "ce_be_terms",
@@ -37,13 +50,28 @@ __all__ = [
 ]
 
 
+def _use_compiled(backend: str | None) -> bool:
+    if backend is None:
+        return _ce_be_terms_compiled is not None
+    if backend == "compiled":
+        if _ce_be_terms_compiled is None:
+            raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package)")
+        return True
+    if backend == "reference":
+        return False
+    raise ConfigurationError(f"unknown ball-operator backend {backend!r} (compiled, reference)")
+
+
 def ce_be_terms(
-    p1: np.ndarray, r1: np.ndarray, p2: np.ndarray, r2: np.ndarray
+    p1: np.ndarray, r1: np.ndarray, p2: np.ndarray, r2: np.ndarray, backend: str | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The shared terms of CE and BE (Pereira & Althoff, section III-B.1).
 
     Returns ``(p_i, p_k, r_i, r_j, alpha)`` with the shapes of the (broadcast) inputs.
+    ``backend``: ``"compiled"``, ``"reference"`` or None (compiled if built).
     """
+    if _use_compiled(backend):
+        return _ce_be_terms_kernel(p1, r1, p2, r2)
     p1 = np.asarray(p1, dtype=np.float64)
     p2 = np.asarray(p2, dtype=np.float64)
     r1 = np.asarray(r1, dtype=np.float64)
@@ -64,8 +92,31 @@ def ce_be_terms(
     return p_i, p_k, r_i, r_j, alpha
 
 
+def _ce_be_terms_kernel(p1, r1, p2, r2) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`ce_be_terms` through the compiled loop (inputs broadcast to one shape first)."""
+    p1 = np.asarray(p1, dtype=np.float64)
+    p2 = np.asarray(p2, dtype=np.float64)
+    r1 = np.asarray(r1, dtype=np.float64)
+    r2 = np.asarray(r2, dtype=np.float64)
+    lead = np.broadcast_shapes(p1.shape[:-1], p2.shape[:-1], r1.shape, r2.shape)
+    P1 = np.ascontiguousarray(np.broadcast_to(p1, lead + (3,)))
+    P2 = np.ascontiguousarray(np.broadcast_to(p2, lead + (3,)))
+    R1 = np.ascontiguousarray(np.broadcast_to(r1, lead))
+    R2 = np.ascontiguousarray(np.broadcast_to(r2, lead))
+    p_i, p_k = np.empty(lead + (3,)), np.empty(lead + (3,))
+    r_i, r_j, alpha = np.empty(lead), np.empty(lead), np.empty(lead)
+    _ce_be_terms_compiled(P1, R1, P2, R2, p_i, p_k, r_i, r_j, alpha)
+    # r_i, r_j have the reference's shape broadcast(r1, r2) (constant along the other axes)
+    rr = np.broadcast_shapes(r1.shape, r2.shape)
+    if rr != lead:
+        extra = len(lead) - len(rr)
+        idx = (0,) * extra + tuple(slice(0, 1) if k == 1 else slice(None) for k in rr)
+        r_i, r_j = r_i[idx].copy(), r_j[idx].copy()
+    return p_i, p_k, r_i, r_j, alpha
+
+
 def capsule_enclose(
-    p1: np.ndarray, r1: np.ndarray, p2: np.ndarray, r2: np.ndarray
+    p1: np.ndarray, r1: np.ndarray, p2: np.ndarray, r2: np.ndarray, backend: str | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """CE: the capsule ``segment(p_i, p_k) ⊕ B(0; r_i)`` enclosing both balls.
 
@@ -73,19 +124,19 @@ def capsule_enclose(
     Conservative: it contains both balls, hence (being convex) their convex hull, hence
     every segment from a point of one ball to a point of the other.
     """
-    p_i, p_k, r_i, _, _ = ce_be_terms(p1, r1, p2, r2)
+    p_i, p_k, r_i, _, _ = ce_be_terms(p1, r1, p2, r2, backend)
     return p_i, p_k, r_i
 
 
 def ball_enclose(
-    p1: np.ndarray, r1: np.ndarray, p2: np.ndarray, r2: np.ndarray
+    p1: np.ndarray, r1: np.ndarray, p2: np.ndarray, r2: np.ndarray, backend: str | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """BE: the smallest ball ``B((p_i + p_k)/2; (r_i + r_j + alpha)/2)`` enclosing both balls.
 
     Returns ``(centre (..., 3), radius (...))`` in m. Contains both balls and their convex
     hull (a ball is convex).
     """
-    p_i, p_k, r_i, r_j, alpha = ce_be_terms(p1, r1, p2, r2)
+    p_i, p_k, r_i, r_j, alpha = ce_be_terms(p1, r1, p2, r2, backend)
     return 0.5 * (p_i + p_k), 0.5 * (r_i + r_j + alpha)
 
 
