@@ -73,6 +73,7 @@ import numpy as np
 
 from safe_traj.errors import ConfigurationError, InputError
 from safe_traj.geometry.volume import SweptVolume
+from safe_traj.human import kinematics_compiled as _kc
 
 
 class HumanDof(IntEnum):
@@ -287,15 +288,18 @@ class HumanModel:
     one configuration ``(12,)`` or a batch ``(N, 12)`` and are vectorised over the batch.
     """
 
-    __slots__ = ("_dims", "_d")
+    __slots__ = ("_dims", "_d", "_compiled")
 
-    def __init__(self, dimensions: HumanDimensions | None = None) -> None:
+    def __init__(self, dimensions: HumanDimensions | None = None, backend: str | None = None) -> None:
+        """``backend``: ``"compiled"`` (safe_traj._core), ``"reference"`` (this numpy code) or None
+        (compiled when built); see :mod:`safe_traj.human.kinematics_compiled`."""
         if dimensions is None:
             dimensions = HumanDimensions.default()
         if not isinstance(dimensions, HumanDimensions):
             raise ConfigurationError(f"HumanModel needs HumanDimensions, got {type(dimensions).__name__}")
         object.__setattr__(self, "_dims", dimensions)
         object.__setattr__(self, "_d", dimensions.as_vector())
+        object.__setattr__(self, "_compiled", _kc.use_compiled(backend))
 
     def __setattr__(self, key: str, value: object) -> None:  # immutable
         raise AttributeError("HumanModel is immutable")
@@ -308,6 +312,8 @@ class HumanModel:
     def frames(self, p: np.ndarray) -> JointFrames:
         """Points, joint axes and axis origins in the world for a batch ``(N, 12)``."""
         q, _ = _as_config(p)
+        if self._compiled:
+            return JointFrames(*_kc.frames(self._d, q))
         h, lt, lh, w, lu, lf = self._d
         n = q.shape[0]
         RB = _rz(q[:, THETA])
@@ -350,6 +356,8 @@ class HumanModel:
         """:meth:`frames` for one configuration ``(12,)`` (leading axis of size 1), with scalar
         trigonometry: ~5x faster than the batched path for the per-tick predictors."""
         q = np.asarray(p, dtype=np.float64).reshape(N_DOF)
+        if self._compiled:
+            return JointFrames(*_kc.frames(self._d, q.reshape(1, N_DOF)))
         h, lt, lh, w, lu, lf = self._d
         ct, st_ = math.cos(q[THETA]), math.sin(q[THETA])
         cr, sr = math.cos(q[RHO]), math.sin(q[RHO])
@@ -409,7 +417,7 @@ class HumanModel:
     def point_jacobians(self, p: np.ndarray) -> np.ndarray:
         """``d points / d p``: ``(9, 3, 12)`` or ``(N, 9, 3, 12)`` (m per m or m per rad)."""
         q, single = _as_config(p)
-        J = self._jacobians(self.frames(q))
+        J = _kc.jacobians(self._d, q) if self._compiled else self._jacobians(self.frames(q))
         return J[0] if single else J
 
     def point_kinematics(
@@ -427,6 +435,9 @@ class HumanModel:
         qdd = np.zeros_like(qd) if pddot is None else _as_config(pddot, "pddot")[0]
         if qd.shape != q.shape or qdd.shape != q.shape:
             raise InputError(f"p, pdot, pddot must have matching shapes, got {q.shape}, {qd.shape}, {qdd.shape}")
+        if self._compiled:
+            pos, vel, acc = _kc.point_kinematics(self._d, q, qd, qdd)
+            return (pos[0], vel[0], acc[0]) if single else (pos, vel, acc)
         fr = self.frames(q)
         J = self._jacobians(fr)
         vel = np.einsum("npij,nj->npi", J, qd)

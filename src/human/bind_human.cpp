@@ -17,6 +17,8 @@
 
 #include "human/balls.hpp"
 #include "human/cartesian_occupancy.hpp"
+#include "human/human_model.hpp"
+#include "human/kalman.hpp"
 
 namespace nb = nanobind;
 using namespace safe_traj::human;
@@ -356,9 +358,90 @@ void ce_be_terms_py(In p1, In r1, In p2, In r2, Out p_i, Out p_k, Out r_i, Out r
                                 p_k.data(), r_i.data(), r_j.data(), alpha.data());
 }
 
+// ---- human model (batched over N configurations; inputs validated by the Python layer) ----
+long configs(const In& d, const In& q) {
+  if (d.size() != 6 || q.size() % kDof != 0) throw std::invalid_argument("human model: d (6,), q (N, 12) expected");
+  return static_cast<long>(q.size() / kDof);
+}
+
+void human_frames_py(In d, In q, Out pts, Out axes, Out orig, Out RT) {
+  const long n = configs(d, q);
+  if (pts.size() != size_t(n * 27) || axes.size() != size_t(n * 36) || orig.size() != size_t(n * 36) ||
+      RT.size() != size_t(n * 9))
+    throw std::invalid_argument("human_frames: output sizes");
+  for (long k = 0; k < n; ++k)
+    safe_traj::human::human_frames(d.data(), q.data() + kDof * k, pts.data() + 27 * k, axes.data() + 36 * k,
+                                   orig.data() + 36 * k, RT.data() + 9 * k);
+}
+
+void human_jacobians_py(In d, In q, Out pts, Out J) {
+  const long n = configs(d, q);
+  if (pts.size() != size_t(n * 27) || J.size() != size_t(n * 27 * kDof))
+    throw std::invalid_argument("human_jacobians: output sizes");
+  double axes[36], orig[36], RT[9];
+  for (long k = 0; k < n; ++k) {
+    double* P = pts.data() + 27 * k;
+    safe_traj::human::human_frames(d.data(), q.data() + kDof * k, P, axes, orig, RT);
+    safe_traj::human::human_jacobians(P, axes, orig, J.data() + 27 * kDof * k);
+  }
+}
+
+void human_point_kinematics_py(In d, In q, In qd, In qdd, Out pos, Out vel, Out acc) {
+  const long n = configs(d, q);
+  if (qd.size() != q.size() || qdd.size() != q.size() || pos.size() != size_t(n * 27) ||
+      vel.size() != size_t(n * 27) || acc.size() != size_t(n * 27))
+    throw std::invalid_argument("human_point_kinematics: sizes");
+  for (long k = 0; k < n; ++k)
+    safe_traj::human::human_point_kinematics(d.data(), q.data() + kDof * k, qd.data() + kDof * k,
+                                             qdd.data() + kDof * k, pos.data() + 27 * k, vel.data() + 27 * k,
+                                             acc.data() + 27 * k);
+}
+
+// ---- Kalman filter (in place on a TrackData's arrays) ----
+using Bools = nb::ndarray<const bool, nb::c_contig, nb::device::cpu>;
+using I64 = nb::ndarray<int64_t, nb::c_contig, nb::device::cpu>;
+
+void kalman_predict_py(Out S, Out P, In FT, In FFT, In G, bool check_coast, double t_old, In channel_last_valid,
+                       double coast_after, double decay) {
+  using safe_traj::human::kCh;
+  if (S.size() != kCh * 4 || P.size() != kCh * 16 || FT.size() != 16 || FFT.size() != 256 || G.size() != kCh * 16 ||
+      channel_last_valid.size() != kCh)
+    throw std::invalid_argument("kalman_predict: S (18, 4), P (18, 4, 4), FT (4, 4), FFT (16, 16), G (18, 16)");
+  safe_traj::human::kalman_predict(S.data(), P.data(), FT.data(), FFT.data(), G.data(), check_coast, t_old,
+                                   channel_last_valid.data(), coast_after, decay);
+}
+
+long kalman_update_py(Out S, Out P, In z, Bools z_valid, In z_t, I64 z_reuse, Out channel_last_valid, In sigma_z2,
+                      In angular_f, double t, bool once, double max_age) {
+  using safe_traj::human::kCh;
+  const size_t n = z_t.size();
+  if (S.size() != kCh * 4 || P.size() != kCh * 16 || z.size() != n * kCh || z_valid.size() != n * kCh ||
+      z_reuse.size() != n || channel_last_valid.size() != kCh || sigma_z2.size() != kCh || angular_f.size() != kCh)
+    throw std::invalid_argument("kalman_update: array sizes");
+  static_assert(sizeof(bool) == 1, "bool arrays are bytes");
+  return safe_traj::human::kalman_update(S.data(), P.data(), static_cast<long>(n), z.data(),
+                                         reinterpret_cast<const uint8_t*>(z_valid.data()), z_t.data(), z_reuse.data(),
+                                         channel_last_valid.data(), sigma_z2.data(), angular_f.data(), t, once,
+                                         max_age);
+}
+
 }  // namespace
 
 void bind_human(nb::module_& m) {
+  m.def("kalman_predict", &kalman_predict_py, nb::arg("S"), nb::arg("P"), nb::arg("FT"), nb::arg("FFT"), nb::arg("G"),
+        nb::arg("check_coast"), nb::arg("t_old"), nb::arg("channel_last_valid"), nb::arg("coast_after"),
+        nb::arg("decay"), "Ragaglia et al. eqs. (48-49) in place on a TrackData's S and P.");
+  m.def("kalman_update", &kalman_update_py, nb::arg("S"), nb::arg("P"), nb::arg("z"), nb::arg("z_valid"),
+        nb::arg("z_t"), nb::arg("z_reuse"), nb::arg("channel_last_valid"), nb::arg("sigma_z2"), nb::arg("angular_f"),
+        nb::arg("t"), nb::arg("once"), nb::arg("max_age"),
+        "Ragaglia et al. eqs. (52-58) in place; returns the number of measurements used.");
+  m.def("human_frames", &human_frames_py, nb::arg("d"), nb::arg("q"), nb::arg("points"), nb::arg("axes"),
+        nb::arg("origins"), nb::arg("R_torso"), "HumanModel.frames for q (N, 12) into the given arrays.");
+  m.def("human_jacobians", &human_jacobians_py, nb::arg("d"), nb::arg("q"), nb::arg("points"), nb::arg("J"),
+        "Skeleton points (N, 9, 3) and point Jacobians (N, 9, 3, 12) into the given arrays.");
+  m.def("human_point_kinematics", &human_point_kinematics_py, nb::arg("d"), nb::arg("q"), nb::arg("qd"),
+        nb::arg("qdd"), nb::arg("pos"), nb::arg("vel"), nb::arg("acc"),
+        "HumanModel.point_kinematics (positions, J qd, J qdd + Jdot qd) into the given arrays.");
   m.def("ce_be_terms", &ce_be_terms_py, nb::arg("p1"), nb::arg("r1"), nb::arg("p2"), nb::arg("r2"), nb::arg("p_i"),
         nb::arg("p_k"), nb::arg("r_i"), nb::arg("r_j"), nb::arg("alpha"),
         "Pereira & Althoff CE/BE terms for n ball pairs into the given output arrays.");

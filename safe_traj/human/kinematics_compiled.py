@@ -1,0 +1,88 @@
+"""The compiled human kinematics behind :class:`safe_traj.human.model.HumanModel` (backend switch).
+
+Thin wrappers around ``safe_traj._core`` (``src/human/human_model.hpp``): forward kinematics,
+point Jacobians and point kinematics of the 12-DOF human of Ragaglia et al. section 3, for
+configurations already validated by the model (``(N, 12)`` finite float64). The numpy code of
+:mod:`safe_traj.human.model` stays the reference oracle (tests/human/test_compiled_model.py:
+equal within 1e-12). This module imports nothing from the package but the extension, so the
+model can import it without a cycle.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from typing import Iterator
+
+import numpy as np
+
+try:  # the compiled extension is optional at import time (a source tree without a build)
+    from safe_traj._core import human_frames as _frames, human_jacobians as _jacobians
+    from safe_traj._core import human_point_kinematics as _point_kinematics
+except ImportError:  # pragma: no cover - depends on the build
+    _frames = _jacobians = _point_kinematics = None
+
+#: whether the compiled kinematics are importable (``safe_traj._core`` built)
+AVAILABLE: bool = _frames is not None
+
+
+#: the backend a ``HumanModel(backend=None)`` gets (None: compiled when built); see using_backend
+_DEFAULT: list[str | None] = [None]
+
+
+@contextmanager
+def using_backend(backend: str | None) -> Iterator[None]:
+    """Within the block, ``HumanModel(backend=None)`` resolves to ``backend`` (benchmarks time
+    whole pipelines that build their own models, e.g. the tracker, on either backend)."""
+    use_compiled(backend)  # validate
+    prev = _DEFAULT[0]
+    _DEFAULT[0] = backend
+    try:
+        yield
+    finally:
+        _DEFAULT[0] = prev
+
+
+def use_compiled(backend: str | None) -> bool:
+    """Resolve a ``backend`` argument: None -> the default (compiled when built, see
+    :func:`using_backend`); ``"compiled"`` / ``"reference"``.
+
+    Raises ``ValueError`` subclasses of the package (ConfigurationError) for anything else.
+    """
+    from safe_traj.errors import ConfigurationError
+
+    if backend is None:
+        backend = _DEFAULT[0]
+    if backend is None:
+        return AVAILABLE
+    if backend == "reference":
+        return False
+    if backend == "compiled":
+        if not AVAILABLE:
+            raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package)")
+        return True
+    raise ConfigurationError(f"unknown human-model backend {backend!r} (compiled, reference)")
+
+
+def frames(d: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(points (N, 9, 3), axes (N, 12, 3), origins (N, 12, 3), R_torso (N, 3, 3))`` for q ``(N, 12)``."""
+    n = q.shape[0]
+    pts, axes, orig, rt = np.empty((n, 9, 3)), np.empty((n, 12, 3)), np.empty((n, 12, 3)), np.empty((n, 3, 3))
+    _frames(d, np.ascontiguousarray(q), pts, axes, orig, rt)
+    return pts, axes, orig, rt
+
+
+def jacobians(d: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Point Jacobians ``(N, 9, 3, 12)`` for q ``(N, 12)``."""
+    n = q.shape[0]
+    pts, J = np.empty((n, 9, 3)), np.empty((n, 9, 3, 12))
+    _jacobians(d, np.ascontiguousarray(q), pts, J)
+    return J
+
+
+def point_kinematics(d: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities and accelerations ``(N, 9, 3)`` each."""
+    n = q.shape[0]
+    pos, vel, acc = np.empty((n, 9, 3)), np.empty((n, 9, 3)), np.empty((n, 9, 3))
+    _point_kinematics(d, np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(qdd), pos, vel, acc)
+    return pos, vel, acc

@@ -1,0 +1,185 @@
+// The 12-DOF human of Ragaglia et al. section 3: forward kinematics, point Jacobians and point
+// kinematics (velocities, accelerations with the exact drift J̇ṗ), compiled.
+//
+// The same conventions and operations as safe_traj/human/model.py (HumanModel.frames,
+// _jacobians, point_kinematics), which stays the reference oracle:
+//   R_T = Rz(theta) Ry(rho); hip = (x, y, h); neck = hip + l_t z_T; head = neck + l_h z_T;
+//   shoulder = neck + s w y_T (s = -1 right, +1 left);
+//   R_U = R_T Rx(s a1) Ry(-a2) Rz(-s a3); elbow = shoulder - l_u R_U e_z;
+//   wrist = elbow + l_f R_U (sin a4, 0, cos a4).
+//   Jacobian column j of point i: a_j (prismatic x, y) or a_j x (r_i - o_j) (revolute), zero
+//   where DOF j does not move point i.
+// Exact up to floating-point rounding (no approximation to be conservative about).
+#pragma once
+
+#include <cmath>
+
+namespace safe_traj {
+namespace human {
+
+constexpr int kDof = 12;
+enum : int { kX = 0, kY, kTheta, kRho, kR1, kR2, kR3, kR4, kL1, kL2, kL3, kL4 };
+enum : int { kHead = 0, kNeck, kHip, kRSh, kREl, kRWr, kLSh, kLEl, kLWr };
+
+// depends[i][j]: DOF j moves point i (model.py _DEPENDS)
+inline bool depends(int i, int j) {
+  if (j == kX || j == kY) return true;
+  if (j == kTheta || j == kRho) return i != kHip;
+  if (j >= kR1 && j <= kR3) return i == kREl || i == kRWr;
+  if (j == kR4) return i == kRWr;
+  if (j >= kL1 && j <= kL3) return i == kLEl || i == kLWr;
+  if (j == kL4) return i == kLWr;
+  return false;
+}
+constexpr int kAxisOriginPoint[kDof] = {kHip, kHip, kHip, kHip, kRSh, kRSh, kRSh, kREl, kLSh, kLSh, kLSh, kLEl};
+constexpr int kChainParent[kDof] = {-1, -1, -1, kTheta, kRho, kR1, kR2, kR3, kRho, kL1, kL2, kL3};
+
+// 3x3 row-major product C = A B (sum order k = 0, 1, 2 as numpy's matmul inner loop)
+inline void mat3(const double* A, const double* B, double* C) {
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+}
+inline void rot_x(double a, double* R) {
+  const double c = std::cos(a), s = std::sin(a);
+  const double M[9] = {1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c};
+  for (int k = 0; k < 9; ++k) R[k] = M[k];
+}
+inline void rot_y(double a, double* R) {
+  const double c = std::cos(a), s = std::sin(a);
+  const double M[9] = {c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c};
+  for (int k = 0; k < 9; ++k) R[k] = M[k];
+}
+inline void rot_z(double a, double* R) {
+  const double c = std::cos(a), s = std::sin(a);
+  const double M[9] = {c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0};
+  for (int k = 0; k < 9; ++k) R[k] = M[k];
+}
+inline void cross3(const double* a, const double* b, double* o) {
+  o[0] = a[1] * b[2] - a[2] * b[1];
+  o[1] = a[2] * b[0] - a[0] * b[2];
+  o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+// One configuration q (12,) with dimensions d (6,) = (h, l_t, l_h, w, l_u, l_f):
+// points (9, 3), axes (12, 3), origins (12, 3), RT (3, 3) row-major.
+inline void human_frames(const double* d, const double* q, double* pts, double* axes, double* orig, double* RT) {
+  const double h = d[0], lt = d[1], lh = d[2], w = d[3], lu = d[4], lf = d[5];
+  double RB[9], RY[9];
+  rot_z(q[kTheta], RB);
+  rot_y(q[kRho], RY);
+  mat3(RB, RY, RT);
+  const double xT[3] = {RT[0], RT[3], RT[6]}, yT[3] = {RT[1], RT[4], RT[7]}, zT[3] = {RT[2], RT[5], RT[8]};
+  const double hip[3] = {q[kX], q[kY], h};
+  double neck[3], head[3];
+  for (int c = 0; c < 3; ++c) {
+    neck[c] = hip[c] + lt * zT[c];
+    head[c] = neck[c] + lh * zT[c];
+  }
+  for (int c = 0; c < 3; ++c) {
+    pts[3 * kHead + c] = head[c];
+    pts[3 * kNeck + c] = neck[c];
+    pts[3 * kHip + c] = hip[c];
+  }
+  for (int k = 0; k < 3 * kDof; ++k) axes[k] = 0.0;
+  axes[3 * kX + 0] = 1.0;
+  axes[3 * kY + 1] = 1.0;
+  axes[3 * kTheta + 2] = 1.0;
+  for (int c = 0; c < 3; ++c) {
+    axes[3 * kRho + c] = yT[c];
+    for (int j = 0; j <= kRho; ++j) orig[3 * j + c] = hip[c];
+  }
+  for (int side = 0; side < 2; ++side) {
+    const double s = side == 0 ? -1.0 : 1.0;
+    const int i1 = side == 0 ? kR1 : kL1, i2 = i1 + 1, i3 = i1 + 2, i4 = i1 + 3;
+    const int ish = side == 0 ? kRSh : kLSh, iel = ish + 1, iwr = ish + 2;
+    double sh[3];
+    for (int c = 0; c < 3; ++c) sh[c] = neck[c] + s * w * yT[c];
+    double Ra[9], R1m[9], R2m[9], RU[9];
+    rot_x(s * q[i1], Ra);
+    mat3(RT, Ra, R1m);
+    rot_y(-q[i2], Ra);
+    mat3(R1m, Ra, R2m);
+    rot_z(-s * q[i3], Ra);
+    mat3(R2m, Ra, RU);
+    double elbow[3], wrist[3];
+    const double sa = std::sin(q[i4]), ca = std::cos(q[i4]);
+    for (int c = 0; c < 3; ++c) elbow[c] = sh[c] - lu * RU[3 * c + 2];
+    for (int c = 0; c < 3; ++c) {
+      const double f = RU[3 * c] * sa + RU[3 * c + 1] * 0.0 + RU[3 * c + 2] * ca;
+      wrist[c] = elbow[c] + lf * f;
+    }
+    for (int c = 0; c < 3; ++c) {
+      pts[3 * ish + c] = sh[c];
+      pts[3 * iel + c] = elbow[c];
+      pts[3 * iwr + c] = wrist[c];
+      axes[3 * i1 + c] = s * xT[c];
+      axes[3 * i2 + c] = -R1m[3 * c + 1];
+      axes[3 * i3 + c] = -s * R2m[3 * c + 2];
+      axes[3 * i4 + c] = RU[3 * c + 1];
+      orig[3 * i1 + c] = orig[3 * i2 + c] = orig[3 * i3 + c] = sh[c];
+      orig[3 * i4 + c] = elbow[c];
+    }
+  }
+}
+
+// Point Jacobians (9, 3, 12) row-major from one configuration's frames.
+inline void human_jacobians(const double* pts, const double* axes, const double* orig, double* J) {
+  for (int i = 0; i < 9; ++i) {
+    for (int j = 0; j < kDof; ++j) {
+      double col[3];
+      if (!depends(i, j)) {
+        col[0] = col[1] = col[2] = 0.0;
+      } else if (j == kX || j == kY) {
+        for (int c = 0; c < 3; ++c) col[c] = axes[3 * j + c];
+      } else {
+        const double rel[3] = {pts[3 * i] - orig[3 * j], pts[3 * i + 1] - orig[3 * j + 1],
+                               pts[3 * i + 2] - orig[3 * j + 2]};
+        cross3(axes + 3 * j, rel, col);
+      }
+      for (int c = 0; c < 3; ++c) J[(i * 3 + c) * kDof + j] = col[c];
+    }
+  }
+}
+
+// Positions, velocities J ṗ and accelerations J p̈ + J̇ ṗ (each (9, 3)) of one configuration.
+inline void human_point_kinematics(const double* d, const double* q, const double* qd, const double* qdd, double* pos,
+                                   double* vel, double* acc) {
+  double axes[3 * kDof], orig[3 * kDof], RT[9], J[9 * 3 * kDof];
+  human_frames(d, q, pos, axes, orig, RT);
+  human_jacobians(pos, axes, orig, J);
+  for (int r = 0; r < 27; ++r) {
+    double v = 0.0, a = 0.0;
+    for (int j = 0; j < kDof; ++j) {
+      v += J[r * kDof + j] * qd[j];
+      a += J[r * kDof + j] * qdd[j];
+    }
+    vel[r] = v;
+    acc[r] = a;
+  }
+  // angular velocity of the body carrying each axis, and the axes' rates
+  double wb[3 * kDof], adot[3 * kDof];
+  for (int j = 0; j < kDof; ++j) {
+    const int par = kChainParent[j];
+    for (int c = 0; c < 3; ++c) wb[3 * j + c] = par >= 0 ? wb[3 * par + c] + axes[3 * par + c] * qd[par] : 0.0;
+    cross3(wb + 3 * j, axes + 3 * j, adot + 3 * j);
+  }
+  for (int i = 0; i < 9; ++i) {
+    double drift[3] = {0.0, 0.0, 0.0};
+    for (int j = 0; j < kDof; ++j) {
+      if (j == kX || j == kY || !depends(i, j)) continue;
+      const int po = kAxisOriginPoint[j];
+      const double rel[3] = {pos[3 * i] - orig[3 * j], pos[3 * i + 1] - orig[3 * j + 1],
+                             pos[3 * i + 2] - orig[3 * j + 2]};
+      const double dv[3] = {vel[3 * i] - vel[3 * po], vel[3 * i + 1] - vel[3 * po + 1],
+                            vel[3 * i + 2] - vel[3 * po + 2]};
+      double c1[3], c2[3];
+      cross3(adot + 3 * j, rel, c1);
+      cross3(axes + 3 * j, dv, c2);
+      for (int c = 0; c < 3; ++c) drift[c] += (c1[c] + c2[c]) * qd[j];
+    }
+    for (int c = 0; c < 3; ++c) acc[3 * i + c] += drift[c];
+  }
+}
+
+}  // namespace human
+}  // namespace safe_traj

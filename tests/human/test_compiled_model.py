@@ -1,0 +1,65 @@
+"""The compiled human kinematics (src/human/human_model.hpp) against the numpy reference of
+safe_traj.human.model: frames, points, point Jacobians and point kinematics (incl. the J̇ṗ
+drift) within 1e-12 on random configurations, dimensions and rates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.human import kinematics_compiled
+from safe_traj.human.model import N_DOF, HumanDimensions, HumanModel
+
+pytestmark = pytest.mark.skipif(not kinematics_compiled.AVAILABLE, reason="safe_traj._core is not built")
+TOL = 1e-12
+
+
+def _pair(rng: np.random.Generator) -> tuple[HumanModel, HumanModel]:
+    dims = HumanDimensions.from_stature(float(rng.uniform(1.4, 2.1)))
+    if rng.random() < 0.5:
+        dims = HumanDimensions(*rng.uniform(0.05, 1.5, 6))
+    return HumanModel(dims, backend="compiled"), HumanModel(dims, backend="reference")
+
+
+def _close(a, b) -> None:
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    np.testing.assert_allclose(a, b, rtol=0, atol=TOL)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6))
+def test_kinematics_equal_reference(seed, n):
+    rng = np.random.default_rng(seed)
+    comp, ref = _pair(rng)
+    q = rng.uniform(-4, 4, (n, N_DOF))
+    qd, qdd = rng.normal(size=(n, N_DOF)) * 3, rng.normal(size=(n, N_DOF)) * 30
+    fc, fr = comp.frames(q), ref.frames(q)
+    for a, b in ((fc.points, fr.points), (fc.axes, fr.axes), (fc.origins, fr.origins), (fc.R_torso, fr.R_torso)):
+        _close(a, b)
+    _close(comp.points(q[0]), ref.points(q[0]))
+    _close(comp.point_jacobians(q), ref.point_jacobians(q))
+    _close(comp.point_jacobians(q[0]), ref.point_jacobians(q[0]))
+    for a, b in zip(comp.point_kinematics(q, qd, qdd), ref.point_kinematics(q, qd, qdd)):
+        _close(a, b)
+    for a, b in zip(comp.point_kinematics(q[0], qd[0]), ref.point_kinematics(q[0], qd[0])):
+        _close(a, b)
+    s1, s2 = comp.frames_single(q[0]), ref.frames_single(q[0])
+    _close(s1.points, s2.points)
+    _close(s1.axes, s2.axes)
+    _close(s1.origins, s2.origins)
+
+
+def test_validation_is_the_models():
+    comp = HumanModel(backend="compiled")
+    with pytest.raises(InputError):
+        comp.points(np.full(N_DOF, np.nan))
+    with pytest.raises(InputError):
+        comp.point_jacobians(np.zeros(11))
+    with pytest.raises(InputError):
+        comp.point_kinematics(np.zeros(N_DOF), np.zeros((2, N_DOF)))
+    with pytest.raises(ConfigurationError):
+        HumanModel(backend="gpu")
