@@ -5,17 +5,28 @@ Scene: a scripted motion (``--motion``, default ``reach_and_turn``) seen by the 
 simulation runs before the timed loop (frames are pre-generated), so only estimator work is timed:
 
 - ``update_us``: the filter update of one tick (Ragaglia et al. Algorithm 3 lines 6-10): a-priori
-  step, update with both held frames, saturation fed back;
+  step, update with both held frames, saturation fed back; ``kalman_us`` the a-priori step and
+  the update alone (without the saturation);
 - ``ingest_us``: per received frame (~60 per second, i.e. one every ~4 ticks): timestamp check,
   frozen check, validity, chi-square gate (FK + Jacobian of the prediction), closed-form IK;
 - ``estimate_us``: per tick, the output HumanEstimate (forward kinematics of points, velocities,
   accelerations, error bounds);
-- ``tick_us``: everything the tracker does in one tick (frames received in that tick + step).
+- ``tick_us``: everything the tracker does in one tick (frames received in that tick + step);
+  ``fusion_tick_us`` the same numbers under the name of issue 11.
+
+Backends, timed in the same run on the same pre-generated frames: the top-level keys report the
+default (``"compiled"`` when ``safe_traj._core`` is built: the Kalman predict/update of
+:mod:`safe_traj.human.kalman_compiled` and the compiled human kinematics everywhere the tracker
+builds a ``HumanModel``), the numpy reference under ``reference`` (same keys). Every ``X_us`` is
+wall time (``perf_counter_ns``) with a twin ``X_cpu_us`` in thread CPU time
+(``CLOCK_THREAD_CPUTIME_ID``), both per sample (timer cost included, ``timer_overhead_us``).
+The saturation step and the rest of the tracker are numpy on both backends.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import time
@@ -29,6 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--motion", choices=("reach_and_turn", "walk_past", "arm_waving"), default="reach_and_turn",
                         help="ground-truth motion (arm_waving runs at the Table 1 acceleration limits, "
                              "so the saturation binds often)")
+    parser.add_argument("--backends", default="compiled,reference",
+                        help="backends to time, comma separated (default compiled,reference)")
     parser.add_argument("--json", metavar="FILE", default=None, help="write results as JSON")
 
 
@@ -45,26 +58,106 @@ def _stats(x: list[float] | np.ndarray) -> dict[str, float]:
     }
 
 
+def _strict(obj):
+    """JSON-safe copy: NaN / inf become None (strict JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {k: _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _run_backend(args: argparse.Namespace, backend: str, frames_per_tick: list, warm: int) -> dict:
+    """Time the filter on one backend over the pre-generated frames (wall and thread CPU)."""
+    from safe_traj.human import kalman_compiled
+    from safe_traj.human.fusion import kalman
+    from safe_traj.human.fusion.bounds import make_estimate
+    from safe_traj.human.fusion.kalman import FusionModel, FusionParams
+    from safe_traj.human.fusion.saturation import saturate
+    from safe_traj.human.fusion.tracker import HumanTracker
+    from safe_traj.human.kinematics_compiled import using_backend
+    from safe_traj.human.limits import HumanLimits
+    from safe_traj.human.model import HumanModel
+
+    predict, update = ((kalman_compiled.predict, kalman_compiled.update) if backend == "compiled"
+                       else (kalman.predict, kalman.update))
+    dt = 0.004
+    with using_backend(backend):
+        hm = HumanModel()
+        fm = FusionModel(hm, HumanLimits.ragaglia2018(), FusionParams(dt=dt), n_sensors=2)
+        tracker = HumanTracker(fm)
+        n = len(frames_per_tick)
+        T: dict[str, list[float]] = {k: [] for k in ("upd", "ing", "est", "tick", "kal", "upd_c", "ing_c", "est_c", "tick_c", "kal_c")}
+        pc, tt = time.perf_counter_ns, time.thread_time_ns
+        for k in range(n):
+            t = k * dt
+            t0, c0 = pc(), tt()
+            ing_k = []
+            for fr in frames_per_tick[k]:
+                a, ac = pc(), tt()
+                tracker.push(fr)
+                bc, b = tt(), pc()
+                ing_k.append((b - a, bc - ac))
+            if not tracker.tracks or not tracker.tracks[0].data.initialised:
+                tracker.step(t)
+                continue
+            # the body of HumanTracker.step for the single track, timed in two parts
+            tr = tracker.tracks[0]
+            data = tr.data
+            a, ac = pc(), tt()
+            if t > data.t:
+                predict(fm, data, t)
+            update(fm, data, t)
+            kc, kw = tt(), pc()
+            dg_sat = saturate(tracker.bounds, data.S, dt)
+            tracker.diagnostics.saturated_values += dg_sat
+            bc, b = tt(), pc()
+            e = make_estimate(fm, data, tr.models.get(data.S[12:, 0]), t, tr.human_id, tr.J2)
+            cc, c = tt(), pc()
+            tr.estimate = e
+            tr.points_ref = e.points
+            tracker._t = t
+            if k >= warm:
+                T["kal"].append((kw - a) / 1e3)
+                T["kal_c"].append((kc - ac) / 1e3)
+                T["upd"].append((b - a) / 1e3)
+                T["upd_c"].append((bc - ac) / 1e3)
+                T["est"].append((c - b) / 1e3)
+                T["est_c"].append((cc - bc) / 1e3)
+                T["ing"].extend(x[0] / 1e3 for x in ing_k)
+                T["ing_c"].extend(x[1] / 1e3 for x in ing_k)
+                T["tick"].append((c - t0) / 1e3)
+                T["tick_c"].append((cc - c0) / 1e3)
+    dg = tracker.diagnostics
+    res: dict = {"backend": backend, "ticks": len(T["upd"])}
+    for key, name in (("upd", "update_us"), ("kal", "kalman_us"), ("ing", "ingest_us_per_frame"),
+                      ("est", "estimate_us"), ("tick", "tick_us")):
+        res[name] = _stats(T[key])
+        stem = name.replace("_us", "_cpu_us", 1)
+        res[stem] = _stats(T[key + "_c"])
+    res["fusion_tick_us"] = res["tick_us"]
+    res["fusion_tick_cpu_us"] = res["tick_cpu_us"]
+    res["gated_points"] = dg.gated_points
+    res["glitch_frames"] = dg.glitch_frames
+    res["saturated_values"] = dg.saturated_values
+    res["final_state"] = tracker.tracks[0].data.S[:12, 0].tolist() if tracker.tracks else None
+    return res
+
+
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from safe_traj.errors import ConfigurationError
     from safe_traj.experiment import motion as motions
     from safe_traj.experiment.sensors import SensorRig, default_two_sensor_rig
-    from safe_traj.human.fusion.bounds import make_estimate
-    from safe_traj.human.fusion.kalman import FusionModel, FusionParams, predict, update
-    from safe_traj.human.fusion.saturation import saturate
-    from safe_traj.human.fusion.tracker import HumanTracker
-    from safe_traj.human.limits import HumanLimits
     from safe_traj.human.model import HumanModel
 
     if args.ticks < 1000:
         raise ConfigurationError(f"--ticks must be >= 1000, got {args.ticks}")
     dt = 0.004
     hm = HumanModel()
-    params = FusionParams(dt=dt)
-    fm = FusionModel(hm, HumanLimits.ragaglia2018(), params, n_sensors=2)
-    tracker = HumanTracker(fm)
     base = default_two_sensor_rig(args.seed)
     rig = SensorRig([dataclasses.replace(s, dropout_prob=0.05, outlier_prob=0.02) for s in base.specs], seed=args.seed)
     motion = getattr(motions, args.motion)(hm)
@@ -72,69 +165,48 @@ def run(args: argparse.Namespace) -> int:
     n = args.ticks + warm
     frames_per_tick = [rig.poll(k * dt, motion) for k in range(n)]
 
-    upd, ing, est_t, tick = [], [], [], []
-    pc = time.perf_counter_ns
-    for k in range(n):
-        t = k * dt
-        t0 = pc()
-        ing_k = []
-        for fr in frames_per_tick[k]:
-            a = pc()
-            tracker.push(fr)
-            ing_k.append(pc() - a)
-        if not tracker.tracks or not tracker.tracks[0].data.initialised:
-            tracker.step(t)
-            continue
-        # the body of HumanTracker.step for the single track, timed in two parts
-        tr = tracker.tracks[0]
-        data = tr.data
-        a = pc()
-        if t > data.t:
-            predict(fm, data, t)
-        update(fm, data, t)
-        dg_sat = saturate(tracker.bounds, data.S, dt)
-        tracker.diagnostics.saturated_values += dg_sat
-        b = pc()
-        e = make_estimate(fm, data, tr.models.get(data.S[12:, 0]), t, tr.human_id, tr.J2)
-        c = pc()
-        tr.estimate = e
-        tr.points_ref = e.points
-        tracker._t = t
-        if k >= warm:
-            upd.append((b - a) / 1e3)
-            est_t.append((c - b) / 1e3)
-            ing.extend(x / 1e3 for x in ing_k)
-            tick.append((c - t0) / 1e3)
+    from safe_traj.human.occupancy.cartesian import BACKENDS, default_backend
 
-    dg = tracker.diagnostics
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    for b in backends:
+        if b not in BACKENDS:
+            raise ConfigurationError(f"--backends: unknown backend {b!r} (compiled, reference)")
+    default = default_backend()
+    if default not in backends:
+        backends.insert(0, default)
+    per = {b: _run_backend(args, b, frames_per_tick, warm) for b in backends}
+    pcn, ttn = time.perf_counter_ns, time.thread_time_ns
+    ow = [(lambda a, b, c, d: (d - a))(pcn(), ttn(), ttn(), pcn()) for _ in range(2000)]
     result = {
         "benchmark": "fusion",
         "scene": f"1 human ({args.motion}), 2 sensors at 30 Hz (phases 0 / 17 ms), 2 cm noise, 5 % dropouts, 2 % outliers",
-        "ticks": len(upd),
         "dt_s": dt,
-        "update_us": _stats(upd),
-        "ingest_us_per_frame": _stats(ing),
-        "estimate_us": _stats(est_t),
-        "tick_us": _stats(tick),
+        **per[default],
         "frames": int(sum(len(f) for f in frames_per_tick)),
-        "gated_points": dg.gated_points,
-        "glitch_frames": dg.glitch_frames,
-        "saturated_values": dg.saturated_values,
         "injected_outliers": int(sum(s.n_outliers for s in rig.sensors)),
+        "timer_overhead_us": float(np.median(ow)) / 1e3,
         "python": platform.python_version(),
         "numpy": np.__version__,
         "machine": platform.machine(),
         "loadavg_1min": os.getloadavg()[0],  # the machine is shared: timings scale with the load
     }
-    print(f"safe-traj bench fusion: {len(upd)} ticks, {result['frames']} frames")
-    print(f"{'part':<22}{'median us':>12}{'p99 us':>12}{'min us':>12}")
-    for key in ("update_us", "ingest_us_per_frame", "estimate_us", "tick_us"):
-        r = result[key]
-        print(f"{key:<22}{r['median']:>12.1f}{r['p99']:>12.1f}{r['min']:>12.1f}")
-    print(f"outliers injected {result['injected_outliers']}, glitch frames gated {dg.glitch_frames}")
+    for b in backends:
+        if b != default:
+            result[b] = per[b]
+    if len(per) > 1:
+        fs = [np.asarray(r["final_state"]) for r in per.values() if r["final_state"] is not None]
+        result["backends_final_state_max_diff"] = float(max(np.abs(f - fs[0]).max() for f in fs)) if fs else None
+    print(f"safe-traj bench fusion: {result['ticks']} ticks, {result['frames']} frames")
+    print(f"{'backend':<10}{'part':<22}{'wall med us':>12}{'wall p99':>10}{'CPU med us':>12}{'CPU p99':>10}")
+    for b in backends:
+        r = per[b]
+        for key in ("update_us", "kalman_us", "ingest_us_per_frame", "estimate_us", "tick_us"):
+            w, c = r[key], r[key.replace("_us", "_cpu_us", 1)]
+            print(f"{b:<10}{key:<22}{w['median']:>12.1f}{w['p99']:>10.1f}{c['median']:>12.1f}{c['p99']:>10.1f}")
+    print(f"outliers injected {result['injected_outliers']}, glitch frames gated {result['glitch_frames']}")
     print(f"1-min load average {result['loadavg_1min']:.2f} (on a shared machine timings scale with it)")
     if args.json:
         from safe_traj.atomic_file import write_json_file_atomic
 
-        write_json_file_atomic(args.json, result)
+        write_json_file_atomic(args.json, _strict(result))
     return 0
