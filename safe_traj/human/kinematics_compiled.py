@@ -17,9 +17,9 @@ import numpy as np
 
 try:  # the compiled extension is optional at import time (a source tree without a build)
     from safe_traj._core import human_frames as _frames, human_jacobians as _jacobians
-    from safe_traj._core import human_point_kinematics as _point_kinematics
+    from safe_traj._core import human_ik as _ik, human_point_kinematics as _point_kinematics
 except ImportError:  # pragma: no cover - depends on the build
-    _frames = _jacobians = _point_kinematics = None
+    _frames = _jacobians = _point_kinematics = _ik = None
 
 #: whether the compiled kinematics are importable (``safe_traj._core`` built)
 AVAILABLE: bool = _frames is not None
@@ -86,3 +86,15 @@ def point_kinematics(d: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarr
     pos, vel, acc = np.empty((n, 9, 3)), np.empty((n, 9, 3)), np.empty((n, 9, 3))
     _point_kinematics(d, np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(qdd), pos, vel, acc)
     return pos, vel, acc
+
+
+def inverse_kinematics(points: object, alpha1_chart_lo: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Closed-form IK ``(q (12,), dimensions (6,))``, or None when the points are not a valid
+    input (wrong shape, non-finite, degenerate): the reference then raises its error."""
+    P = np.ascontiguousarray(points, dtype=np.float64)
+    if P.shape != (9, 3):
+        return None
+    q, dims = np.empty(12), np.empty(6)
+    if _ik(P, alpha1_chart_lo, q, dims) != 0:
+        return None
+    return q, dims

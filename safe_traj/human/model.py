@@ -487,7 +487,7 @@ class HumanModel:
 _ALPHA1_CHART_LO = np.deg2rad(-9.0) - 0.5 * (np.pi - np.deg2rad(169.0))
 
 
-def inverse_kinematics(points: np.ndarray) -> tuple[np.ndarray, HumanDimensions]:
+def inverse_kinematics(points: np.ndarray, backend: str | None = None) -> tuple[np.ndarray, HumanDimensions]:
     """Closed-form IK: skeleton points ``(9, 3)`` (m) -> ``(p (12,), HumanDimensions)``.
 
     Heading ``theta`` from the horizontal projection of the shoulder line (r -> l is ``y_B``),
@@ -497,8 +497,10 @@ def inverse_kinematics(points: np.ndarray) -> tuple[np.ndarray, HumanDimensions]
     ``[-14.5 deg, 165.5 deg)`` that contains the admissible range of eq. (34a), then ``alpha4``,
     ``alpha3`` from the forearm direction. Segment lengths are distances between points
     (left/right averaged). Inverse of :meth:`HumanModel.points` for admissible configurations
-    away from the singularities listed in the module docstring.
+    away from the singularities listed in the module docstring. ``backend`` as ``HumanModel``'s.
     """
+    if _kc.use_compiled(backend) and (out := _kc.inverse_kinematics(points, _ALPHA1_CHART_LO)) is not None:
+        return out[0], HumanDimensions(*out[1].tolist())
     P = np.asarray(points, dtype=np.float64)
     if P.shape != (N_POINTS, 3) or not np.all(np.isfinite(P)):
         raise InputError(f"IK needs finite points of shape (9, 3) in POINTS order, got {np.shape(points)}")

@@ -397,6 +397,11 @@ void human_point_kinematics_py(In d, In q, In qd, In qdd, Out pos, Out vel, Out 
                                              acc.data() + 27 * k);
 }
 
+int human_ik_py(In P, double chart_lo, Out q, Out dims) {
+  if (P.size() != 27 || q.size() != 12 || dims.size() != 6) return 1;
+  return safe_traj::human::human_ik(P.data(), chart_lo, q.data(), dims.data());
+}
+
 // ---- Kalman filter (in place on a TrackData's arrays) ----
 using Bools = nb::ndarray<const bool, nb::c_contig, nb::device::cpu>;
 using I64 = nb::ndarray<int64_t, nb::c_contig, nb::device::cpu>;
@@ -428,6 +433,8 @@ long kalman_update_py(Out S, Out P, In z, Bools z_valid, In z_t, I64 z_reuse, Ou
 }  // namespace
 
 void bind_human(nb::module_& m) {
+  m.def("human_ik", &human_ik_py, nb::arg("points"), nb::arg("alpha1_chart_lo"), nb::arg("q"), nb::arg("dims"),
+        "Closed-form human IK into q (12,), dims (6,); returns 0 or a status (see human_model.hpp).");
   m.def("kalman_predict", &kalman_predict_py, nb::arg("S"), nb::arg("P"), nb::arg("FT"), nb::arg("FFT"), nb::arg("G"),
         nb::arg("check_coast"), nb::arg("t_old"), nb::arg("channel_last_valid"), nb::arg("coast_after"),
         nb::arg("decay"), "Ragaglia et al. eqs. (48-49) in place on a TrackData's S and P.");

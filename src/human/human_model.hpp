@@ -183,3 +183,91 @@ inline void human_point_kinematics(const double* d, const double* q, const doubl
 
 }  // namespace human
 }  // namespace safe_traj
+
+namespace safe_traj {
+namespace human {
+
+// Closed-form inverse kinematics (model.py inverse_kinematics, the reference): points (9, 3) ->
+// q (12,) and dimensions (6,). Returns 0, or 1 (non-finite), 2 (heading undefined), 3 (hip and
+// neck coincide), 4 (zero-length arm segment); the Python layer raises the reference's error.
+inline int human_ik(const double* P, double alpha1_chart_lo, double* q, double* dims) {
+  for (int k = 0; k < 27; ++k)
+    if (!std::isfinite(P[k])) return 1;
+  auto norm3 = [](const double* v) { return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]); };
+  const double* hip = P + 3 * kHip;
+  const double* neck = P + 3 * kNeck;
+  const double* head = P + 3 * kHead;
+  const double* rs = P + 3 * kRSh;
+  const double* ls = P + 3 * kLSh;
+  double yb[3] = {ls[0] - rs[0], ls[1] - rs[1], 0.0};
+  const double nyb = norm3(yb);
+  if (nyb < 1e-9) return 2;
+  yb[0] /= nyb;
+  yb[1] /= nyb;
+  const double theta = std::atan2(-yb[0], yb[1]);
+  const double xb[3] = {yb[1], -yb[0], 0.0};
+  const double spine[3] = {neck[0] - hip[0], neck[1] - hip[1], neck[2] - hip[2]};
+  const double lt = norm3(spine);
+  if (lt < 1e-9) return 3;
+  const double rho = std::atan2(spine[0] * xb[0] + spine[1] * xb[1] + spine[2] * xb[2], spine[2]);
+  double RZ[9], RY[9], RT[9];
+  rot_z(theta, RZ);
+  rot_y(rho, RY);
+  mat3(RZ, RY, RT);
+  const double hn[3] = {head[0] - neck[0], head[1] - neck[1], head[2] - neck[2]};
+  const double lh = norm3(hn);
+  const double rn[3] = {rs[0] - neck[0], rs[1] - neck[1], rs[2] - neck[2]};
+  const double ln[3] = {ls[0] - neck[0], ls[1] - neck[1], ls[2] - neck[2]};
+  const double w = 0.5 * (norm3(rn) + norm3(ln));
+  for (int j = 0; j < kDof; ++j) q[j] = 0.0;
+  q[kX] = hip[0];
+  q[kY] = hip[1];
+  q[kTheta] = theta;
+  q[kRho] = rho;
+  double lus[2], lfs[2];
+  for (int side = 0; side < 2; ++side) {
+    const double s = side == 0 ? -1.0 : 1.0;
+    const int i1 = side == 0 ? kR1 : kL1;
+    const int ish = side == 0 ? kRSh : kLSh, iel = ish + 1, iwr = ish + 2;
+    double ua[3], fa[3];
+    for (int c = 0; c < 3; ++c) {
+      ua[c] = P[3 * iel + c] - P[3 * ish + c];
+      fa[c] = P[3 * iwr + c] - P[3 * iel + c];
+    }
+    const double lu = norm3(ua), lf = norm3(fa);
+    if (lu < 1e-9 || lf < 1e-9) return 4;
+    lus[side] = lu;
+    lfs[side] = lf;
+    double u[3];
+    for (int c = 0; c < 3; ++c) u[c] = RT[c] * (ua[0] / lu) + RT[3 + c] * (ua[1] / lu) + RT[6 + c] * (ua[2] / lu);
+    const double phi = std::atan2(s * u[1], -u[2]);
+    double m = std::fmod(phi - alpha1_chart_lo, M_PI);  // numpy's float remainder (sign of the divisor)
+    if (m != 0.0 && m < 0.0) m += M_PI;
+    const double a1 = m + alpha1_chart_lo;
+    const double c2 = s * u[1] * std::sin(a1) - u[2] * std::cos(a1);
+    const double a2 = std::atan2(u[0], c2);
+    double RXm[9], RYm[9], T1[9], R2m[9];
+    rot_x(s * a1, RXm);
+    rot_y(-a2, RYm);
+    mat3(RT, RXm, T1);
+    mat3(T1, RYm, R2m);
+    double f[3];
+    for (int c = 0; c < 3; ++c) f[c] = R2m[c] * (fa[0] / lf) + R2m[3 + c] * (fa[1] / lf) + R2m[6 + c] * (fa[2] / lf);
+    const double a4 = std::acos(f[2] < -1.0 ? -1.0 : (f[2] > 1.0 ? 1.0 : f[2]));
+    const double a3 = std::hypot(f[0], f[1]) > 1e-12 ? -s * std::atan2(f[1], f[0]) : 0.0;
+    q[i1] = a1;
+    q[i1 + 1] = a2;
+    q[i1 + 2] = a3;
+    q[i1 + 3] = a4;
+  }
+  dims[0] = hip[2];
+  dims[1] = lt;
+  dims[2] = lh;
+  dims[3] = w;
+  dims[4] = 0.5 * (lus[0] + lus[1]);
+  dims[5] = 0.5 * (lfs[0] + lfs[1]);
+  return 0;
+}
+
+}  // namespace human
+}  // namespace safe_traj

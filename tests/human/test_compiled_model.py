@@ -63,3 +63,42 @@ def test_validation_is_the_models():
         comp.point_kinematics(np.zeros(N_DOF), np.zeros((2, N_DOF)))
     with pytest.raises(ConfigurationError):
         HumanModel(backend="gpu")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_inverse_kinematics_equals_reference(seed):
+    """On FK points of random admissible-range configurations (plus noise) and on arbitrary
+    point sets, the compiled IK returns the reference's joints and dimensions."""
+    from safe_traj.human.model import inverse_kinematics
+
+    rng = np.random.default_rng(seed)
+    ref_model = HumanModel(backend="reference")
+    q = np.zeros(N_DOF)
+    q[:2] = rng.uniform(-2, 2, 2)
+    q[2] = rng.uniform(-np.pi, np.pi)
+    q[3] = rng.uniform(-0.3, 1.0)
+    for i in (4, 8):
+        q[i:i + 4] = [rng.uniform(-0.1, 2.7), rng.uniform(-0.8, 1.4), rng.uniform(-1.0, 1.0), rng.uniform(0.3, 3.1)]
+    pts = ref_model.points(q) + rng.normal(scale=rng.choice([0.0, 0.01]), size=(9, 3))
+    for P in (pts, rng.uniform(-1, 2, (9, 3))):
+        try:
+            want = inverse_kinematics(P, backend="reference")
+        except (InputError, ConfigurationError) as exc:
+            with pytest.raises(type(exc)):
+                inverse_kinematics(P, backend="compiled")
+            continue
+        got = inverse_kinematics(P, backend="compiled")
+        _close(got[0], want[0])
+        _close(got[1].as_vector(), want[1].as_vector())
+
+
+def test_inverse_kinematics_errors_are_the_references():
+    from safe_traj.human.model import inverse_kinematics
+
+    P = HumanModel().points(np.zeros(N_DOF))
+    bad = P.copy()
+    bad[6] = bad[3] + [0.0, 0.0, 0.1]  # shoulders vertically aligned: heading undefined
+    for arg in (np.full((9, 3), np.nan), np.zeros((8, 3)), bad):
+        with pytest.raises(InputError):
+            inverse_kinematics(arg, backend="compiled")
