@@ -193,3 +193,15 @@ def test_recorded_frames_equal_reference():
         for k in usable[::50]:
             est = track.estimate(int(k))
             assert_same_volumes(comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b))
+
+
+def test_pickled_predictor_predicts_the_same():
+    import pickle
+
+    rng = np.random.default_rng(11)
+    est = make_estimate(*_state(rng), 0.003, 0.03)
+    for backend in ("compiled", "reference"):
+        pred = CartesianPredictor(models=("pos", "acc"), labels={"acc": "a"}, backend=backend)
+        clone = pickle.loads(pickle.dumps(pred))
+        assert clone.backend == backend
+        assert_same_volumes(clone.predict(est, 0.0, 0.2), pred.predict(est, 0.0, 0.2))

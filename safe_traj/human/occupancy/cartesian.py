@@ -516,6 +516,21 @@ class CartesianPredictor:
         self._packed_cache: dict[tuple[int, int], CartesianArrays] = {}
         self._core = self._make_core() if self.backend == "compiled" else None
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle without the compiled kernel (rebuilt from the tables on unpickling), so
+        predictors can be sent to worker processes."""
+        state = self.__dict__.copy()
+        for k in ("_core", "_buf_vertices", "_buf_offsets", "_buf_radii"):
+            state.pop(k, None)
+        state["_packed_cache"] = {}
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self.backend == "compiled" and not COMPILED_AVAILABLE:  # pragma: no cover - unbuilt receiver
+            self.backend = "reference"
+        self._core = self._make_core() if self.backend == "compiled" else None
+
     def _make_core(self) -> Any:
         """The compiled kernel with this predictor's tables (the same arrays the numpy path uses)."""
         has_pos = bool(self._pos_slots.size)
