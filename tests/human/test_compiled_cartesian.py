@@ -90,6 +90,10 @@ def test_single_frame_equals_reference(seed, models):
     for pred in (comp, ref):
         pk = pred.predict_packed(est, t_a, t_b)
         assert pk.offsets[-1] == pk.vertices.shape[0] and len(pk.radii) == len(want)
+        assert np.array_equal(pk.counts, np.diff(pk.offsets))
+        # group ids: equal ids exactly for equal groups, numbered in order of first appearance
+        names = [v.group for v in want]
+        assert pk.group_ids.tolist() == [list(dict.fromkeys(names)).index(g) for g in names]
         for i, vol in enumerate(want):
             np.testing.assert_allclose(pk.vertices[pk.offsets[i]:pk.offsets[i + 1]], vol.vertices, rtol=0, atol=TOL)
             assert abs(pk.radii[i] - vol.radius) <= TOL

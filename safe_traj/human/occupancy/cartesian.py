@@ -172,21 +172,21 @@ class CartesianArrays(NamedTuple):
 
     Volume ``i`` is ``conv(vertices[offsets[i]:offsets[i+1]]) ⊕ B(radii[i])`` (m), exactly the
     ``SweptVolume`` :meth:`CartesianPredictor.predict` returns at position ``i`` (same vertices
-    after merging, same radius). ``parts[i]`` indexes :data:`PARTS`: with ``human_id`` it is the
-    alternatives group ``h{human_id}/{PARTS[parts[i]]}``; ``models[i]`` is the volume's model label.
+    after merging, same radius); ``counts[i] = offsets[i+1] - offsets[i]``. ``parts[i]`` indexes
+    :data:`PARTS`: with ``human_id`` it is the alternatives group ``h{human_id}/{PARTS[parts[i]]}``;
+    ``group_ids[i]`` numbers those groups in order of first appearance (the convention of the
+    compiled tick's ``VolumeArrays(vertices, counts, radii, groups)``, which these fields fill for
+    one human); ``models[i]`` is the volume's model label.
     """
 
     vertices: np.ndarray  # (K, 3) float64, m
     offsets: np.ndarray  # (V + 1,) int64
+    counts: np.ndarray  # (V,) int64
     radii: np.ndarray  # (V,) float64, m
     parts: np.ndarray  # (V,) int64 index into PARTS
+    group_ids: np.ndarray  # (V,) int64, first-appearance numbering of the parts
     models: tuple[str, ...]  # (V,) model labels
     human_id: int
-
-    @property
-    def counts(self) -> np.ndarray:
-        """``(V,)`` vertex count of each volume."""
-        return np.diff(self.offsets)
 
     @property
     def groups(self) -> list[str]:
@@ -512,6 +512,10 @@ class CartesianPredictor:
         self._keep_parts = [pt for _, pt in self._labels_seq]
         self._keep_part_idx = np.array([i % N_PARTS for i in keep], dtype=np.int64)
         self._keep_part_idx.setflags(write=False)
+        first: dict[int, int] = {}
+        self._keep_group_ids = np.array([first.setdefault(int(k), len(first)) for k in self._keep_part_idx],
+                                        dtype=np.int64)
+        self._keep_group_ids.setflags(write=False)
         self._keep_model_labels = tuple(self._keep_models)
         self._packed_cache: dict[tuple[int, int], CartesianArrays] = {}
         self._core = self._make_core() if self.backend == "compiled" else None
@@ -520,7 +524,7 @@ class CartesianPredictor:
         """Pickle without the compiled kernel (rebuilt from the tables on unpickling), so
         predictors can be sent to worker processes."""
         state = self.__dict__.copy()
-        for k in ("_core", "_buf_vertices", "_buf_offsets", "_buf_radii"):
+        for k in ("_core", "_buf_vertices", "_buf_offsets", "_buf_counts", "_buf_radii"):
             state.pop(k, None)
         state["_packed_cache"] = {}
         return state
@@ -554,6 +558,7 @@ class CartesianPredictor:
         # the single-frame buffers, allocated once in the kernel; views made once here
         self._buf_vertices = core.vertices_buffer()
         self._buf_offsets = core.offsets_buffer()
+        self._buf_counts = core.counts_buffer()
         self._buf_radii = core.radii_buffer()
         return core
 
@@ -798,21 +803,21 @@ class CartesianPredictor:
                     out = self._packed_view(K, int(estimate.human_id))
                 if copy:
                     out = out._replace(vertices=out.vertices.copy(), offsets=out.offsets.copy(),
-                                       radii=out.radii.copy())
+                                       counts=out.counts.copy(), radii=out.radii.copy())
                 return out
         hid = int(getattr(estimate, "human_id", 0))
         vols = self._predict_reference(estimate, t_a, t_b)
         counts = [v.n_vertices for v in vols]
         offs = np.zeros(len(vols) + 1, dtype=np.int64)
         np.cumsum(counts, out=offs[1:])
-        return CartesianArrays(np.concatenate([v.vertices for v in vols]), offs,
-                               np.array([v.radius for v in vols]), self._keep_part_idx,
+        return CartesianArrays(np.concatenate([v.vertices for v in vols]), offs, np.diff(offs),
+                               np.array([v.radius for v in vols]), self._keep_part_idx, self._keep_group_ids,
                                self._keep_model_labels, hid)
 
     def _packed_view(self, K: int, hid: int) -> CartesianArrays:
         """The CartesianArrays viewing the kernel's buffers for ``K`` vertices (cached per K, id)."""
-        out = CartesianArrays(self._buf_vertices[:K], self._buf_offsets, self._buf_radii,
-                              self._keep_part_idx, self._keep_model_labels, hid)
+        out = CartesianArrays(self._buf_vertices[:K], self._buf_offsets, self._buf_counts, self._buf_radii,
+                              self._keep_part_idx, self._keep_group_ids, self._keep_model_labels, hid)
         if len(self._packed_cache) < 256:
             self._packed_cache[(K, hid)] = out
         return out
