@@ -50,10 +50,10 @@ void bind_human(nb::module_& m);  // src/human/bind_human.cpp
 NB_MODULE(_core, m) {
   m.doc() = "safe_traj's compiled control tick (Pinocchio, coal and ProxQP from C++).";
   m.attr("__version__") = SAFE_TRAJ_VERSION;
+  bind_human(m);  // human-side kernels (src/human/bind_human.cpp)
   m.attr("proxsuite_version") = PROXSUITE_VERSION;
   m.def("frame_position", &frame_position, nb::arg("urdf"), nb::arg("frame"), nb::arg("q"),
         "World position (m) of a URDF frame at q (loads the URDF; a build/link smoke test).");
   m.def("capsule_sphere_distance", &capsule_sphere_distance,
         "coal distance between a z-axis capsule at the origin and a sphere at (0, 0, z) (smoke test).");
-  bind_human(m);
 }
