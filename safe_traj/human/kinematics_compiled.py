@@ -18,8 +18,9 @@ import numpy as np
 try:  # the compiled extension is optional at import time (a source tree without a build)
     from safe_traj._core import human_frames as _frames, human_jacobians as _jacobians
     from safe_traj._core import human_ik as _ik, human_point_kinematics as _point_kinematics
+    from safe_traj._core import human_jacobians_from_frames as _jacobians_from_frames
 except ImportError:  # pragma: no cover - depends on the build
-    _frames = _jacobians = _point_kinematics = _ik = None
+    _frames = _jacobians = _point_kinematics = _ik = _jacobians_from_frames = None
 
 #: whether the compiled kinematics are importable (``safe_traj._core`` built)
 AVAILABLE: bool = _frames is not None
@@ -76,6 +77,14 @@ def jacobians(d: np.ndarray, q: np.ndarray) -> np.ndarray:
     n = q.shape[0]
     pts, J = np.empty((n, 9, 3)), np.empty((n, 9, 3, 12))
     _jacobians(d, np.ascontiguousarray(q), pts, J)
+    return J
+
+
+def jacobians_from_frames(points: np.ndarray, axes: np.ndarray, origins: np.ndarray) -> np.ndarray:
+    """Point Jacobians ``(N, 9, 3, 12)`` from a frames batch (points, axes, origins)."""
+    J = np.empty(points.shape[:1] + (9, 3, 12))
+    _jacobians_from_frames(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(axes, dtype=np.float64),
+                           np.ascontiguousarray(origins, dtype=np.float64), J)
     return J
 
 

@@ -406,6 +406,8 @@ class HumanModel:
 
     def _jacobians(self, fr: JointFrames) -> np.ndarray:
         # column j of point i: axis_j (prismatic) or axis_j x (point_i - origin_j) (revolute)
+        if self._compiled:
+            return _kc.jacobians_from_frames(fr.points, fr.axes, fr.origins)
         pts, axes, orig = fr.points, fr.axes, fr.origins
         rel = pts[:, :, None, :] - orig[:, None, :, :]  # (N, 9, 12, 3)
         J = np.cross(axes[:, None, :, :], rel)

@@ -386,6 +386,15 @@ void human_jacobians_py(In d, In q, Out pts, Out J) {
   }
 }
 
+void human_jacobians_from_frames_py(In pts, In axes, In orig, Out J) {
+  const size_t n = pts.size() / 27;
+  if (pts.size() != n * 27 || axes.size() != n * 36 || orig.size() != n * 36 || J.size() != n * 27 * kDof)
+    throw std::invalid_argument("human_jacobians_from_frames: sizes");
+  for (size_t k = 0; k < n; ++k)
+    safe_traj::human::human_jacobians(pts.data() + 27 * k, axes.data() + 36 * k, orig.data() + 36 * k,
+                                      J.data() + 27 * kDof * k);
+}
+
 void human_point_kinematics_py(In d, In q, In qd, In qdd, Out pos, Out vel, Out acc) {
   const long n = configs(d, q);
   if (qd.size() != q.size() || qdd.size() != q.size() || pos.size() != size_t(n * 27) ||
@@ -446,6 +455,8 @@ void bind_human(nb::module_& m) {
         nb::arg("origins"), nb::arg("R_torso"), "HumanModel.frames for q (N, 12) into the given arrays.");
   m.def("human_jacobians", &human_jacobians_py, nb::arg("d"), nb::arg("q"), nb::arg("points"), nb::arg("J"),
         "Skeleton points (N, 9, 3) and point Jacobians (N, 9, 3, 12) into the given arrays.");
+  m.def("human_jacobians_from_frames", &human_jacobians_from_frames_py, nb::arg("points"), nb::arg("axes"),
+        nb::arg("origins"), nb::arg("J"), "Point Jacobians (N, 9, 3, 12) from a JointFrames batch's arrays.");
   m.def("human_point_kinematics", &human_point_kinematics_py, nb::arg("d"), nb::arg("q"), nb::arg("qd"),
         nb::arg("qdd"), nb::arg("pos"), nb::arg("vel"), nb::arg("acc"),
         "HumanModel.point_kinematics (positions, J qd, J qdd + Jdot qd) into the given arrays.");

@@ -47,6 +47,7 @@ def test_kinematics_equal_reference(seed, n):
         _close(a, b)
     for a, b in zip(comp.point_kinematics(q[0], qd[0]), ref.point_kinematics(q[0], qd[0])):
         _close(a, b)
+    _close(comp._jacobians(fr), ref._jacobians(fr))  # the Jacobians of a given frames batch
     s1, s2 = comp.frames_single(q[0]), ref.frames_single(q[0])
     _close(s1.points, s2.points)
     _close(s1.axes, s2.axes)
