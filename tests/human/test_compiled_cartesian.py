@@ -138,6 +138,8 @@ def test_volumes_own_their_vertices():
     snap = [v.vertices.copy() for v in first]
     pk = comp.predict_packed(e1, 0.0, 0.2, copy=True)
     pk_snap = pk.vertices.copy()
+    view = comp.predict_packed(e1, 0.0, 0.2)
+    assert not (view.vertices.flags.writeable or view.radii.flags.writeable or view.offsets.flags.writeable)
     comp.predict(e2, 0.0, 0.3)
     comp.predict_packed(e2, 0.0, 0.3)
     assert all(np.array_equal(a.vertices, b) for a, b in zip(first, snap))

@@ -560,6 +560,8 @@ class CartesianPredictor:
         self._buf_offsets = core.offsets_buffer()
         self._buf_counts = core.counts_buffer()
         self._buf_radii = core.radii_buffer()
+        for b in (self._buf_vertices, self._buf_offsets, self._buf_counts, self._buf_radii):
+            b.setflags(write=False)  # the kernel writes through its own pointer; consumers only read
         return core
 
     # ------------------------------------------------------------ kernel
