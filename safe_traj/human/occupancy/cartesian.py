@@ -86,8 +86,11 @@ Two backends (``CartesianPredictor(backend=...)``): ``"compiled"``, the C++ kern
 ``safe_traj._core`` (``src/human/cartesian_occupancy.hpp``, the same operations in the same
 order; the default when the extension is built), and ``"reference"``, this module's numpy code,
 kept as the oracle the compiled one is tested against (tests/human/test_compiled_cartesian.py:
-identical volume lists, coordinates and radii within 1e-12 m). Speed: ``safe-traj bench
-occupancy`` (both backends side by side).
+identical volume lists, coordinates and radii within 1e-12 m). Speed, ``safe-traj bench
+occupancy --json F`` (both backends side by side; 1,386 Kalman-filtered Vicon frames, thread CPU
+medians at a 1-min load of ~12 on 2 cores): compiled 1.64 µs per frame as packed arrays
+(p99 2.5 µs), 10.4 µs returning 22 ``SweptVolume`` objects, 3.26 M frames/s batched; reference
+75 µs / 117 µs / 0.46 M frames/s.
 """
 
 from __future__ import annotations
