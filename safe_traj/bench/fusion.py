@@ -172,6 +172,8 @@ def run(args: argparse.Namespace) -> int:
         if b not in BACKENDS:
             raise ConfigurationError(f"--backends: unknown backend {b!r} (compiled, reference)")
     default = default_backend()
+    missing = [] if default == "compiled" else [b for b in backends if b == "compiled"]
+    backends = [b for b in backends if b not in missing]  # unbuilt extension: time what exists
     if default not in backends:
         backends.insert(0, default)
     per = {b: _run_backend(args, b, frames_per_tick, warm) for b in backends}
@@ -193,6 +195,8 @@ def run(args: argparse.Namespace) -> int:
     for b in backends:
         if b != default:
             result[b] = per[b]
+    if missing:
+        result["unavailable_backends"] = missing
     if len(per) > 1:
         fs = [np.asarray(r["final_state"]) for r in per.values() if r["final_state"] is not None]
         result["backends_final_state_max_diff"] = float(max(np.abs(f - fs[0]).max() for f in fs)) if fs else None

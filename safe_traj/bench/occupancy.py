@@ -189,6 +189,8 @@ def run(args: argparse.Namespace) -> int:
         if b not in BACKENDS:
             raise ConfigurationError(f"--backends: unknown backend {b!r} (compiled, reference)")
     default = default_backend()
+    missing = [] if default == "compiled" else [b for b in backends if b == "compiled"]
+    backends = [b for b in backends if b not in missing]  # unbuilt extension: time what exists
     if default not in backends:
         backends.insert(0, default)
     rec = _recording(args.recording)
@@ -209,6 +211,8 @@ def run(args: argparse.Namespace) -> int:
     }
     per_backend = {b: _bench_cartesian(b, ests, batch, t_a, t_b, args.batch_repeats) for b in backends}
     res.update(per_backend[default])
+    if missing:
+        res["unavailable_backends"] = missing
     res["timer_overhead_us"] = {"wall": _OVERHEAD[0] * 1e6, "cpu": _OVERHEAD[1] * 1e6} if _OVERHEAD else None
     for b in backends:
         if b != default:
