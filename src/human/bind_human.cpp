@@ -86,6 +86,58 @@ bool points_shape(const In& a, long& n) {
   return false;
 }
 
+// Copies a float64 C-contiguous buffer of n values and shape (r, c) (or, with r = 0, any shape of
+// n values) into out; returns n, or 0 when the object is not such a buffer (error cleared).
+long read_doubles(PyObject* o, double* out, long n, long r, long c) {
+  if (!PyObject_CheckBuffer(o)) return 0;
+  Py_buffer view;
+  if (PyObject_GetBuffer(o, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {
+    PyErr_Clear();
+    return 0;
+  }
+  const char* f = view.format;
+  const bool dbl = view.itemsize == 8 && f != nullptr &&
+                   (std::strcmp(f, "d") == 0 || std::strcmp(f, "<d") == 0 || std::strcmp(f, "=d") == 0);
+  bool shape_ok = view.len == static_cast<Py_ssize_t>(n * 8);
+  if (shape_ok && r > 0) shape_ok = view.ndim == 2 && view.shape[0] == r && view.shape[1] == c;
+  long got = 0;
+  if (dbl && shape_ok) {
+    std::memcpy(out, view.buf, static_cast<size_t>(n) * 8);
+    got = n;
+  }
+  PyBuffer_Release(&view);
+  return got;
+}
+
+// An error bound: Python float (1 value, broadcast), or a float64 buffer of shape (), (9,) or (1, 9).
+// Returns 1 (scalar in out[0]), 9, or 0 (anything else: the general path decides).
+long read_bound(PyObject* o, double* out) {
+  if (PyFloat_Check(o)) {
+    out[0] = PyFloat_AS_DOUBLE(o);
+    return 1;
+  }
+  if (!PyObject_CheckBuffer(o)) return 0;
+  Py_buffer view;
+  if (PyObject_GetBuffer(o, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {
+    PyErr_Clear();
+    return 0;
+  }
+  const char* f = view.format;
+  const bool dbl = view.itemsize == 8 && f != nullptr &&
+                   (std::strcmp(f, "d") == 0 || std::strcmp(f, "<d") == 0 || std::strcmp(f, "=d") == 0);
+  long got = 0;
+  if (dbl && view.ndim == 0 && view.len == 8) {
+    std::memcpy(out, view.buf, 8);
+    got = 1;
+  } else if (dbl && view.len == 9 * 8 &&
+             (view.ndim == 1 || (view.ndim == 2 && view.shape[0] == 1))) {
+    std::memcpy(out, view.buf, 9 * 8);
+    got = 9;
+  }
+  PyBuffer_Release(&view);
+  return got;
+}
+
 template <class V, class A>
 void fill(A& dst, const std::vector<V>& src, const char* what) {
   if (src.size() > dst.size()) throw std::invalid_argument(std::string("CartesianCore: too many ") + what);
@@ -183,6 +235,20 @@ class CartesianCore {
     if (!y.is_valid() || !v.is_valid() || !dy.is_valid() || !dv.is_valid()) {
       PyErr_Clear();
       return -kBadShape;
+    }
+    // fast path: float64 C-contiguous buffers of the expected shapes, read by the buffer protocol
+    double Y[27], V[27], DY[kPoints], DV[kPoints];
+    long sy = 0, sv = 0;
+    if (read_doubles(y.ptr(), Y, 27, 9, 3) == 27 && read_doubles(v.ptr(), V, 27, 9, 3) == 27 &&
+        (sy = read_bound(dy.ptr(), DY)) > 0 && (sv = read_bound(dv.ptr(), DV)) > 0) {
+      if (!interval_ok(ta, tb)) return -kBadInterval;
+      if (!finite_sum(Y, V, 27)) return -kNonFinite;
+      double fdy[kPoints], fdv[kPoints];
+      if (!floored_bounds(DY, 0, sy == 9 ? 1 : 0, 0, T_.dy_floor, fdy) ||
+          !floored_bounds(DV, 0, sv == 9 ? 1 : 0, 0, T_.dv_floor, fdv))
+        return -kBadErrorBound;
+      cartesian_frame(T_, Y, V, ta, tb, fdy, fdv, a_, b_, rad_, ball_, tv_);
+      return pack();
     }
     In ya, va;
     if (!nb::try_cast<In>(y, ya, true) || !nb::try_cast<In>(v, va, true)) return -kBadShape;

@@ -211,3 +211,34 @@ def test_pickled_predictor_predicts_the_same():
         clone = pickle.loads(pickle.dumps(pred))
         assert clone.backend == backend
         assert_same_volumes(clone.predict(est, 0.0, 0.2), pred.predict(est, 0.0, 0.2))
+
+
+def test_estimate_layouts_fast_and_general_paths():
+    """Duck-typed estimates with every accepted layout (float64 C arrays take the kernel's buffer
+    fast path; float32, Fortran order, lists, ints, 0-d and (1, 9) bounds the general one) give
+    the reference's volumes; bad values raise the reference's InputError on both paths."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(21)
+    y, v = _state(rng)
+    comp, ref = _pair(CartesianParameters.pereira2017(), MODELS)
+    bounds = [0.004, 0, np.float64(0.004), np.array(0.004), rng.uniform(0, 0.01, 9), rng.uniform(0, 0.01, (1, 9)),
+              [0.003] * 9, rng.uniform(0, 0.01, 9).astype(np.float32)]
+    layouts = [(y, v), (np.asfortranarray(y), v), (y.astype(np.float32), v), (y.tolist(), v.tolist()),
+               (y[:, ::-1][:, ::-1], np.ascontiguousarray(v))]
+    for (py, pv) in layouts:
+        for b in bounds:
+            est = SimpleNamespace(points=py, point_velocities=pv, position_error_bound=b,
+                                  velocity_error_bound=b, human_id=2)
+            assert_same_volumes(comp.predict(est, 0.0, 0.2), ref.predict(est, 0.0, 0.2))
+    for bad in (-0.1, np.full(9, np.nan), np.ones(8)):
+        est = SimpleNamespace(points=y, point_velocities=v, position_error_bound=bad, velocity_error_bound=0.0,
+                              human_id=0)
+        with pytest.raises(InputError):
+            comp.predict(est, 0.0, 0.2)
+        with pytest.raises(InputError):
+            comp.predict_packed(est, 0.0, 0.2)
+    est = SimpleNamespace(points=np.where(np.arange(27).reshape(9, 3) == 4, np.inf, y), point_velocities=v,
+                          position_error_bound=0.0, velocity_error_bound=0.0, human_id=0)
+    with pytest.raises(InputError):
+        comp.predict(est, 0.0, 0.2)
