@@ -88,9 +88,9 @@ order; the default when the extension is built), and ``"reference"``, this modul
 kept as the oracle the compiled one is tested against (tests/human/test_compiled_cartesian.py:
 identical volume lists, coordinates and radii within 1e-12 m). Speed, ``safe-traj bench
 occupancy --json F`` (both backends side by side; 1,386 Kalman-filtered Vicon frames, thread CPU
-medians at a 1-min load of ~12 on 2 cores): compiled 1.64 µs per frame as packed arrays
-(p99 2.5 µs), 10.4 µs returning 22 ``SweptVolume`` objects, 3.26 M frames/s batched; reference
-75 µs / 117 µs / 0.46 M frames/s.
+medians at a 1-min load of ~12 on 2 cores): compiled 0.99 µs per frame as packed arrays
+(p99 2.4 µs), 9.5 µs returning 22 ``SweptVolume`` objects (the Python objects are the cost),
+2.9 M frames/s batched; reference 74 µs / 116 µs / 0.30 M frames/s.
 """
 
 from __future__ import annotations
