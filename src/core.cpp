@@ -45,9 +45,12 @@ static Out view(T* data, std::initializer_list<size_t> shape, nb::handle owner) 
   return Out(data, shape.size(), shape.begin(), owner);
 }
 
+void bind_human(nb::module_& m);  // src/human/bind_human.cpp
+
 NB_MODULE(_core, m) {
   m.doc() = "safe_traj's compiled control tick (Pinocchio, coal, ProxQP and DAQP from C++).";
   m.attr("__version__") = SAFE_TRAJ_VERSION;
+  bind_human(m);  // human-side kernels (src/human/bind_human.cpp)
   m.attr("proxsuite_version") = PROXSUITE_VERSION;
   m.attr("DIAG_COUNT") = static_cast<int>(safe_traj::D_COUNT);
   m.def("frame_position", &frame_position, nb::arg("urdf"), nb::arg("frame"), nb::arg("q"),
