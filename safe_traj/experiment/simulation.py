@@ -11,9 +11,11 @@ One tick at time ``t = k Δt``:
    latency with bounded noise (uniform in a ball of ``truth_position_error_m`` /
    ``truth_velocity_error_mps``) and exactly those bounds as the estimate's error bounds;
 3. **occupancy**: every ``predictor.period_s`` the chosen predictor(s) compute the occupancy
-   from the latest estimate of every person over ``[0, (t - t_est) + T_s + latency + period +
-   Δt]`` (absolute times after the estimate): it encloses the person from now until the robot
-   can have stopped, for every tick until the next prediction (the elapsed time is added). A
+   from the latest estimate of every person over ``[0, (t - t_est) + occupancy_horizon(T_s,
+   period, Δt)]`` (absolute times after the estimate,
+   :func:`safe_traj.human.occupancy.base.occupancy_horizon`): it encloses the person from the
+   estimate's time until the robot can have stopped, for every tick until the next prediction;
+   the latency is counted once, in the estimate's age t - t_est. A
    person whose track is lost keeps being predicted from the last estimate with the growing
    elapsed time (sound under the model's bounds);
 4. **controller**: ``qp`` (eq. 66 with :class:`~safe_traj.experiment.path.ProgressClock`),
@@ -390,8 +392,9 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
         tracker = HumanTracker(fm, max_tracks=len(agents))
     elif agents:
         truth_est = _TruthEstimator(scenario, agents, np.random.default_rng(rng_truth), dt)
-    latency = sens.latency_s
-    horizon = ctrl_cfg.braking_time + latency + pred_cfg.period_s + dt
+    from safe_traj.human.occupancy.base import occupancy_horizon
+
+    horizon = occupancy_horizon(ctrl_cfg.braking_time, pred_cfg.period_s, dt)  # + the estimate's age, below
     checker_builder = SafetyParameters(braking_time=ctrl_cfg.braking_time, safety_margin=ctrl_cfg.safety_margin)
     data = model.create_data()
     model.forward(data, q, v)

@@ -183,6 +183,18 @@ def test_velocity_error_bound_enlarges_radius_with_t_b() -> None:
     assert np.allclose(np.array(r1) - np.array(r0), 0.1 * 0.2)
 
 
+def test_positions_only_variant_has_no_velocity_error_term() -> None:
+    """ragaglia_pos sweeps every admissible velocity (ref. [26]): the estimated velocity and its
+    error bound must not change its volumes (issue 12)."""
+    p = np.r_[np.zeros(7), 2.0, np.zeros(3), 2.0]
+    e0 = HumanEstimate.from_joint_state(MODEL, p, np.zeros(12))
+    e1 = HumanEstimate.from_joint_state(MODEL, p, np.zeros(12), velocity_error_bound=0.5)
+    pred = RagagliaPredictor(RagagliaParams(velocity_only=True))
+    r0 = [v.radius for v in pred.predict(e0, 0.0, 0.4)]
+    r1 = [v.radius for v in pred.predict(e1, 0.0, 0.4)]
+    assert np.allclose(r1, r0)
+
+
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), velocity_only=st.booleans(), t_b=st.floats(0.01, 0.6))
 def test_base_offsets_enclose_the_base_polygon(seed: int, velocity_only: bool, t_b: float) -> None:

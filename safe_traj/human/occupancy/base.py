@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+import math
+
 import numpy as np
 
 from safe_traj.errors import InputError
@@ -37,3 +39,29 @@ def check_interval(t_a: float, t_b: float) -> tuple[float, float]:
 def group_name(human_id: int, part: str) -> str:
     """Alternatives group of one body part of one human: ``"h{human_id}/{part}"``."""
     return f"h{int(human_id)}/{part}"
+
+
+def occupancy_horizon(braking_time: float, prediction_period: float, dt: float) -> float:
+    """Length (s) of the occupancy interval a prediction must cover beyond its estimate's age.
+
+    A prediction made at time t_p from an estimate of the person at time t_e (its *age*
+    a = t_p - t_e >= 0) is predicted over ``[0, a + occupancy_horizon(...)]`` (absolute times
+    after t_e, the :class:`OccupancyPredictor` convention). Derivation: the volumes are used by
+    every control tick t_k in [t_p, t_p + n dt) until the next prediction replaces them, with
+    n = ceil(period / dt) ticks (a prediction runs at the first tick >= t_p + period); the command
+    of tick t_k acts over [t_k, t_k + dt], and from t_k + dt on the robot can have stopped within
+    the braking time T_s (the safety rows, Ragaglia et al. eqs. 12-16). The person must be
+    enclosed from t_e until t_p + (n - 1) dt + dt + T_s, i.e.
+
+        t_b = a + n dt + T_s,   n = ceil(period / dt).
+
+    The sensing latency enters exactly once, through the age a: with a latency-stamped estimate
+    (truth mode: the capture time) a includes it; the fusion filter extrapolates its estimate to
+    the current tick (a = 0) and its error bounds cover that extrapolation. The previous formula
+    T_s + latency + period + dt added it a second time (and one tick).
+    """
+    for name, v in (("braking_time", braking_time), ("prediction_period", prediction_period), ("dt", dt)):
+        if not (np.isfinite(v) and v >= 0.0) or (name == "dt" and v <= 0.0):
+            raise InputError(f"occupancy_horizon: {name} must be a finite {'positive' if name == 'dt' else 'non-negative'} time (s), got {v!r}")
+    n = max(1, math.ceil(float(prediction_period) / float(dt) - 1e-9))
+    return float(braking_time) + n * float(dt)

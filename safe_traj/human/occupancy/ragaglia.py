@@ -20,8 +20,10 @@ Limb chains (innermost DOF first; the base last)::
 (alpha3 rotates about the upper-arm axis, which contains both upper-arm endpoints: its sweep is
 the identity there and is skipped.) Each volume is ``conv(vertices) (+) B(r)`` with ``r`` = the
 Table 2 radius + the sweep slack (sagitta balls, base capsule radius, hull precision) + the
-estimate's Cartesian position error bound of the part's points + its velocity error bound times
-``t_b`` (first order: exact while the Jacobian is constant over the horizon).
+estimate's Cartesian position error bound of the part's points + (``ragaglia`` only) its velocity
+error bound times ``t_b`` (first order: exact while the Jacobian is constant over the horizon).
+``ragaglia_pos`` has no velocity term: its intervals use every velocity within the limits
+(ref. [26]), so an error in the estimated velocity cannot make it miss the person.
 
 Implementation (what makes it fast, each step exact or a proven enlargement):
 
@@ -284,7 +286,9 @@ class RagagliaPredictor:
             if len(V) > prm.output_hull_threshold:
                 V, hs = hull_vertices(V, jitter=True)
             idx = list(PART_POINTS[part])
-            r = prm.radius(part) + slack[k] + hs + float(err[idx].max()) + float(verr[idx].max()) * t_b
+            r = prm.radius(part) + slack[k] + hs + float(err[idx].max())
+            if not prm.velocity_only:  # ref. [26] uses no velocity: every rate within the limits is swept
+                r += float(verr[idx].max()) * t_b
             out.append(SweptVolume(V, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))
         return out
 
