@@ -100,14 +100,23 @@ def test_bounds_are_per_point_and_grow_with_covariance():
     assert dy.shape == dv.shape == (9,)
     assert np.ptp(dy) > 0 and np.ptp(dv) > 0  # per point, not one scalar
     assert np.all(dy >= fm.model_error) and np.all(dv >= fm.params.velocity_model_error_mps)
-    data.P *= 4.0
+    # the bound uses the noise-only covariance Pn of the default "limits" model
+    data.Pn[:, 1, 1] += 0.01
+    dy, dv = error_bounds(fm, data, J, A)
+    data.Pn *= 4.0
     dy2, dv2 = error_bounds(fm, data, J, A)
     assert np.all(dy2 > dy) and np.all(dv2 > dv)
+    # and the deterministic (motion) part adds linearly
+    data.ZG[:N_DOF, 1, 3] = 0.1  # the box block (always counted)
+    dy3, dv3 = error_bounds(fm, data, J, A)
+    assert np.all(dy3 == dy2) and np.all(dv3 > dv2)
 
 
 def test_prior_rates_no_wider_than_the_limits_nor_than_configured():
     lim = HumanLimits.ragaglia2018()
-    prm = FusionParams()
+    prm = FusionParams(process_model="taylor")
+    cv = FusionModel(HumanModel(), lim, FusionParams(), n_sensors=1)
+    assert np.all(cv.P0[:N_DOF, 2:, :] == 0) and np.all(cv.P0[:N_DOF, :, 2:] == 0)  # constant velocity
     fm = FusionModel(HumanModel(), lim, prm, n_sensors=1)
     a = lim.arrays()
     vabs = np.maximum(np.abs(a["vel_min"]), np.abs(a["vel_max"]))

@@ -37,11 +37,12 @@ def _dense_matrices(fm: FusionModel, dt: float):
     F = np.zeros((n, n))
     F[: 4 * N_DOF, : 4 * N_DOF] = np.kron(F4, np.eye(N_DOF))
     F[4 * N_DOF :, 4 * N_DOF :] = np.eye(6)
-    g = fm.process_noise(dt)
+    g = fm.process_noise_blocks(dt)  # (18, 4, 4) per channel (eq. 44, or the limits model)
     G = np.zeros((n, n))
-    for d in range(4):
-        G[d * N_DOF : (d + 1) * N_DOF, d * N_DOF : (d + 1) * N_DOF] = np.diag(g[:N_DOF, d])
-    G[4 * N_DOF :, 4 * N_DOF :] = np.diag(g[N_DOF:, 0])
+    for d1 in range(4):
+        for d2 in range(4):
+            G[d1 * N_DOF : (d1 + 1) * N_DOF, d2 * N_DOF : (d2 + 1) * N_DOF] = np.diag(g[:N_DOF, d1, d2])
+    G[4 * N_DOF :, 4 * N_DOF :] = np.diag(g[N_DOF:, 0, 0])
     return F, G
 
 
@@ -55,8 +56,14 @@ def _dense_H(age: float) -> np.ndarray:
 
 
 def test_block_filter_equals_dense_54_state_filter():
-    """The per-DOF implementation is exactly the stacked LKF of eqs. (42)-(58) (same s, same P)."""
-    fm = FusionModel(HumanModel(), HumanLimits.ragaglia2018(), FusionParams(), n_sensors=2)
+    """The per-DOF implementation is exactly the stacked LKF of eqs. (42)-(58) (same s, same P),
+    for the paper's model (eq. 44, saw-tooth R_k) and the default bounded-acceleration one."""
+    for prm in (FusionParams(process_model="taylor", reuse="sawtooth"), FusionParams(reuse="sawtooth")):
+        _check_block_equals_dense(prm)
+
+
+def _check_block_equals_dense(prm: FusionParams) -> None:
+    fm = FusionModel(HumanModel(), HumanLimits.ragaglia2018(), prm, n_sensors=2)
     data = TrackData(fm)
     rng = np.random.default_rng(3)
     p0 = rng.normal(0, 0.3, N_DOF)

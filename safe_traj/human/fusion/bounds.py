@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_traj.human.fusion.kalman import N_DOF, FusionModel, TrackData, make_dimensions
+from safe_traj.human.fusion.kalman import N_DOF, FusionModel, TrackData, deterministic_bounds, make_dimensions
 from safe_traj.human.model import HumanModel
 from safe_traj.human.state import HumanEstimate
 
@@ -96,11 +96,74 @@ def error_bounds(model: FusionModel, data: TrackData, J: np.ndarray, A: np.ndarr
     """(9,) position bounds (m) and (9,) velocity bounds (m/s) of the skeleton points
     (module docstring), from the point Jacobians ``J`` (9, 3, 12) at the estimate and their
     time derivatives ``A`` (9, 3, 12) along the estimated rates (:func:`jacobian_and_rate`).
-    The learnt mismatch is added by :func:`make_estimate`."""
+    The learnt mismatch is added by :func:`make_estimate`.
+
+    ``process_model = "limits"`` (default): the bound of the module docstring's "Sound bound"
+    section (noise-only covariance Pn, k-sigma, plus the deterministic motion term);
+    ``"taylor"``: the statistical bound on the filter covariance P."""
     prm = model.params
-    dy = position_bounds(model, data, squared_jacobian(J))
-    dv = prm.bound_sigma * np.sqrt(prm.covariance_inflation * velocity_variance(data, J, A))
+    if prm.process_model != "limits":
+        dy = position_bounds(model, data, squared_jacobian(J))
+        dv = prm.bound_sigma * np.sqrt(prm.covariance_inflation * velocity_variance(data, J, A))
+        return dy, dv + prm.velocity_model_error_mps
+    return sound_error_bounds(model, data, J, A)
+
+
+def sound_error_bounds(model: FusionModel, data: TrackData, J: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position (m) and velocity (m/s) bounds per point, noise part + deterministic part.
+
+    Per joint channel d the error is e_d = n_d + m_d: n_d the response of the actual filter to
+    the sensor noise (zero-mean, covariance Pn_d, exact for the gains used: Joseph form, frames
+    used once), m_d the response to the motion's deviation from constant velocity, a bounded
+    input (|p''| <= Table 1), enclosed by the zonotope (|m_pd| <= bp_d, |m_vd| <= bv_d,
+    :func:`~safe_traj.human.fusion.kalman.deterministic_bounds`). Through the kinematics:
+
+        |dx_j| <= k sqrt(c tr(J_j Pn_pp J_j^T) + sum var(pi)) + sum_d |J_jd| bp_d + e_model_j
+        |dv_j| <= k sqrt(c tr Sigma_v,j(Pn))                   + sum_d (|J_jd| bv_d + |A_jd| bp_d) + e_model_v
+
+    (triangle inequality on the deterministic part: every joint may be at its own worst case;
+    the noise part as in the module docstring). Holds with the k-sigma probability of the noise
+    part alone; the motion part is a worst case, not a probability.
+    """
+    prm = model.params
+    P = data.Pn
+    J2 = squared_jacobian(J)
+    var_p = J2 @ P[:N_DOF, 0, 0] + float(P[N_DOF:, 0, 0].sum())
+    bp, bv = deterministic_bounds(model, data)
+    Jn = np.sqrt(J2)  # (9, 12) |J_jd|
+    An = np.sqrt(np.square(A).sum(axis=1))
+    dy = prm.bound_sigma * np.sqrt(prm.covariance_inflation * np.maximum(var_p, 0.0)) + Jn @ bp[:N_DOF]
+    dy += float(bp[N_DOF:].sum()) + model.model_error
+    jj = np.einsum("pcd,pcd->pd", J, J)
+    ja = np.einsum("pcd,pcd->pd", J, A)
+    aa = np.einsum("pcd,pcd->pd", A, A)
+    var_v = np.maximum(jj @ P[:N_DOF, 1, 1] + 2.0 * (ja @ P[:N_DOF, 0, 1]) + aa @ P[:N_DOF, 0, 0], 0.0)
+    dv = prm.bound_sigma * np.sqrt(prm.covariance_inflation * var_v) + Jn @ bv[:N_DOF] + An @ bp[:N_DOF]
     return dy, dv + prm.velocity_model_error_mps
+
+
+def smooth_bounds(model: FusionModel, data: TrackData, t: float, dy: np.ndarray, dv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Output bounds that never drop faster than ``position_bound_shrink_mps`` /
+    ``velocity_bound_shrink_mps2`` plus the fraction 1 / ``bound_shrink_time_s`` per second:
+    b_out(t) = max(b(t), b_out(t_prev) (1 - gap / tau) - rate gap), gap = t - t_prev.
+
+    Sound because b_out >= b at every tick (a larger bound only adds margin). Growth is not
+    limited (it cannot be, soundly): the raw bound grows between frames only by what the error
+    can grow in one tick (the propagated noise covariance and the input enclosure grow
+    continuously); the saw-tooth drops at frame arrivals become gradual ramps, so the occupancy
+    changes from tick to tick by at most ~ max(growth, rate * dt) (0.2 mm / 4 ms by default)
+    instead of the 1-2 cm jumps of the raw bound.
+    """
+    prm = model.params
+    gap = t - data.bound_t
+    if 0.0 < gap <= 0.1:
+        f = gap / prm.bound_shrink_time_s
+        dy = np.maximum(dy, data.bound_p * (1.0 - f) - prm.position_bound_shrink_mps * gap)
+        dv = np.maximum(dv, data.bound_v * (1.0 - f) - prm.velocity_bound_shrink_mps2 * gap)
+    data.bound_p[:] = dy
+    data.bound_v[:] = dv
+    data.bound_t = float(t)
+    return dy, dv
 
 
 def kinematics_for_bounds(human_model: HumanModel, p: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -147,6 +210,8 @@ def make_estimate(
     dy, dv = error_bounds(model, data, J, A)
     if mismatch is not None:
         dy = dy + mismatch
+    if model.params.process_model == "limits":
+        dy, dv = smooth_bounds(model, data, t, dy, dv)
     return HumanEstimate(
         t=float(t),
         human_id=int(human_id),

@@ -63,6 +63,13 @@ N_DERIVATIVES = 4
 LINEAR_DOFS = (0, 1)
 
 _REUSE = ("sawtooth", "once")
+_PROCESS_MODELS = ("limits", "taylor")
+#: generator columns of the deterministic-error zonotope: [0, 2) the track-start prior (position,
+#: velocity), [2, 4) the interval-hull block of reduced generators, [4, M) recent ones
+_Z_PRIOR = 2
+_Z_BOX = 4
+#: error rows tracked by the zonotope: position, velocity (the constant-velocity model has no others)
+_Z_ROWS = 2
 
 
 def taylor_transition(dt: float) -> np.ndarray:
@@ -154,14 +161,14 @@ class FusionParams:
     process_sigma_dimension: float = 1e-3
     initial_sigma_linear: tuple[float | None, float, float, float] = (None, 1.0, 1.0, 2.0)
     initial_sigma_angular: tuple[float | None, float, float, float] = (None, 2.0, 5.0, 20.0)
-    reuse: str = "sawtooth"
+    reuse: str = "once"
     max_measurement_age_s: float = 0.25
     gate_probability: float = 0.9999
     model_error_m: float = 0.02
     head_model_error_m: float = 0.08
     velocity_model_error_mps: float = 0.05
     bound_sigma: float = 3.0
-    covariance_inflation: float = 1.5
+    covariance_inflation: float = 1.0
     reacquire_after_s: float = 0.5
     mismatch_time_constant_s: float = 0.5
     point_acceleration_max_mps2: float = 50.0
@@ -171,6 +178,13 @@ class FusionParams:
     coast_time_constant_s: float = 0.2
     saturate: bool = True
     validity: ValidityParams = field(default_factory=ValidityParams)
+    process_model: str = "limits"
+    process_time_s: float = 0.1
+    zonotope_generators: int = 512
+    position_bound_shrink_mps: float = 0.05
+    velocity_bound_shrink_mps2: float = 0.5
+    bound_shrink_time_s: float = 1.0
+    convergence_ratio: float = 0.1
 
     def __post_init__(self) -> None:
         _check_positive("dt", self.dt)
@@ -213,6 +227,16 @@ class FusionParams:
         _check_positive("temporal_gate_max_gap_s", self.temporal_gate_max_gap_s)
         _check_positive("occlusion_reset_s", self.occlusion_reset_s)
         _check_positive("coast_time_constant_s", self.coast_time_constant_s)
+        if self.process_model not in _PROCESS_MODELS:
+            raise ConfigurationError(f"FusionParams.process_model must be one of {_PROCESS_MODELS}, got {self.process_model!r}")
+        _check_positive("process_time_s", self.process_time_s)
+        if not (isinstance(self.zonotope_generators, int) and self.zonotope_generators >= 16):
+            raise ConfigurationError(f"FusionParams.zonotope_generators must be an int >= 16, got {self.zonotope_generators!r}")
+        _check_positive("position_bound_shrink_mps", self.position_bound_shrink_mps, allow_zero=True)
+        _check_positive("velocity_bound_shrink_mps2", self.velocity_bound_shrink_mps2, allow_zero=True)
+        _check_positive("bound_shrink_time_s", self.bound_shrink_time_s)
+        if not (0.0 < self.convergence_ratio <= 1.0):
+            raise ConfigurationError(f"FusionParams.convergence_ratio must be in (0, 1], got {self.convergence_ratio!r}")
         if not isinstance(self.validity, ValidityParams):
             raise ConfigurationError("FusionParams.validity must be a ValidityParams")
 
@@ -277,6 +301,20 @@ class FusionModel:
         aabs[list(LINEAR_DOFS)] = math.inf
         p0[:N_DOF, 1, 1] = np.minimum(p0[:N_DOF, 1, 1], np.square(vabs))
         p0[:N_DOF, 2, 2] = np.minimum(p0[:N_DOF, 2, 2], np.square(aabs))
+        # bounded-acceleration model (process_model "limits"): per channel the largest |rate| and
+        # |acceleration| of the limits; world-frame x, y: the norm of the body-frame bounds (the
+        # turning term theta' x v is added at run time from the estimate, see ``input_bound``)
+        vb = np.zeros(N_CHANNELS)
+        ab = np.zeros(N_CHANNELS)
+        vb[:N_DOF] = vabs
+        ab[:N_DOF] = np.maximum(np.abs(lim["acc_min"]), np.abs(lim["acc_max"]))
+        vfx = max(abs(float(lim["vel_min"][0])), abs(float(lim["vel_max"][0])))
+        vb[list(LINEAR_DOFS)] = math.hypot(vfx, max(abs(float(lim["vel_min"][1])), abs(float(lim["vel_max"][1]))))
+        ab[list(LINEAR_DOFS)] = math.hypot(float(np.abs([lim["acc_min"][0], lim["acc_max"][0]]).max()),
+                                           float(np.abs([lim["acc_min"][1], lim["acc_max"][1]]).max()))
+        if prm.process_model == "limits":
+            p0[:N_DOF, 2:, :] = 0.0  # constant-velocity filter: no acceleration / jerk states
+            p0[:N_DOF, :, 2:] = 0.0
         from safe_traj.human.fusion.gating import ik_dependency  # local: gating imports this module
 
         dep = ik_dependency(self.human_model)
@@ -289,6 +327,9 @@ class FusionModel:
         object.__setattr__(self, "dependency", _readonly(dep))
         object.__setattr__(self, "FT4", _readonly(self.F4.T.copy()))
         object.__setattr__(self, "FFT", _readonly(np.kron(self.F4, self.F4).T.copy()))
+        object.__setattr__(self, "vel_bound", _readonly(vb))
+        object.__setattr__(self, "acc_bound", _readonly(ab))
+        object.__setattr__(self, "theta_rate_bound", float(vabs[2]))
         object.__setattr__(self, "G_flat", _readonly(self._g_flat(prm.dt)))
         object.__setattr__(self, "angular_f", _readonly(angular.astype(float)))
         me = np.full(9, prm.model_error_m)
@@ -310,14 +351,45 @@ class FusionModel:
     G_flat: np.ndarray = field(init=False, repr=False)
     angular_f: np.ndarray = field(init=False, repr=False)
     model_error: np.ndarray = field(init=False, repr=False)  # (9,) m per skeleton point
+    vel_bound: np.ndarray = field(init=False, repr=False)  # (18,) largest |rate| per channel
+    acc_bound: np.ndarray = field(init=False, repr=False)  # (18,) largest |acceleration| (x, y: body part)
+    theta_rate_bound: float = field(init=False, repr=False)
 
     def _g_flat(self, dt: float) -> np.ndarray:
-        """(18, 16) G of eq. (44) as flattened 4x4 diagonal blocks per channel."""
-        g = self.process_noise(dt)
+        """(18, 16) process-noise blocks per channel, flattened (:meth:`process_noise_blocks`)."""
+        return self.process_noise_blocks(dt).reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)
+
+    def design_acceleration(self) -> np.ndarray:
+        """(18,) acceleration scale a_d (m/s^2, rad/s^2) of the *design* process noise of the
+        ``"limits"`` model: the Table 1 bound per DOF; x, y twice the body-frame norm (a typical
+        turning allowance; the deterministic bound uses the exact run-time bound instead)."""
+        a = np.array(self.acc_bound, dtype=float)
+        a[list(LINEAR_DOFS)] *= 2.0
+        return a
+
+    def process_noise_blocks(self, dt: float) -> np.ndarray:
+        """(18, 4, 4) process-noise covariance per channel for a step dt (s).
+
+        ``"taylor"``: the diagonal G of Ragaglia et al. eq. (44). ``"limits"``: the discrete
+        white-acceleration noise of a constant-velocity model, q [[dt^3/3, dt^2/2], [dt^2/2, dt]]
+        with the intensity q_d = a_d^2 * ``process_time_s`` set by the DOF's acceleration bound
+        a_d (:meth:`design_acceleration`, Table 1): the noise is scaled by the model's limits. It
+        only shapes the gains; the bound on the motion-induced error is deterministic
+        (:func:`deterministic_bounds`), so no value of it is a safety assumption.
+        """
         out = np.zeros((N_CHANNELS, N_DERIVATIVES, N_DERIVATIVES))
-        for d in range(N_DERIVATIVES):
-            out[:, d, d] = g[:, d]
-        return out.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)
+        dt = abs(dt)
+        if self.params.process_model == "taylor":
+            g = self.process_noise(dt)
+            for d in range(N_DERIVATIVES):
+                out[:, d, d] = g[:, d]
+            return out
+        q = np.square(self.design_acceleration()[:N_DOF]) * self.params.process_time_s
+        out[:N_DOF, 0, 0] = q * dt**3 / 3.0
+        out[:N_DOF, 0, 1] = out[:N_DOF, 1, 0] = q * dt * dt / 2.0
+        out[:N_DOF, 1, 1] = q * dt
+        out[N_DOF:, 0, 0] = self.params.process_sigma_dimension**2 * dt
+        return out
 
     def process_noise(self, dt: float) -> np.ndarray:
         """(18, 4) diagonal of G (eq. 44) per channel for a step dt (s)."""
@@ -358,6 +430,20 @@ class TrackData:
         self._h = np.ones(N_DERIVATIVES)
         self.channel_last_valid = np.full(N_CHANNELS, -math.inf)  # last time a valid measurement entered
         self.oldest_valid = -math.inf  # <= channel_last_valid.min() (lets predict skip the coasting test)
+        # sound error bound (process_model "limits"; module docstring "Error bound"): the noise-only
+        # covariance Pn of the actual filter, and the zonotope c + G xi (|xi_i| <= 1) of the
+        # deterministic, motion-induced error s_true - s
+        m = model.params.zonotope_generators
+        self.Pn = np.zeros((N_CHANNELS, N_DERIVATIVES, N_DERIVATIVES))
+        self._Pn_flat = self.Pn.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)
+        self.Zc = np.zeros((N_CHANNELS, _Z_ROWS))
+        self.ZG = np.zeros((N_CHANNELS, _Z_ROWS, m))
+        self.nz = _Z_BOX  # next free generator column
+        self.t_flush = -math.inf  # the input enclosure covers up to this time; later input is pending
+        self.input_scale = np.array(model.acc_bound, dtype=float)  # (18,) current |accel| bound
+        self.bound_p = np.zeros(9)  # last output bounds (smoothing, bounds.make_estimate)
+        self.bound_v = np.zeros(9)
+        self.bound_t = -math.inf
         # counters (diagnostics)
         self.n_ticks = 0
         self.n_measurement_updates = 0
@@ -380,9 +466,11 @@ class TrackData:
         return full
 
 
-def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: np.ndarray, t: float) -> None:
+def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: np.ndarray, t: float,
+               age: float = 0.0) -> None:
     """Start (or restart) a track at joint values p (12,) and lengths (6,) at time t, at rest,
-    with the prior covariance ``model.P0``; held frames are kept."""
+    with the prior covariance ``model.P0``; held frames are kept. ``age`` (s): how old the frame
+    that gave p is at t (its motion since then enters the deterministic bound)."""
     data.S[:] = 0.0
     data.S[:N_DOF, 0] = p
     data.S[N_DOF:, 0] = dimensions
@@ -391,6 +479,28 @@ def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: n
     data.channel_last_valid[:] = t
     data.oldest_valid = float(t)
     data.initialised = True
+    data.ZG[:] = 0.0
+    data.Zc[:] = 0.0
+    data.nz = _Z_BOX
+    data.t_flush = float(t)
+    data.bound_t = -math.inf
+    reset_error_bound(model, data, np.arange(N_CHANNELS), age)
+
+
+def reset_error_bound(model: FusionModel, data: TrackData, idx: np.ndarray, age: float = 0.0) -> None:
+    """Error bound of channels ``idx`` restarted from one frame's IK (track start, re-acquisition):
+    noise covariance sigma_z^2 on the position, none on the rates (the rates are *not* random:
+    the filter starts them at 0 and the truth is within the limits, |v| <= v_max, a deterministic
+    prior in the zonotope's prior columns); position also off by the motion since the frame,
+    <= v_max * age. Every other generator entry of these channels is cleared."""
+    idx = np.asarray(idx)
+    data.Pn[idx] = 0.0
+    data.Pn[idx, 0, 0] = model.sigma_z2[idx]
+    data.ZG[idx] = 0.0
+    data.Zc[idx] = 0.0
+    vb = model.vel_bound[idx]
+    data.ZG[idx, 0, 0] = vb * max(float(age), 0.0) + 0.5 * model.acc_bound[idx] * age * age
+    data.ZG[idx, 1, 1] = vb
 
 
 def predict(model: FusionModel, data: TrackData, t: float) -> None:
@@ -413,10 +523,18 @@ def predict(model: FusionModel, data: TrackData, t: float) -> None:
     if data.t - data.oldest_valid > model.params.coast_after_s:  # cheap test first (scalar)
         coasting = (data.t - data.channel_last_valid) > model.params.coast_after_s
         if coasting.any():  # occluded channels: decay the derivative means (not the covariance)
+            before = data.S[coasting, 1:].copy()
             data.S[coasting, 1:] *= math.exp(-dt / model.params.coast_time_constant_s)
+            shift_estimate(data, coasting, 1, data.S[coasting, 1:] - before)
     Pf = data._P_flat
     Pf[...] = Pf @ FFT
     Pf += G
+    if model.params.process_model == "limits":
+        # error bound: the same transition, no process noise (the motion's deviation from the
+        # constant-velocity model is the bounded input of the zonotope, flushed at updates)
+        data._Pn_flat[...] = data._Pn_flat @ FFT
+        data.Zc[:, 0] += dt * data.Zc[:, 1]  # F restricted to (position, velocity)
+        data.ZG[:, 0, :data.nz] += dt * data.ZG[:, 1, :data.nz]
     data.t = float(t)
 
 
@@ -437,6 +555,7 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
     h = data._h
     once = prm.reuse == "once"
     max_age = prm.max_measurement_age_s
+    bounded = prm.process_model == "limits"
     used = 0
     for i in range(model.n_sensors):
         age = t - float(data.z_t[i])
@@ -453,6 +572,8 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
         h[1] = -age
         h[2] = 0.5 * age * age
         h[3] = -age * age * age / 6.0
+        if bounded and used == 0:
+            flush_input(model, data, t)
         y = data.z[i] - S @ h
         if np.abs(y).max() > math.pi:  # rare: wrap the angle innovations to (-pi, pi]
             y -= _TWO_PI * np.round(y * _INV_TWO_PI) * model.angular_f
@@ -463,6 +584,8 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
         k = PH * w[:, None]
         S += k * y[:, None]  # eq. (54)
         P -= k[:, :, None] * PH[:, None, :]  # eq. (55): P - K (H P)
+        if bounded:
+            _bound_update(model, data, k, h, model.sigma_z2 * (1.0 + reuse), age)
         data.channel_last_valid[valid] = t
         used += nv
     if used:
@@ -471,6 +594,112 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
         data.oldest_valid = float(data.channel_last_valid.min())
     data.n_ticks += 1
     return used
+
+
+def shift_estimate(data: TrackData, rows: np.ndarray, col0: int, delta: np.ndarray) -> None:
+    """The estimate of ``rows`` (channels), columns ``col0:``, was moved by the known ``delta``
+    (saturation, coasting): the error s_true - s moves by -delta, an exact shift of the
+    zonotope's centre (a Kalman-side non-linearity that keeps the bound exact)."""
+    n = min(delta.shape[-1], _Z_ROWS - col0)
+    if n > 0:
+        data.Zc[rows, col0:col0 + n] -= delta[..., :n]
+
+
+def _add_generators(data: TrackData, cols: np.ndarray) -> None:
+    """Append generator columns (18, 4, n); when the ring is full, its older half is replaced by
+    its interval hull merged into the box block (Girard-style order reduction: a superset)."""
+    n = cols.shape[2]
+    m = data.ZG.shape[2]
+    if data.nz + n > m:
+        half = max((m - _Z_BOX) // 2, n)
+        old = data.ZG[:, :, _Z_PRIOR:_Z_BOX + half]
+        box = np.abs(old).sum(axis=2)  # (18, 2) interval hull of box block + older half
+        data.ZG[:, :, _Z_PRIOR:_Z_BOX] = 0.0
+        for d in range(_Z_ROWS):
+            data.ZG[:, d, _Z_PRIOR + d] = box[:, d]
+        rest = data.ZG[:, :, _Z_BOX + half:data.nz].copy()
+        data.ZG[:, :, _Z_BOX:] = 0.0
+        data.ZG[:, :, _Z_BOX:_Z_BOX + rest.shape[2]] = rest
+        data.nz = _Z_BOX + rest.shape[2]
+    data.ZG[:, :, data.nz:data.nz + n] = cols
+    data.nz += n
+
+
+def input_bound(model: FusionModel, data: TrackData) -> np.ndarray:
+    """(18,) bound on |acceleration| per channel for the input enclosure (m/s^2, rad/s^2).
+
+    Angles: Table 1 (|p''| <= a_max, the human model's assumption). World-frame x, y (eq. 31):
+    d/dt [R(theta) v_b] = R(theta) a_b + theta' R'(theta) v_b, so |a_w| <= |a_b| + |theta'| |v_b|,
+    with |theta'| and |v_b| bounded by the estimate plus its current deterministic + k-sigma
+    bound, capped by the limits' worst case (inductively sound: the bounds held so far)."""
+    a = np.array(model.acc_bound, dtype=float)
+    bp, bv = deterministic_bounds(model, data)
+    k = model.params.bound_sigma
+    sd_v = np.sqrt(np.maximum(data.Pn[:, 1, 1], 0.0))
+    th_rate = min(abs(float(data.S[2, 1])) + bv[2] + k * sd_v[2], model.theta_rate_bound)
+    speed = min(float(np.hypot(data.S[0, 1], data.S[1, 1])) + float(np.hypot(bv[0] + k * sd_v[0], bv[1] + k * sd_v[1])),
+                float(model.vel_bound[0]))
+    a[list(LINEAR_DOFS)] += th_rate * speed
+    return a
+
+
+def flush_input(model: FusionModel, data: TrackData, t: float) -> None:
+    """Enclose the unmodelled input (the true acceleration, |u| <= a) since ``data.t_flush`` into
+    two generators: over a span T the error of a constant-velocity prediction is
+    (int (T - s) u ds, int u ds) = lambda a [T^2/2, T] + mu a [T^2/4, 0] with |lambda|, |mu| <= 1
+    (write int (T - s) u = (T/2) int u + int (T/2 - s) u, the last term <= a T^2/4)."""
+    T = float(t) - data.t_flush
+    if T <= 0.0:
+        return
+    a = input_bound(model, data)
+    cols = np.zeros((N_CHANNELS, _Z_ROWS, 2))
+    cols[:, 0, 0] = a * T * T / 2.0
+    cols[:, 1, 0] = a * T
+    cols[:, 0, 1] = a * T * T / 4.0
+    data.input_scale = a
+    _add_generators(data, cols)
+    data.t_flush = float(t)
+
+
+def _bound_update(model: FusionModel, data: TrackData, k: np.ndarray, h: np.ndarray, r: np.ndarray, age: float) -> None:
+    """The error-bound side of one scalar update per channel with gain k (18, 4) and row h (4,):
+    e <- (I - k h^T) e - k (residual + noise). Noise: Joseph form Pn <- A Pn A^T + k r k^T (exact
+    for the actual gain, whatever its optimality). Deterministic: the zonotope maps through A; the
+    residual of the stale row, p(t - a) - (p(t) - a p'(t)) = int_{t-a}^t (s - t + a) u(s) ds, is
+    at most input_scale * a^2 / 2 (one more generator, -k times it)."""
+    nz = data.nz
+    hG = h[0] * data.ZG[:, 0, :nz] + h[1] * data.ZG[:, 1, :nz]
+    data.ZG[:, 0, :nz] -= k[:, 0:1] * hG
+    data.ZG[:, 1, :nz] -= k[:, 1:2] * hG
+    data.Zc -= k[:, :_Z_ROWS] * (data.Zc @ h[:_Z_ROWS])[:, None]
+    Pn = data.Pn
+    Ph = Pn @ h  # (18, 4)
+    hPh = Ph @ h
+    # A Pn A^T = Pn - k (Pn h)^T - (Pn h) k^T + (h^T Pn h) k k^T
+    Pn -= k[:, :, None] * Ph[:, None, :] + Ph[:, :, None] * k[:, None, :]
+    Pn += (hPh + r)[:, None, None] * (k[:, :, None] * k[:, None, :])
+    if age > 0.0:
+        col = -(k[:, :_Z_ROWS] * (data.input_scale * age * age / 2.0)[:, None])[:, :, None]
+        _add_generators(data, col)
+
+
+def deterministic_bounds(model: FusionModel, data: TrackData, t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(18,) bounds on |position error| and |velocity error| per channel from the motion alone
+    (zonotope |c| + sum |G|, plus the pending input since the last flush: a T^2/2 and a T)."""
+    nz = data.nz
+    det = np.abs(data.Zc[:, :2]) + np.abs(data.ZG[:, :2, :nz]).sum(axis=2)
+    T = max((data.t if t is None else float(t)) - data.t_flush, 0.0)
+    a = data.input_scale
+    return det[:, 0] + a * T * T / 2.0, det[:, 1] + a * T
+
+
+def prior_share(model: FusionModel, data: TrackData) -> float:
+    """Largest share (over the joint channels) of the track-start prior in the velocity bound:
+    the convergence measure (``FusionParams.convergence_ratio``)."""
+    bp, bv = deterministic_bounds(model, data)
+    prior = np.abs(data.ZG[:N_DOF, 1, :_Z_PRIOR]).sum(axis=1)
+    tot = bv[:N_DOF] + model.params.bound_sigma * np.sqrt(np.maximum(data.Pn[:N_DOF, 1, 1], 0.0))
+    return float(np.max(prior / np.maximum(tot, 1e-12)))
 
 
 def current_dimensions(data: TrackData) -> np.ndarray:

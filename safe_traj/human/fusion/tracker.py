@@ -71,6 +71,9 @@ from safe_traj.human.fusion.kalman import (
     TrackData,
     initialise,
     predict,
+    prior_share,
+    reset_error_bound,
+    shift_estimate,
     update,
 )
 from safe_traj.human.fusion.measurement import SkeletonFrame
@@ -231,8 +234,8 @@ class HumanTracker:
                 dg.ik_failures += 1
                 return
             t0 = tc if not math.isfinite(self._t) else max(self._t, tc)
-            initialise(model, data, q, lengths, t0)
-            saturate(self.bounds, data.S, prm.dt)
+            initialise(model, data, q, lengths, t0, age=t0 - tc)
+            self._saturate(data)
             track.points_ref = np.array(frame.points)
             track.last_accept[:] = tc
             track.point_last_ok[:] = tc
@@ -334,6 +337,7 @@ class HumanTracker:
                 data.S[idx] = 0.0
                 data.S[idx, 0] = z_raw[idx]
                 data.P[idx] = model.P0[idx]
+                reset_error_bound(model, data, idx, max(data.t - tc, 0.0))
                 track.last_accept[idx] = tc
                 dg.reinitialisations += int(idx.size)
                 data.z[sid, idx] = z_raw[idx]
@@ -363,6 +367,7 @@ class HumanTracker:
         data.S[idx] = 0.0
         data.S[idx, 0] = z_raw[idx]
         data.P[idx] = model.P0[idx]
+        reset_error_bound(model, data, idx, max(data.t - tc, 0.0))
         data.channel_last_valid[idx] = tc
         track.last_accept[idx] = tc
         self.diagnostics.reinitialisations += int(idx.size)
@@ -413,7 +418,7 @@ class HumanTracker:
                 predict(self.model, data, t)
             update(self.model, data, max(t, data.t))
             if prm.saturate:
-                self.diagnostics.saturated_values += saturate(self.bounds, data.S, prm.dt)
+                self.diagnostics.saturated_values += self._saturate(data)
             hm = tr.models.get(data.S[N_DOF:, 0])
             est = make_estimate(self.model, data, hm, t, tr.human_id, tr.J2, tr.mismatch())
             tr.estimate = est
@@ -422,6 +427,27 @@ class HumanTracker:
             keep.append(tr)
         self.tracks = keep
         return out
+
+    def _saturate(self, data: TrackData) -> int:
+        """Eqs. (59)-(65) on the state; the known shift enters the error bound's zonotope centre
+        (``kalman.shift_estimate``); a heading wrap by 2 pi is a change of representation, not of
+        the estimate, and is left out."""
+        before = data.S[:, :3].copy()
+        n = saturate(self.bounds, data.S, self.model.params.dt)
+        if n:
+            delta = data.S[:, :3] - before
+            delta[2, 0] = 0.0 if abs(delta[2, 0]) > math.pi else delta[2, 0]
+            shift_estimate(data, np.arange(N_CHANNELS), 0, delta)
+        return n
+
+    def converged(self) -> bool:
+        """Every track's error bound is dominated by the steady sensing, not by its start: the
+        track-start prior is at most ``FusionParams.convergence_ratio`` of every joint's velocity
+        bound (``kalman.prior_share``). False while no track exists."""
+        live = [tr for tr in self.tracks if tr.data.initialised]
+        if not live or self.model.params.process_model != "limits":
+            return bool(live)
+        return all(prior_share(self.model, tr.data) <= self.model.params.convergence_ratio for tr in live)
 
     def estimate(self, human_id: int = 0) -> HumanEstimate | None:
         """The latest estimate of one person (None before the first step with a track)."""
