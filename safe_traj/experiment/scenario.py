@@ -53,6 +53,8 @@ PREDICTORS: tuple[str, ...] = ("ragaglia", "ragaglia_pos", "acc", "vel", "pos", 
 BEHAVIOURS: tuple[str, ...] = ("none", "scripted", "replay", "adversarial")
 SCRIPTED_VARIANTS: tuple[str, ...] = ("reach", "reach_both", "lean", "walk_by")
 SENSING_MODES: tuple[str, ...] = ("fusion", "truth")
+#: [sensing].preset: the rigs of safe_traj.experiment.sensors.RIG_PRESETS, or "custom"
+SENSOR_RIGS: tuple[str, ...] = ("paper_rig", "kinect_v1", "xtion", "azure_kinect", "mocap", "custom")
 
 DEFAULT_SCENARIO_TOML = """\
 # safe-traj default scenario: the ABB IRB 140 pick-and-place cell of Ragaglia et al. section 6.
@@ -96,6 +98,8 @@ backward_speed = 0.0     # m/s of backward walking allowed on top of Table 1
 # with the fusion's 3-sigma bounds, ~0.12 m and ~0.66 m/s, the predicted volumes still stop the
 # robot near the worker, so the default demonstrates the controllers with the bounded-noise model)
 mode = "truth"
+preset = "paper_rig"   # fusion devices (safe_traj.experiment.sensors.RIG_PRESETS): paper_rig = Kinect v1 + Xtion;
+                       # kinect_v1, xtion, azure_kinect, mocap; "custom" = rate_hz, latency_s, noise_m below
 sensors = 2
 rate_hz = 30.0
 latency_s = 0.03
@@ -105,7 +109,7 @@ outlier_prob = 0.0
 truth_position_error_m = 0.03    # truth mode: noise bound on the points (m) ...
 truth_velocity_error_mps = 0.10  # ... and on their velocities (m/s), also the estimate's bounds
 fusion_bound_sigma = 3.0         # fusion mode: k of the filter's k-sigma error bounds
-fusion_covariance_inflation = 1.5
+fusion_covariance_inflation = 1.0
 
 [[human]]
 behaviour = "scripted"
@@ -266,7 +270,8 @@ class SensingConfig:
     truth_position_error_m: float = 0.03
     truth_velocity_error_mps: float = 0.10
     fusion_bound_sigma: float = 3.0
-    fusion_covariance_inflation: float = 1.5
+    fusion_covariance_inflation: float = 1.0
+    preset: str = "paper_rig"
 
 
 @dataclass(frozen=True)
@@ -470,7 +475,8 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
                          truth_position_error_m=t.number("truth_position_error_m", 0.03, 0.0, 0.3, unit="m"),
                          truth_velocity_error_mps=t.number("truth_velocity_error_mps", 0.10, 0.0, 2.0, unit="m/s"),
                          fusion_bound_sigma=t.number("fusion_bound_sigma", 3.0, 0.0, 10.0, lo_open=True),
-                         fusion_covariance_inflation=t.number("fusion_covariance_inflation", 1.5, 0.0, 10.0, lo_open=True))
+                         fusion_covariance_inflation=t.number("fusion_covariance_inflation", 1.0, 0.0, 10.0, lo_open=True),
+                         preset=t.choice("preset", "paper_rig", SENSOR_RIGS))
     t.done()
 
     raw_h = root.raw("human", None)

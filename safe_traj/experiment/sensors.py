@@ -174,6 +174,7 @@ class SimulatedDepthSensor:
         self.sensor_id = int(sensor_id)
         self.rng = rng
         self._k = 0  # index of the next capture
+        self.start_s = 0.0  # clock time of capture 0 (minus the phase), set by the rig
         self._R = spec.rotation()
         self._origin = np.asarray(spec.position, dtype=float)
         self._last: SkeletonFrame | None = None
@@ -182,7 +183,7 @@ class SimulatedDepthSensor:
         self.outlier_times: list[float] = []
 
     def capture_time(self, k: int) -> float:
-        return self.spec.phase_s + k / self.spec.rate_hz
+        return self.start_s + self.spec.phase_s + k / self.spec.rate_hz
 
     def visibility(self, pts: np.ndarray, occluders: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
         """(9,) bool: in the field of view, in range and not behind an occluder."""
@@ -253,6 +254,7 @@ class SensorRig:
 
     specs: Sequence[DepthSensorSpec]
     seed: int = 0
+    start_s: float = 0.0
     sensors: list[SimulatedDepthSensor] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -262,6 +264,10 @@ class SensorRig:
         self.sensors = [
             SimulatedDepthSensor(s, i, np.random.default_rng(c)) for i, (s, c) in enumerate(zip(self.specs, children))
         ]
+        if not math.isfinite(float(self.start_s)):
+            raise ConfigurationError(f"SensorRig.start_s must be finite, got {self.start_s!r}")
+        for s in self.sensors:  # sensing may start before t = 0 (warm-up before the robot's cycle)
+            s.start_s = float(self.start_s)
 
     def poll(
         self,
@@ -288,6 +294,63 @@ class SensorRig:
         return [f for _, _, f in out]
 
 
+#: Device presets: the per-sensor fields of :class:`DepthSensorSpec` that describe the device
+#: (frame rate, latency, noise, field of view, depth range, confidence). Values are typical
+#: figures of the devices' data sheets and of published evaluations, rounded; they are the
+#: *model* of the device used by the simulation, not a measurement of one unit:
+#:
+#: - ``kinect_v1``: Microsoft Kinect for Xbox 360 / Windows v1 (PrimeSense PS1080) with OpenNI /
+#:   NiTE skeletal tracking, the first sensor of Ragaglia et al.'s rig (section 6.1): 30 Hz,
+#:   57 x 43 deg field of view, 0.8-4.0 m range (Microsoft / PrimeSense specifications);
+#:   joint noise 2 cm std per coordinate (random part; skeleton-joint errors of a few cm are
+#:   reported by Wang et al., "Evaluation of pose tracking accuracy in the first and second
+#:   generations of Microsoft Kinect", IEEE ICHI 2015, their static part is learnt by the
+#:   tracker's mismatch estimate); latency 30 ms capture-to-arrival (the paper reports none; the
+#:   skeleton latency of the Kinect SDK was measured by Livingston et al., "Performance
+#:   measurements for the Microsoft Kinect skeleton", IEEE VR 2012 -- set ``latency_s`` higher
+#:   to study a slower pipeline).
+#: - ``xtion``: ASUS Xtion PRO (same PrimeSense chip and OpenNI driver), the rig's second sensor:
+#:   30 Hz, 58 x 45 deg, 0.8-3.5 m, same noise and latency as ``kinect_v1``.
+#: - ``azure_kinect``: a current body-tracking depth camera (Azure Kinect DK, NFOV unbinned
+#:   depth mode, Body Tracking SDK): 30 Hz, 75 x 65 deg, 0.5-3.86 m (Microsoft specification);
+#:   joint noise 1 cm (order of the jitter reported for its body tracking, e.g. Albert et al.,
+#:   Sensors 20(18) 5104, 2020), latency 60 ms (exposure + GPU body tracking, order of).
+#: - ``mocap``: an optical marker-based motion-capture system (Vicon / OptiTrack class): 120 Hz,
+#:   0.5 mm noise, 5 ms latency, wide coverage (multi-camera: 160 x 120 deg, 10 m here), confidence
+#:   0.99 (markers are either seen or reported missing).
+SENSOR_PRESETS: dict[str, dict[str, float]] = {
+    "kinect_v1": dict(rate_hz=30.0, latency_s=0.030, noise_m=0.020, fov_h=math.radians(57.0),
+                      fov_v=math.radians(43.0), range_min=0.8, range_max=4.0, confidence=0.9),
+    "xtion": dict(rate_hz=30.0, latency_s=0.030, noise_m=0.020, fov_h=math.radians(58.0),
+                  fov_v=math.radians(45.0), range_min=0.8, range_max=3.5, confidence=0.9),
+    "azure_kinect": dict(rate_hz=30.0, latency_s=0.060, noise_m=0.010, fov_h=math.radians(75.0),
+                         fov_v=math.radians(65.0), range_min=0.5, range_max=3.86, confidence=0.9),
+    "mocap": dict(rate_hz=120.0, latency_s=0.005, noise_m=0.0005, fov_h=math.radians(160.0),
+                  fov_v=math.radians(120.0), range_min=0.1, range_max=10.0, confidence=0.99),
+}
+
+#: Rigs: a rig preset names the device of sensor i (cycled when the scenario has more sensors).
+#: ``paper_rig`` is Ragaglia et al.'s Kinect v1 + ASUS Xtion (section 6.1).
+RIG_PRESETS: dict[str, tuple[str, ...]] = {
+    "paper_rig": ("kinect_v1", "xtion"),
+    "kinect_v1": ("kinect_v1",),
+    "xtion": ("xtion",),
+    "azure_kinect": ("azure_kinect",),
+    "mocap": ("mocap",),
+}
+
+
+def rig_device_fields(rig: str, n_sensors: int) -> list[dict[str, float]]:
+    """Per-sensor device fields (:data:`SENSOR_PRESETS`) of a rig preset (:data:`RIG_PRESETS`)
+    with ``n_sensors`` sensors; raises ConfigurationError for an unknown name."""
+    if rig not in RIG_PRESETS:
+        raise ConfigurationError(f"unknown sensor preset {rig!r}; known: {sorted(RIG_PRESETS)}")
+    if not isinstance(n_sensors, int) or n_sensors < 1:
+        raise ConfigurationError(f"n_sensors must be a positive int, got {n_sensors!r}")
+    devs = RIG_PRESETS[rig]
+    return [dict(SENSOR_PRESETS[devs[i % len(devs)]]) for i in range(n_sensors)]
+
+
 def default_two_sensor_rig(seed: int = 0, target: Sequence[float] = (1.5, 0.0, 1.2), **kw: float) -> SensorRig:
     """Two sensors 90 degrees apart looking at ``target`` from 3 m, unsynchronised (phases 0 and
     17 ms), 30 Hz, 2 cm noise; keyword overrides apply to both specs."""
@@ -295,3 +358,34 @@ def default_two_sensor_rig(seed: int = 0, target: Sequence[float] = (1.5, 0.0, 1
     a = looking_at((tx + 2.5, ty - 1.5, 2.0), target, phase_s=0.0, **kw)
     b = looking_at((tx + 0.0, ty + 3.0, 2.0), target, phase_s=0.017, **kw)
     return SensorRig([a, b], seed=seed)
+
+
+@dataclass(frozen=True, eq=False)
+class HeldAtStart:
+    """A motion held at its t = 0 pose for t < 0: the person standing still while the sensing
+    warms up before the robot's cycle starts (``points(t) = motion.points(max(t, 0))``)."""
+
+    motion: MotionSource
+
+    def points(self, t: float) -> np.ndarray:
+        return self.motion.points(max(float(t), 0.0))
+
+
+def warm_up(tracker, rig: SensorRig, motions: Sequence[MotionSource], t_start: float, dt: float,
+            occluders: tuple[np.ndarray, np.ndarray] | None = None) -> float | None:
+    """Run sensing and fusion from ``t_start`` (< 0) up to (not including) t = 0 with every person
+    held at its t = 0 pose (:class:`HeldAtStart`). Returns how long after ``t_start`` every track
+    had converged (``tracker.converged()``, the ``warmup_s`` metric), or None if not by t = 0.
+    ``tracker`` is a :class:`~safe_traj.human.fusion.tracker.HumanTracker` (duck-typed: this
+    module does not import the fusion's tracker)."""
+    held = [HeldAtStart(m) for m in motions]
+    n = int(round(-float(t_start) / dt))
+    converged_at = None
+    for k in range(n):
+        t = t_start + k * dt
+        for fr in rig.poll(t, held, occluders):
+            tracker.push(fr)
+        tracker.step(t)
+        if converged_at is None and tracker.converged():
+            converged_at = t - t_start
+    return converged_at

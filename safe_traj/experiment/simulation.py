@@ -75,6 +75,8 @@ from safe_traj.robot.controller.shield import ShieldedController, ShieldParamete
 from safe_traj.robot.inverse_kinematics import solve_ik
 from safe_traj.robot.model import RobotModel
 
+#: sensing starts this long before the cycle (s); the fusion converges within it (metric warmup_s)
+WARMUP_MAX_S = 3.0
 QP_FAILURE_STATUSES = {BRAKE_INFEASIBLE, BRAKE_SOLVER_FAILURE, BRAKE_VERIFICATION, BRAKE_NONFINITE, BRAKE_EXCEPTION}
 #: joint configuration used to seed the IK of the first waypoint (elbow up, wrist down)
 IRB140_SEED = np.array([-0.6, 0.3, 0.0, 0.0, 1.2, 0.0])
@@ -278,18 +280,21 @@ class _TruthEstimator:
 def default_sensor_specs(scenario: Scenario) -> list[Any]:
     """``sensing.sensors`` depth sensors on an arc 2.7 m from the shared area, 2.2 m high, looking at it,
     with capture phases spread over one frame period (unsynchronised, as in Ragaglia et al. 4.1.1)."""
-    from safe_traj.experiment.sensors import looking_at
+    from safe_traj.experiment.sensors import looking_at, rig_device_fields
 
     s = scenario.sensing
     n = s.sensors
     target = np.array([1.2, 0.0, 1.0])
+    custom = dict(rate_hz=s.rate_hz, latency_s=s.latency_s, noise_m=s.noise_m, range_max=6.0,
+                  fov_h=math.radians(80.0), fov_v=math.radians(65.0))
+    devices = [custom] * n if s.preset == "custom" else rig_device_fields(s.preset, n)
     specs = []
     for i in range(n):
         ang = math.radians(-55.0 + (110.0 * i / (n - 1) if n > 1 else 55.0))
         pos = target + np.array([2.7 * math.cos(ang), 2.7 * math.sin(ang), 1.2])
-        specs.append(looking_at(pos, target, rate_hz=s.rate_hz, phase_s=i / (s.rate_hz * n), latency_s=s.latency_s,
-                                noise_m=s.noise_m, dropout_prob=s.dropout_prob, outlier_prob=s.outlier_prob,
-                                range_max=6.0, fov_h=math.radians(80.0), fov_v=math.radians(65.0)))
+        dev = devices[i]
+        specs.append(looking_at(pos, target, phase_s=i / (dev["rate_hz"] * n), dropout_prob=s.dropout_prob,
+                                outlier_prob=s.outlier_prob, **dev))
     return specs
 
 
@@ -384,8 +389,9 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
         from safe_traj.human.fusion.kalman import FusionModel, FusionParams
         from safe_traj.human.fusion.tracker import HumanTracker
 
-        rig = SensorRig(default_sensor_specs(scenario), seed=int(rng_sensors.generate_state(1)[0]))
-        fm = FusionModel(HumanModel(), limits, FusionParams(dt=dt, point_noise_m=max(sens.noise_m, 1e-3),
+        specs = default_sensor_specs(scenario)
+        rig = SensorRig(specs, seed=int(rng_sensors.generate_state(1)[0]), start_s=-WARMUP_MAX_S)
+        fm = FusionModel(HumanModel(), limits, FusionParams(dt=dt, point_noise_m=max(max(sp.noise_m for sp in specs), 1e-4),
                                                        bound_sigma=sens.fusion_bound_sigma,
                                                        covariance_inflation=sens.fusion_covariance_inflation),
                          n_sensors=sens.sensors)
@@ -395,6 +401,13 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     from safe_traj.human.occupancy.base import occupancy_horizon
 
     horizon = occupancy_horizon(ctrl_cfg.braking_time, pred_cfg.period_s, dt)  # + the estimate's age, below
+    warmup_s = None  # sensing runs before the cycle; the robot starts once every track has converged
+    if tracker is not None:
+        from safe_traj.experiment.sensors import warm_up
+
+        wd = model.create_data()
+        model.forward(wd, q, v)  # the robot at rest at its start pose occludes during the warm-up
+        warmup_s = warm_up(tracker, rig, agents, -WARMUP_MAX_S, dt, (np.stack([wd.r_a, wd.r_b], axis=1), model.capsule_radii))
     checker_builder = SafetyParameters(braking_time=ctrl_cfg.braking_time, safety_margin=ctrl_cfg.safety_margin)
     data = model.create_data()
     model.forward(data, q, v)
@@ -412,7 +425,7 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     base_meta = {"controller": ctrl_cfg.name, "predictor": pred_cfg.name, "behaviour": scenario.behaviour_label(),
                  "seed": seed, "pieces_total": len(picks), "sensing": sens.mode, "scenario_source": scenario.source,
                  "n_humans": len(agents), "dt": dt, "braking_time_s": ctrl_cfg.braking_time,
-                 "prediction_horizon_s": horizon}
+                 "prediction_horizon_s": horizon, "warmup_s": warmup_s}
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         M.write_json_atomic(out / "config.json", {"seed": seed, "scenario": scenario.to_dict()})

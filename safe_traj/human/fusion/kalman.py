@@ -16,12 +16,13 @@ one update is a handful of vectorised numpy operations on these. :meth:`TrackDat
 and :meth:`TrackData.covariance_matrix` rebuild the paper's 54-vector and 54x54 matrix.
 
 Unsynchronised sensors (section 4.1.1). The filter runs at the controller rate while each
-sensor's latest frame is held and *re-used* until a newer one arrives. With
-``reuse="sawtooth"`` (the paper's rule) the observation variance of a held frame is reset to
+sensor's latest frame is held until a newer one arrives. With ``reuse="once"`` (default) a frame
+enters the filter once, at the first tick after its arrival; with ``reuse="sawtooth"`` (the
+paper's rule, for the ``"taylor"`` model) the observation variance of a held frame is reset to
 sigma_z^2 when the frame is fresh and grows by sigma_z^2 at every re-use, a saw tooth; with
 ``reuse="once"`` a frame is used once only (statistically cleaner, offered for comparison).
 Re-using one noisy frame n times counts its noise n times, so the saw-tooth filter's covariance
-is optimistic by up to ~H_n = 1 + 1/2 + ... + 1/n. The error bounds
+is optimistic by up to ~H_n = 1 + 1/2 + ... + 1/n. With the ``"taylor"`` model the error bounds
 (:func:`safe_traj.human.fusion.bounds.error_bounds`) inflate the covariance by
 ``FusionParams.covariance_inflation`` (1.5) and use k = 3: on the synthetic scenes of
 ``tests/fusion`` the point position errors of the saw-tooth filter reach 2.1-2.4 sqrt(trace)
@@ -36,6 +37,38 @@ observation row is the backward Taylor expansion h(a) = [1, -a, a^2/2, -a^3/6], 
 measurement is modelled as p(t - a). This costs nothing extra (h is the same for all channels;
 the length channels have zero derivatives) and removes the lag of a late sensor, provided the
 sensor timestamps are on the filter's clock.
+
+Bounded-acceleration model and a sound error bound (``process_model = "limits"``, default; an
+extension of the paper, issue 12). The human model bounds every DOF's acceleration (Ragaglia
+Table 1) and nothing above it: jerks are unbounded (a person may switch from +a_max to -a_max
+at once). So the filter is a *constant-velocity* filter per DOF (acceleration and jerk states kept
+at 0: zero prior, zero noise, zero gain) and the true motion is p'' = u(t), |u| <= a_max -- an
+unknown, bounded input, not noise. By linearity the estimation error e = s_true - s of every
+channel splits exactly into
+
+- a noise part n, the filter's response to the sensor noise alone: zero-mean with covariance
+  ``Pn``, propagated for the gains actually used (``Pn <- F Pn F^T`` without process noise,
+  Joseph form ``A Pn A^T + k r k^T`` at updates, A = I - k h^T). Exact for any gains, hence the
+  design process noise (:meth:`FusionModel.process_noise_blocks`, scaled by a_max) is a tuning
+  of the *gains* only and no safety assumption. Frames are used once (``reuse = "once"``), so
+  the noise of successive updates is independent (the saw-tooth re-use of one frame would make
+  it correlated and Pn optimistic);
+- a motion part m, the response to the input u, enclosed by a zonotope ``Zc + ZG xi``,
+  |xi| <= 1 (:func:`deterministic_bounds`): between updates the input over a span T adds the
+  two generators of :func:`flush_input` (exact enclosure of the double integrator's reach set,
+  (int (T-s) u, int u) for |u| <= a); the stale row h(a) adds its residual
+  |p(t-a) - p(t) + a p'(t)| <= a_max a^2/2 times -k (:func:`_bound_update`); the zonotope maps
+  through F and A exactly like the error; known shifts of the estimate (saturation, coasting)
+  shift its centre exactly (:func:`shift_estimate`); old generators are merged into an
+  interval hull (a superset); a track or channel (re)start sets |position error| <= v_max * age
+  and |velocity error| <= v_max (the rate prior is the limits, not a Gaussian).
+
+The per-channel bounds are then k sqrt(Pn) (probabilistic, sensor noise only) plus the zonotope's
+interval hull (worst case over every admissible motion, including bang-bang at the limits), mapped
+to the skeleton points in :mod:`safe_traj.human.fusion.bounds`. Assumptions: accelerations within
+the limits (x, y: the body-frame bound plus the turning term theta' x v, see
+:func:`input_bound`), sensor timestamps on the filter clock, per-channel IK noise no larger than
+sigma_z (see the bounds module for how the Cartesian bound absorbs the channels' correlation).
 
 Invalid measurements (section 4.1.2, eq. 58): the innovation *and the gain* of every invalid
 channel are zeroed, i.e. its row of H_k is removed, so neither state nor covariance change;
@@ -108,8 +141,20 @@ class FusionParams:
     sigma_z_linear / sigma_z_angular / sigma_z_dimension: sigma_z of eq. (47) for the x, y
         channels (m), the angle channels (rad) and the segment lengths (m); ``None`` derives them
         from ``point_noise_m`` (angles: sqrt(2) * point noise / 0.25 m, a short segment).
-    process_sigma_linear / process_sigma_angular: (sigma_p, sigma_v, sigma_a, sigma_j) of eq. (44)
-        for x, y and for the angles; sigma_j (the jerk random walk, m/s^3/sqrt(s) or rad/...)
+    process_model: ``"limits"`` (default: constant-velocity filter, design noise scaled by the
+        limits' accelerations, sound bound with the deterministic motion term, module docstring)
+        or ``"taylor"`` (the paper's third-order model with eq. 44 and the statistical bound).
+    process_time_s: ``"limits"``: the design white-acceleration intensity is a_max^2 times this
+        (s); 0.3 s minimises the wrist's position + 0.4 s x velocity bound on the test scenes
+        (0.1-0.8 s change it by < 7 %); it shapes the gains only.
+    zonotope_generators: columns of the motion-error zonotope per channel (older ones are merged
+        into an interval hull; 512 keeps ~3 s of history, so merging happens to negligible ones).
+    position_bound_shrink_mps, velocity_bound_shrink_mps2, bound_shrink_time_s: the output bounds
+        drop at most by rate * dt + bound * dt / time per tick (``bounds.smooth_bounds``).
+    convergence_ratio: a track has converged when its start prior is at most this share of
+        every joint's velocity bound (``HumanTracker.converged``, the warm-up).
+    process_sigma_linear / process_sigma_angular: ``"taylor"`` only: (sigma_p, sigma_v, sigma_a,
+        sigma_j) of eq. (44) for x, y and for the angles; sigma_j (the jerk random walk, m/s^3/sqrt(s) or rad/...)
         dominates. The defaults (2 m/s^3/sqrt(s), 3 rad/s^3/sqrt(s)) suit motion within the
         default limits (Ragaglia Table 1: |p''| <= 0.1 m/s^2, <= 0.79 rad/s^2): the random walk
         lets the acceleration wander by 3 rad/s^2 in one second, ~4x that limit. They were
@@ -130,8 +175,9 @@ class FusionParams:
     head_model_error_m: the same for the head point (m): the model's head is fixed on the spine
         axis, a real head nods and turns (~0.15 m lever), so its mismatch varies most.
     velocity_model_error_mps: the same for point velocities (m/s), added to the velocity bound.
-    bound_sigma: k of the k-sigma error bounds; covariance_inflation: factor on the covariance
-        in the bounds (compensates the saw-tooth double counting).
+    bound_sigma: k of the k-sigma error bounds (noise part); covariance_inflation: factor on the
+        covariance in the bounds (1 with frames used once; >1 compensates the saw-tooth double
+        counting of the ``"taylor"``/``"sawtooth"`` configuration).
     reacquire_after_s: a track whose confident measurements have all been gated for this long
         is re-initialised from the latest frame (the gate must not lock the filter out forever).
     mismatch_time_constant_s: time constant (s) of the running estimate of each sensor's static
@@ -179,7 +225,7 @@ class FusionParams:
     saturate: bool = True
     validity: ValidityParams = field(default_factory=ValidityParams)
     process_model: str = "limits"
-    process_time_s: float = 0.1
+    process_time_s: float = 0.3
     zonotope_generators: int = 512
     position_bound_shrink_mps: float = 0.05
     velocity_bound_shrink_mps2: float = 0.5
