@@ -445,6 +445,10 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     tick_ms: list[float] = []
     occ_ms: list[float] = []
     fus_ms: list[float] = []
+    from safe_traj.human.fusion.quality import BoundRatioLog, bound_ratios
+    from safe_traj.human.occupancy.growth import occupancy_growth
+
+    ratio_log, growth = BoundRatioLog(), []  # issue 12 metrics: estimate error vs bound, occupancy growth
     last_est: dict[int, HumanEstimate] = {}
     volumes: list[SweptVolume] = []
     t_pred = -math.inf
@@ -511,6 +515,10 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
                 ests = []
             for e in ests:
                 last_est[e.human_id] = e
+                if tracker is not None and e.human_id < len(snaps) and snaps[e.human_id][1] is not None:
+                    js_e, hm_e = snaps[e.human_id][1], snaps[e.human_id][2]
+                    tv = hm_e.point_kinematics(js_e[0], js_e[1], js_e[2])[1] if js_e[3] is None else None
+                    ratio_log.add(*bound_ratios(e, truth_pts[e.human_id], tv))
             fus_ms.append((time.perf_counter() - t0) * 1e3)
             if len(ests) < len(agents):
                 counters["untracked_human_ticks"] += 1
@@ -523,6 +531,7 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
                     tb = max(t - e.t, 0.0) + horizon
                     for pr in predictors:
                         vols += pr.predict(e, 0.0, tb)
+                growth.append(occupancy_growth(vols, volumes))
                 volumes = vols
                 t_pred = t
             occ_ms.append((time.perf_counter() - t0) * 1e3)
@@ -606,6 +615,8 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
                    "tick_ms": M.percentile_summary(tick_ms),
                    "occupancy_ms": M.percentile_summary(occ_ms),
                    "fusion_ms": M.percentile_summary(fus_ms),
+                   "occupancy_growth_per_prediction_m": M.percentile_summary(growth),
+                   "estimate_error_vs_bound": ratio_log.summary(tuple(POINTS)) if tracker is not None else None,
                    "partial": not finished}
         if tracker is not None:
             dgn = tracker.diagnostics
