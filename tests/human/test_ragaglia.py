@@ -183,6 +183,24 @@ def test_velocity_error_bound_enlarges_radius_with_t_b() -> None:
     assert np.allclose(np.array(r1) - np.array(r0), 0.1 * 0.2)
 
 
+def test_uncertain_velocity_adds_positions_only_alternatives() -> None:
+    """A large velocity error bound (a track that just started) adds the ragaglia_pos volumes as
+    alternatives of the same groups; a small one does not."""
+    p = np.r_[np.zeros(7), 2.0, np.zeros(3), 2.0]
+    small = HumanEstimate.from_joint_state(MODEL, p, np.zeros(12), velocity_error_bound=0.1)
+    big = HumanEstimate.from_joint_state(MODEL, p, np.zeros(12), velocity_error_bound=2.0)
+    pred = RagagliaPredictor()
+    assert [v.model for v in pred.predict(small, 0.0, 0.4)] == ["ragaglia"] * 6
+    vols = pred.predict(big, 0.0, 0.4)
+    assert sorted({v.model for v in vols}) == ["ragaglia", "ragaglia_pos"]
+    groups = {v.group for v in vols if v.model == "ragaglia"}
+    assert groups == {v.group for v in vols if v.model == "ragaglia_pos"}
+    never = RagagliaPredictor(RagagliaParams(positions_only_alternative_m=float("inf")))
+    assert len(never.predict(big, 0.0, 0.4)) == 6
+    with pytest.raises(Exception):
+        RagagliaParams(positions_only_alternative_m=-1.0)
+
+
 def test_positions_only_variant_has_no_velocity_error_term() -> None:
     """ragaglia_pos sweeps every admissible velocity (ref. [26]): the estimated velocity and its
     error bound must not change its volumes (issue 12)."""

@@ -107,7 +107,12 @@ class RagagliaParams:
     ball of its sagitta up to this size instead of tangent triangles (fewer vertices; 0 = the
     paper's triangles only); ``base_capsule_tol`` (m): the base displacement polygon is replaced
     by an enclosing segment + ball when that ball is at most this, else by its enclosing
-    rectangle (0 = exact polygon).
+    rectangle (0 = exact polygon). ``positions_only_alternative_m`` (m): when the velocity
+    term (velocity error bound x t_b) of some part exceeds this, ``ragaglia`` also returns the
+    ``ragaglia_pos`` volumes as *alternatives* (same groups; the controller keeps, per robot link,
+    the less restrictive one, each being sound): a track whose velocity is still uncertain (a
+    person who just entered) is enclosed by the positions-only sweep instead of a ball of
+    radius velocity-bound x t_b (``inf`` = never).
     """
 
     limits: HumanLimits = field(default_factory=HumanLimits.ragaglia2018)
@@ -122,6 +127,7 @@ class RagagliaParams:
     sagitta_tol: float = 0.005
     base_capsule_tol: float = 0.02
     output_hull_threshold: int = 24
+    positions_only_alternative_m: float = 0.2
 
     def __post_init__(self) -> None:
         if not isinstance(self.limits, HumanLimits):
@@ -137,6 +143,9 @@ class RagagliaParams:
             v = float(getattr(self, n))
             if not np.isfinite(v) or v < 0 or v > 0.1:
                 raise ConfigurationError(f"RagagliaParams.{n} must be within 0..0.1 m, got {getattr(self, n)!r}")
+        v = float(self.positions_only_alternative_m)
+        if math.isnan(v) or v < 0:
+            raise ConfigurationError(f"RagagliaParams.positions_only_alternative_m must be >= 0 m (inf = never), got {v!r}")
         if int(self.tail_hull_threshold) < 4:
             raise ConfigurationError(f"RagagliaParams.tail_hull_threshold must be >= 4, got {self.tail_hull_threshold!r}")
         for n in ("hull_threshold", "output_hull_threshold"):
@@ -170,6 +179,11 @@ class RagagliaPredictor:
     def __init__(self, params: RagagliaParams | None = None) -> None:
         self.params = params if params is not None else RagagliaParams.ragaglia2018()
         self.name = "ragaglia_pos" if self.params.velocity_only else "ragaglia"
+        self._positions_only = None
+        if not self.params.velocity_only and math.isfinite(self.params.positions_only_alternative_m):
+            from dataclasses import replace
+
+            self._positions_only = RagagliaPredictor(replace(self.params, velocity_only=True))
 
     def joint_intervals(self, estimate: HumanEstimate, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
         """Algorithm 1 (+ eq. 40) or the ref. [26] intervals, ``(lo, hi)`` of shape ``(12,)``."""
@@ -290,6 +304,8 @@ class RagagliaPredictor:
             if not prm.velocity_only:  # ref. [26] uses no velocity: every rate within the limits is swept
                 r += float(verr[idx].max()) * t_b
             out.append(SweptVolume(V, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))
+        if self._positions_only is not None and float(verr.max()) * t_b > prm.positions_only_alternative_m:
+            out += self._positions_only.predict(estimate, t_a, t_b)
         return out
 
 
