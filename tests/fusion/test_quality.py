@@ -94,3 +94,38 @@ def test_warm_up_converges_before_the_cycle_and_the_person_is_held():
     w = warm_up(tracker, rig, [motion], -3.0, 0.004)
     assert w is not None and 0.0 < w < 3.0
     assert tracker.converged()
+
+
+def test_person_entering_late_is_enclosed_by_the_positions_only_alternative():
+    """A track that starts while the robot works has an uncertain velocity for a while; the
+    occupancy then offers the positions-only sweep (radius = Table 2 + position bound) instead of
+    a ball of velocity-bound x t_b: the new person does not blow the cell's occupancy up."""
+    from safe_traj.experiment.sensors import default_two_sensor_rig
+    from safe_traj.human.occupancy.ragaglia import RagagliaPredictor
+
+    inner = arm_waving()
+
+    class Late:
+        def points(self, t):
+            return inner.points(t) if t >= 1.0 else np.full((9, 3), np.nan)
+
+    rig = default_two_sensor_rig(4)
+    tracker = make_tracker(2)
+    pred = RagagliaPredictor()
+    worst_pos_only, worst_vel = 0.0, 0.0
+    for k in range(int(2.0 / 0.004)):
+        t = k * 0.004
+        for fr in rig.poll(t, Late()):
+            tracker.push(fr)
+        ests = tracker.step(t)
+        if ests and k % 25 == 0:
+            vols = pred.predict(ests[0], 0.0, 0.397)
+            pos_only = [v.radius for v in vols if v.model == "ragaglia_pos"]
+            vel = [v.radius for v in vols if v.model == "ragaglia"]
+            if float(np.max(ests[0].velocity_error())) * 0.397 > 0.5:
+                assert pos_only, "a very uncertain velocity must come with the positions-only alternative"
+            if pos_only:
+                worst_pos_only = max(worst_pos_only, max(pos_only))
+            worst_vel = max(worst_vel, max(vel))
+    assert tracker.tracks and worst_vel > 0.8  # the velocity variant alone would be a huge ball
+    assert worst_pos_only < 0.6
