@@ -60,8 +60,12 @@ def _replay(rel: str, first: int, last: int):
     # sensor 0 samples every recorded frame (100 Hz, phase 0), sensor 1 at 30 Hz in between
     rig = SensorRig([looking_at((4.5, -1.0, 2.0), c, rate_hz=100.0, phase_s=0.0, **wide),
                      looking_at((1.5, 3.5, 2.0), c, rate_hz=30.0, phase_s=0.005, **wide)], seed=0)
+    # the paper's third-order filter (eq. 44) with saw-tooth re-use: real motion is far outside
+    # Table 1, and the bounded-acceleration default with these wide limits (150 rad/s^2) would
+    # make the design covariance, hence the outlier gate, too wide to reject the glitches this
+    # test is about (the default model's claims are tested in test_bounds_at_limits.py)
     params = FusionParams(process_sigma_angular=(1.0, 1.0, 20.0, 200.0), process_sigma_linear=(1.0, 1.0, 5.0, 50.0),
-                          point_noise_m=0.01)
+                          point_noise_m=0.01, process_model="taylor", reuse="sawtooth", covariance_inflation=1.5)
     tracker = HumanTracker(FusionModel(HumanModel(), _physiological_limits(), params, n_sensors=2))
     dg = tracker.diagnostics
     out = dict(glitch_frames=0, glitch_gated=0, clean_frames=0, clean_gated=0, err=[], inside=[])
