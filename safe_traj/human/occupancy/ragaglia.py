@@ -127,7 +127,7 @@ class RagagliaParams:
     sagitta_tol: float = 0.005
     base_capsule_tol: float = 0.02
     output_hull_threshold: int = 24
-    positions_only_alternative_m: float = 0.2
+    positions_only_alternative_m: float = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.limits, HumanLimits):
