@@ -50,7 +50,10 @@ from typing import Any, Callable
 import numpy as np
 
 from safe_traj.geometry.occupancy import TimedOccupancy
+from safe_traj.human.fusion.quality import BoundRatioLog, bound_ratios
 from safe_traj.human.limits import HumanLimits
+from safe_traj.human.model import POINTS
+from safe_traj.human.occupancy.base import occupancy_horizon
 from safe_traj.human.state import HumanEstimate
 from safe_traj.robot.constraints.safety import SafetyParameters
 from safe_traj.robot.controller.controller import BRAKE_EXCEPTION, BRAKE_INFEASIBLE, BRAKE_NONFINITE, BRAKE_SOLVER_FAILURE, BRAKE_VERIFICATION
@@ -115,11 +118,13 @@ class ClosedLoop:
         self.v = np.zeros(model.nq)
         self.controller = make_controller(ctrl.name, model, path, sc)
         self.sensing = Sensing(sc, self.agents, limits, np.random.SeedSequence(seed), dt)
-        self.horizon = ctrl.braking_time + sc.sensing.latency_s + pred.period_s + dt
+        self.horizon = occupancy_horizon(ctrl.braking_time, pred.period_s, dt)  # + the estimate's age
         self.occupancy = OccupancyStage(predictors, self.horizon, pred.period_s, bool(self.agents), occupancy_slices)
         safety = SafetyParameters(braking_time=ctrl.braking_time, safety_margin=ctrl.safety_margin)
         self.data = model.create_data()
         model.forward(self.data, self.q, self.v)
+        # sensing runs before the cycle; the robot starts once every track has converged
+        self.warmup_s = self.sensing.warm_up(self.agents, self.data, model.capsule_radii, dt)
         lengths = np.linalg.norm(self.data.r_b - self.data.r_a, axis=1)
         self.checker = M.RowChecker(model.capsule_radii, lengths, model.moving_capsules, safety.braking_time,
                                     safety.safety_margin)
@@ -128,7 +133,7 @@ class ClosedLoop:
                           "seed": seed, "pieces_total": self.task.pieces_total, "sensing": sc.sensing.mode,
                           "scenario_source": sc.source, "n_humans": len(self.agents), "dt": dt,
                           "braking_time_s": ctrl.braking_time, "prediction_horizon_s": self.horizon,
-                          "robot": model.name, "cell_adapted": self.reach_note}
+                          "robot": model.name, "cell_adapted": self.reach_note, "warmup_s": self.warmup_s}
         self.header = list(TICK_COLUMNS) + extra_joint_columns(model.nq) + human_columns(len(self.agents))
         self.rows: list[list[Any]] = []
         self.snapshots: list[dict[str, Any]] = []
@@ -139,6 +144,7 @@ class ClosedLoop:
         self.occ_ms: list[float] = []
         self.fus_ms: list[float] = []
         self.last_est: dict[int, HumanEstimate] = {}
+        self.ratio_log = BoundRatioLog()  # issue 12: estimate error vs its stated bound, per body point
         self.done_at: float | None = None
 
     def tick(self, k: int, observer: Callable[[dict[str, Any]], None] | None = None) -> bool:
@@ -161,6 +167,10 @@ class ClosedLoop:
         ests = self.sensing.step(t, agents, snaps, data, self.model.capsule_radii)
         for e in ests:
             self.last_est[e.human_id] = e
+            if self.sensing.tracker is not None and e.human_id < len(snaps) and snaps[e.human_id].joint is not None:
+                js_e, hm_e = snaps[e.human_id].joint, snaps[e.human_id].model
+                tv = hm_e.point_kinematics(js_e[0], js_e[1], js_e[2])[1] if js_e[3] is None else None
+                self.ratio_log.add(*bound_ratios(e, truth_pts[e.human_id], tv))
         self.fus_ms.append((time.perf_counter() - t0) * 1e3)
         n.untracked_human_ticks += len(ests) < len(agents)
         # ---- 3. occupancy at the prediction rate (aged in between)
@@ -231,6 +241,9 @@ class ClosedLoop:
                    "tick_ms": M.percentile_summary(self.tick_ms),
                    "occupancy_ms": M.percentile_summary(self.occ_ms),
                    "fusion_ms": M.percentile_summary(self.fus_ms),
+                   "occupancy_growth_per_prediction_m": M.percentile_summary(self.occupancy.growth),
+                   "estimate_error_vs_bound": (self.ratio_log.summary(tuple(POINTS))
+                                               if self.sensing.tracker is not None else None),
                    "partial": not finished}
         fusion = self.sensing.diagnostics()
         if fusion is not None:

@@ -26,6 +26,7 @@ from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.occupancy.cartesian import CartesianPredictor
 from safe_traj.human.occupancy.combination import CombinedPredictor
+from safe_traj.human.occupancy.growth import occupancy_growth
 from safe_traj.human.occupancy.iso13855 import Iso13855Predictor
 from safe_traj.human.occupancy.joint_space import JointSpacePredictor
 from safe_traj.human.occupancy.ragaglia import RagagliaParams, RagagliaPredictor
@@ -73,6 +74,8 @@ class OccupancyStage:
         self.edges = np.linspace(0.0, horizon, n_slices + 1) if n_slices else None
         self.t_pred = -math.inf
         self.volumes: list[SweptVolume] = []
+        #: per prediction: how far the new occupancy reaches beyond the previous one (m, issue 12)
+        self.growth: list[float] = []
         self._timed = TimedOccupancy.single([], math.inf)
 
     def _predict(self, estimates: Sequence[HumanEstimate]) -> TimedOccupancy:
@@ -81,6 +84,7 @@ class OccupancyStage:
             tb = max(self.t_pred - e.t, 0.0) + self.horizon
             for pr in self.predictors:
                 vols += pr.predict(e, 0.0, tb)
+        self.growth.append(occupancy_growth(vols, self.volumes))
         self.volumes = vols
         if self.edges is None:
             return TimedOccupancy.single(vols, self.horizon)

@@ -23,7 +23,10 @@ from safe_traj.human.state import HumanEstimate
 from safe_traj.robot.model import RobotData
 from safe_traj.sim.agents import HumanAgent, HumanSnapshot
 from safe_traj.sim.scenario import Scenario
-from safe_traj.sim.sensors import DepthSensorSpec, SensorRig, looking_at
+from safe_traj.sim.sensors import DepthSensorSpec, SensorRig, looking_at, rig_device_fields, warm_up
+
+#: sensing starts this long before the cycle (s); the fusion converges within it (metric warmup_s)
+WARMUP_MAX_S = 3.0
 
 
 class TruthEstimator:
@@ -69,17 +72,22 @@ class TruthEstimator:
 
 def default_sensor_specs(scenario: Scenario) -> list[DepthSensorSpec]:
     """``sensing.sensors`` depth sensors on an arc 2.7 m from the shared area, 2.2 m high, looking at it,
-    with capture phases spread over one frame period (unsynchronised, as in Ragaglia et al. 4.1.1)."""
+    with capture phases spread over one frame period (unsynchronised, as in Ragaglia et al. 4.1.1).
+    The devices come from ``sensing.preset`` (:func:`~safe_traj.sim.sensors.rig_device_fields`;
+    ``"custom"`` uses the scalar ``rate_hz``/``latency_s``/``noise_m`` settings)."""
     s = scenario.sensing
     n = s.sensors
     target = np.array([1.2, 0.0, 1.0])
+    custom = dict(rate_hz=s.rate_hz, latency_s=s.latency_s, noise_m=s.noise_m, range_max=6.0,
+                  fov_h=math.radians(80.0), fov_v=math.radians(65.0))
+    devices = [custom] * n if s.preset == "custom" else rig_device_fields(s.preset, n)
     specs = []
     for i in range(n):
         ang = math.radians(-55.0 + (110.0 * i / (n - 1) if n > 1 else 55.0))
         pos = target + np.array([2.7 * math.cos(ang), 2.7 * math.sin(ang), 1.2])
-        specs.append(looking_at(pos, target, rate_hz=s.rate_hz, phase_s=i / (s.rate_hz * n), latency_s=s.latency_s,
-                                noise_m=s.noise_m, dropout_prob=s.dropout_prob, outlier_prob=s.outlier_prob,
-                                range_max=6.0, fov_h=math.radians(80.0), fov_v=math.radians(65.0)))
+        dev = devices[i]
+        specs.append(looking_at(pos, target, phase_s=i / (dev["rate_hz"] * n), dropout_prob=s.dropout_prob,
+                                outlier_prob=s.outlier_prob, **dev))
     return specs
 
 
@@ -98,14 +106,24 @@ class Sensing:
         self.rig: SensorRig | None = None
         self.truth: TruthEstimator | None = None
         if agents and sens.mode == "fusion":
-            self.rig = SensorRig(default_sensor_specs(scenario), seed=int(rng_sensors.generate_state(1)[0]))
-            fm = FusionModel(HumanModel(), limits, FusionParams(dt=dt, point_noise_m=max(sens.noise_m, 1e-3),
+            specs = default_sensor_specs(scenario)
+            self.rig = SensorRig(specs, seed=int(rng_sensors.generate_state(1)[0]), start_s=-WARMUP_MAX_S)
+            fm = FusionModel(HumanModel(), limits, FusionParams(dt=dt, point_noise_m=max(max(sp.noise_m for sp in specs), 1e-4),
                                                            bound_sigma=sens.fusion_bound_sigma,
                                                            covariance_inflation=sens.fusion_covariance_inflation),
                              n_sensors=sens.sensors)
             self.tracker = HumanTracker(fm, max_tracks=len(agents))
         elif agents:
             self.truth = TruthEstimator(scenario, agents, np.random.default_rng(rng_truth), dt)
+
+    def warm_up(self, agents: Sequence[HumanAgent], data: RobotData, capsule_radii: np.ndarray, dt: float) -> float | None:
+        """Sensing and fusion run for :data:`WARMUP_MAX_S` before the cycle starts, every person held
+        at its start pose and the robot at rest occluding; returns when every track had converged
+        (the ``warmup_s`` metric; None in truth mode or if not converged by t = 0)."""
+        if self.tracker is None or self.rig is None:
+            return None
+        occl = (np.stack([data.r_a, data.r_b], axis=1), capsule_radii)
+        return warm_up(self.tracker, self.rig, agents, -WARMUP_MAX_S, dt, occl)
 
     def step(self, t: float, agents: Sequence[HumanAgent], snapshots: Sequence[HumanSnapshot], data: RobotData,
              capsule_radii: np.ndarray) -> list[HumanEstimate]:

@@ -1,7 +1,7 @@
 """One skeleton frame from one depth sensor, validated at the API boundary.
 
 A :class:`SkeletonFrame` is what a skeletal tracker (OpenNI/Kinect style, or the
-simulated sensor of :mod:`safe_traj.experiment.sensors`) delivers: the capture time, the
+simulated sensor of :mod:`safe_traj.sim.sensors`) delivers: the capture time, the
 nine skeleton points of :data:`safe_traj.human.model.POINTS` in the *world* frame (m) and
 one confidence per point in [0, 1] (Ragaglia et al. section 4.1.2).
 
