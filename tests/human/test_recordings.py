@@ -208,3 +208,67 @@ def test_real_recordings_are_read_and_their_defects_reported():
     assert 13_000 <= frames["HumanRobotHandover"] <= 14_500
     assert 11_500 <= frames["CollaborativeHammering"] <= 12_500
     assert 600 <= missing_hammering <= 1_100  # "about 800 of 12,000 frames"
+
+
+def test_centimetre_steps_inconsistent_with_the_neighbours_are_flagged():
+    """Steps of 43-49 mm (second differences below the 5 cm of a_spike at 100 Hz) of one point
+    whose neighbours stay put are caught by the neighbour test, and were not caught without it."""
+    rate = 100.0
+    truth = smooth_motion(400, rate, seed=3)
+    # (single-frame spikes of this size are already caught by the chord test): re-fits that stay
+    # 40 frames, 6 frames (longer than a glitch run) and to the end
+    cases = [("r_elbow", 100, 40, 0.043), ("hip", 180, 6, 0.045), ("r_shoulder", 260, 40, 0.049),
+             ("head", 330, 300, 0.048)]
+    raw = truth.copy()
+    for name, f0, n, size in cases:
+        raw[f0:f0 + n, IDX[name]] += size * np.array([0.6, 0.8, 0.0])
+    old = detect_glitches(raw, rate, GlitchParameters(a_relative=0.0))
+    new = detect_glitches(raw, rate)
+    for name, f0, n, _ in cases:
+        i = IDX[name]
+        near = slice(f0 - 1, f0 + 2)
+        assert not old.glitch[near, i].any(), name  # the second-difference threshold lets them through
+        assert new.glitch[near, i].any(), name
+        if n < 300:  # an excursion that comes back: its return step is caught too
+            assert new.glitch[f0 + n - 1:f0 + n + 2, i].any(), name
+    # nothing else is flagged
+    expect = np.zeros_like(new.glitch)
+    for name, f0, n, _ in cases:
+        expect[f0 - 1:f0 + 2, IDX[name]] = True
+        expect[f0 + n - 1:f0 + n + 2, IDX[name]] = True
+    assert not (new.glitch & ~expect).any()
+
+
+def test_fast_rigid_arm_motion_is_not_a_step():
+    """A whole arm swinging as a rigid chain (shoulder fixed, ω up to 14 rad/s, α up to 280 rad/s²,
+    wrist at 7.7 m/s and 180 m/s² absolute) moves every point with its neighbours: not flagged."""
+    rate = 100.0
+    n = 300
+    t = np.arange(n) / rate
+    pts = np.repeat(nominal_points()[None], n, axis=0)
+    S = pts[0, IDX["r_shoulder"]]
+    L_u, L_f = 0.3, 0.27
+    phi = 0.7 * np.sin(20.0 * t)  # ω = 14 rad/s, α = 280 rad/s²
+    bend = 0.3 + 0.2 * np.sin(12.0 * t)
+    e = S + L_u * np.stack([np.sin(phi), np.zeros(n), -np.cos(phi)], axis=1)
+    w = e + L_f * np.stack([np.sin(phi + bend), np.zeros(n), -np.cos(phi + bend)], axis=1)
+    pts[:, IDX["r_elbow"]] = e
+    pts[:, IDX["r_wrist"]] = w
+    acc = np.linalg.norm(np.diff(w, 2, axis=0), axis=1) * rate**2
+    assert acc.max() > 150.0  # genuinely fast
+    rep = detect_glitches(pts, rate)
+    assert not rep.glitch.any() and not rep.discontinuities
+
+
+@pytest.mark.skipif(not DATA.exists(), reason="../shared/data/hrc-mocap not present")
+def test_real_wrist_motion_is_not_flagged_by_the_neighbour_test():
+    """On real recordings the neighbour test adds no wrist sample (the fastest real motion) and
+    leaves no second difference above its threshold."""
+    for f in find_recordings([DATA / "CollaborativeHammering"])[:4]:
+        old = read_recording(f, GlitchParameters(a_relative=0.0)).report
+        rec = read_recording(f)
+        for p in ("r_wrist", "l_wrist"):
+            assert rec.report.glitch[:, IDX[p]].sum() == old.glitch[:, IDX[p]].sum()
+        x = rec.clean_points()
+        sd = np.linalg.norm(x[2:] - 2 * x[1:-1] + x[:-2], axis=2)
+        assert np.nanmax(sd) * rec.frame_rate**2 <= GlitchParameters().a_spike

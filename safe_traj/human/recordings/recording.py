@@ -17,6 +17,20 @@ it comes back (its deviation exceeds the chord); a jump that stays is a *discont
 tracker re-fitted the segment elsewhere), as is any jump faster than ``max_speed`` (default
 10 m/s) across a gap. Glitched samples and the sample after a discontinuity are invalid, and
 :func:`segment_ids` tells estimators where continuous tracking restarts.
+
+Steps inconsistent with the neighbours (skeleton points only). A tracker that re-fits one
+segment by a few centimetres (seen: steps of 43-72 mm; those below the 5 cm second difference
+that ``a_spike`` implies at 100 Hz, or lasting longer than a glitch run, passed the tests above)
+leaves its skeleton neighbours where they were. Skeleton neighbours are joined by a bone of
+length ``L`` (at most about 0.5 m): their relative acceleration is that of a rigid segment,
+``|a_p - a_q| = |α × r + ω × (ω × r)| <= L (|α| + |ω|²)``, at most ``a_relative`` (200 m/s²,
+e.g. L = 0.3 m at ω = 20 rad/s and α = 267 rad/s²). A second difference ``Δ²x_p(k)`` is
+therefore a *step* when, for EVERY skeleton neighbour ``q``, ``|Δ²(x_p - x_q)(k)| > a_relative
+dt²`` and ``|Δ²x_p(k)| > |Δ²x_q(k)|`` (the point, not its neighbour, is the one that jumped).
+It is then handled as a step above (the sample after the larger of its two steps is invalid
+and tracking restarts). On the development recordings no wrist sample meets the test while
+elbows, shoulders, hip and head steps of 20-49 mm (neighbours' second differences below 5 mm)
+do.
 """
 
 from __future__ import annotations
@@ -39,12 +53,15 @@ class GlitchParameters:
 
     ``a_spike``: acceleration (m/s²) a run must imply to count as a glitch; ``max_glitch_frames``:
     longest run treated as a glitch; ``max_speed``: frame-to-frame speed (m/s) above which a jump
-    that is not a glitch is reported as a discontinuity.
+    that is not a glitch is reported as a discontinuity; ``a_relative``: relative acceleration
+    (m/s²) of a point with respect to every skeleton neighbour above which a step is not
+    rigid-body motion (module docstring; 0 disables the neighbour test).
     """
 
     a_spike: float = 500.0
     max_glitch_frames: int = 5
     max_speed: float = 10.0
+    a_relative: float = 200.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.a_spike) and self.a_spike > 0):
@@ -53,6 +70,8 @@ class GlitchParameters:
             raise ConfigurationError(f"GlitchParameters.max_glitch_frames must be >= 1, got {self.max_glitch_frames!r}")
         if not (np.isfinite(self.max_speed) and self.max_speed > 0):
             raise ConfigurationError(f"GlitchParameters.max_speed must be > 0 m/s, got {self.max_speed!r}")
+        if not (np.isfinite(self.a_relative) and self.a_relative >= 0):
+            raise ConfigurationError(f"GlitchParameters.a_relative must be >= 0 m/s^2, got {self.a_relative!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,6 +207,37 @@ def _chord_deviation(x: np.ndarray, k: np.ndarray, L: int) -> tuple[np.ndarray, 
     return dev, np.linalg.norm(b - a, axis=-1)
 
 
+#: skeleton neighbours (points joined by a bone) used by the step test
+NEIGHBOURS: dict[str, tuple[str, ...]] = {
+    "head": ("neck",), "neck": ("head", "hip", "r_shoulder", "l_shoulder"), "hip": ("neck",),
+    "r_shoulder": ("neck", "r_elbow"), "r_elbow": ("r_shoulder", "r_wrist"), "r_wrist": ("r_elbow",),
+    "l_shoulder": ("neck", "l_elbow"), "l_elbow": ("l_shoulder", "l_wrist"), "l_wrist": ("l_elbow",),
+}
+
+
+def _neighbour_steps(x: np.ndarray, good: np.ndarray, thr: float) -> np.ndarray:
+    """``(N, 9)``: the second difference of point p at frame k is larger than every neighbour's
+    and exceeds ``thr`` (m) relative to every neighbour (module docstring); all samples of the
+    triples valid."""
+    N = x.shape[0]
+    out = np.zeros(good.shape, dtype=bool)
+    if N < 3:
+        return out
+    sd = x[2:] - 2.0 * x[1:-1] + x[:-2]  # (N-2, 9, 3)
+    sdn = np.sqrt((sd * sd).sum(axis=2))
+    g3 = good[2:] & good[1:-1] & good[:-2]
+    idx = {p: i for i, p in enumerate(POINTS)}
+    for p, nbrs in NEIGHBOURS.items():
+        i = idx[p]
+        hit = g3[:, i] & (sdn[:, i] > thr)
+        for q in nbrs:
+            j = idx[q]
+            rel = sd[:, i] - sd[:, j]
+            hit &= g3[:, j] & (np.sqrt((rel * rel).sum(axis=1)) > thr) & (sdn[:, i] > sdn[:, j])
+        out[1:-1, i] = hit
+    return out
+
+
 def detect_glitches(points: np.ndarray, frame_rate: float,
                     params: GlitchParameters | None = None) -> GlitchReport:
     """Missing samples, glitch runs and discontinuities of ``points (N, 9, 3)`` (module docstring).
@@ -225,6 +275,8 @@ def detect_glitches(points: np.ndarray, frame_rate: float,
             glitch[f:f + L, pp] = True
             speeds.append((f, names[pp], float(np.linalg.norm(x[f, pp] - x[f - 1, pp]) / dt)))
     disc: list[tuple[int, str, float]] = []
+    nbr_step = _neighbour_steps(xf, ~missing & ~glitch, prm.a_relative * dt * dt) if P == len(POINTS) \
+        and prm.a_relative > 0 else np.zeros((N, P), dtype=bool)
     # steps: an implausible second difference that is not a spike (the segment stays there)
     for pp in range(P):
         use = np.flatnonzero(~missing[:, pp] & ~glitch[:, pp])
@@ -238,7 +290,7 @@ def detect_glitches(points: np.ndarray, frame_rate: float,
             # consecutive triples without gaps: |x_{k+1} - 2 x_k + x_{k-1}| / dt^2 > a_spike
             tight = (np.diff(use)[:-1] == 1) & (np.diff(use)[1:] == 1)
             acc = np.linalg.norm(q[2:] - 2 * q[1:-1] + q[:-2], axis=1) / (dt * dt)
-            bad = np.flatnonzero(tight & (acc > prm.a_spike))
+            bad = np.flatnonzero(tight & ((acc > prm.a_spike) | nbr_step[use[1:-1], pp]))
             # the jump is the larger of the two steps around the middle sample
             first = step[bad] >= step[bad + 1]
             jump[bad[first]] = True
