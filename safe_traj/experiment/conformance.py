@@ -1,38 +1,72 @@
-"""Reachset conformance checking on recorded motion (Pereira & Althoff section IV, Tables I-II).
+"""Reachset conformance checking on recorded motion (Pereira & Althoff section V, Tables I-II).
 
-For every recording: read it (missing samples and glitches detected, never used), estimate the
-point states at every frame with the causal per-point Kalman filter
+For every recording: read it (missing samples, glitches and steps detected, never used),
+estimate the point states at every frame with the causal per-point Kalman filter
 (:mod:`safe_traj.human.estimation_offline`), predict each model's occupancy for each interval
-``[t_a, t_b]`` (absolute times after the frame), and check that the *recorded* skeleton points
-of every later frame whose time offset lies in ``[t_a, t_b]`` are inside the union of the
-model's volumes (Pereira checks the markers at ``t_f = t_b``; at 100 Hz not every ``t_b`` is a
-whole number of frames, so every recorded frame in the interval is checked, which includes
-``t_f`` whenever it is one). A frame is *contained* when all its checked points are inside;
-a recording is *accounted for* when all its checked frames are. Two checks are reported: the
-paper's (points inside the body volumes, which include the body thickness: arm 0.1 m, hand
-0.205 m) and a strict one (points inside the volumes shrunk by that thickness, i.e. each
-skeleton point inside the motion model's own reachable set). Pairs (frame, later frame) are
-only checked when both are usable and no point lost tracking or jumped (a reported
-discontinuity) in between.
+``[t_a, t_b]`` (absolute times after the frame) and check the *recorded* skeleton points at
+the interval's check times against it.
 
-Models: ``acc``, ``vel``, ``pos`` (Cartesian, batched), ``iso`` (ISO 13855), ``ragaglia``,
-``ragaglia_pos`` and ``js`` (joint state from the closed-form IK of the filtered points and
-``pdot = J⁺ ẋ`` as in Pereira's appendix, with one rigid model per recording (median IK
-dimensions) whose FK residual is added to the estimate's error bounds; evaluated on every
-``expensive_stride``-th frame).
-``cs`` is reported when acc, vel and pos are all run: Pereira's CS approach, accounted for only
+Check times (independent of the frame rate). The interval's two edges ``t_a`` and ``t_b``
+themselves and every recorded frame strictly inside. An edge that is not a frame time is
+checked at the position linearly interpolated between the two frames around it (both must be
+usable). Between two frames ``dt`` apart a motion with acceleration at most ``a`` deviates from
+that chord by at most ``a dt² / 8`` (0.6 mm at 100 Hz for 50 m/s², below the 2 mm measurement
+floor δy of the predictions), so the interpolated point is the recorded motion at that time up
+to the data's own error. At 120 Hz the [25, 33.3] ms interval, which holds no frame time
+strictly inside, is checked at its two (interpolated) edges instead of printing "n/a"; at
+100 Hz Pereira's ``t_f = t_b`` is checked exactly as the paper does, interpolated when ``t_b``
+is not a whole number of frames.
+
+A frame is *checked* for an interval when it and every frame its check times use are usable
+and no point lost tracking or jumped in between; otherwise it is *excluded* and counted with
+the first reason that applies (tables "Exclusions"): ``untracked`` (a point missing at the
+frame), ``glitch`` (a point glitched or after a step at the frame), ``warm-up`` (the filter
+restarted less than ``warmup`` frames ago), ``later untracked`` / ``later glitch`` (at a frame
+of the check times), ``restart`` (tracking restarted between the frame and a check time),
+``end`` (the interval reaches past the recording), for the joint-space models ``stride`` (not
+in the evaluated subsample), ``ik`` (the closed-form IK failed, e.g. the hip below the world
+origin: ``hip_height`` must be > 0) and ``error`` (the predictor raised).
+
+Three containment checks, per frame (contained when all its points at all check times are):
+
+- **own set (strict, the main result)**: every skeleton point inside the volume of EACH body
+  part whose skeleton it belongs to (``PART_POINTS`` and the thorax's hip, neck and shoulders),
+  shrunk by that part's body thickness. A sound part volume is its skeleton's reachable set
+  inflated by the thickness, so shrunk it must contain the part's skeleton points themselves;
+  a point is not credited for lying in some other part's volume. (For the Cartesian ``hand``
+  ball this is the wrist's own reachable ball.)
+- **union, strict (extra)**: every point inside the union of all parts' shrunk volumes.
+- **paper-style**: every point inside the union of the (inflated) body volumes, as Pereira &
+  Althoff check their markers. This check is *vacuous at the paper's horizons*: a point lies
+  inside it whenever it moved less than its part's thickness (0.1 m arm, 0.205 m hand, 0.12 m
+  head, 0.15 m thorax) plus the error bounds, whatever the motion model predicts; a hand moving
+  0.205 m in 66.7 ms is 3 m/s. The ``still`` baseline (Γ_VEL with v_max = a_max = 0: the
+  current body, nothing predicted) is reported next to it to show how much of the paper-style
+  score needs no prediction at all.
+
+Models: ``acc``, ``vel``, ``pos`` (Cartesian, batched), ``iso`` (ISO 13855), ``still``
+(baseline above), ``ragaglia``, ``ragaglia_pos`` and ``js`` (joint state from the closed-form
+IK of the filtered points and ``pdot = J⁺ ẋ`` as in Pereira's appendix, with one rigid model
+per recording (median IK dimensions) whose FK residual is added to the estimate's error
+bounds). Cartesian models are checked on every usable frame; the joint-space models on every
+``expensive_stride``-th usable frame (and every volume frame); the tables say which.
+``cs`` is reported when acc, vel and pos are all run: Pereira's CS approach, contained only
 when every one of the three contains the points.
 
 Table II: mean union volume (m³) per interval and model over every ``volume_stride``-th usable
-frame, by Monte Carlo with a Hoeffding bound (:mod:`safe_traj.human.occupancy.measure`), for
-both arms (as the paper) and for the whole body.
+frame (for the joint-space models: of those with a prediction), Monte Carlo with a Hoeffding
+bound, for both arms (as the paper) and for the whole body. Cartesian volumes are estimated
+in batches of frames with exact vectorised point-in-capsule and point-in-(tetrahedron ⊕ ball)
+tests.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+import sys
+import time
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -42,45 +76,58 @@ from safe_traj.atomic_file import atomic_path, write_text_atomic
 
 from safe_traj.errors import ConfigurationError, SafeTrajError
 from safe_traj.geometry.distance import point_hull_distance
-from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.estimation_offline import KalmanParameters, PointTrack, filter_recording
-from safe_traj.human.model import N_DOF, N_POINTS, HumanDimensions, HumanModel, inverse_kinematics
-from safe_traj.human.occupancy.cartesian import PARTS, CartesianParameters, CartesianPredictor
-from safe_traj.human.occupancy.iso13855 import Iso13855Predictor
-from safe_traj.human.occupancy.measure import (
-    hoeffding_half_width, points_in_volume, union_volume, union_volume_arrays,
+from safe_traj.human.model import N_DOF, N_POINTS, POINTS, HumanDimensions, HumanModel, inverse_kinematics
+from safe_traj.human.occupancy.cartesian import (
+    PART_POINTS, PARTS, THORAX_POINTS, CartesianParameters, CartesianPredictor,
 )
+from safe_traj.human.occupancy.iso13855 import Iso13855Predictor
+from safe_traj.human.occupancy.measure import hoeffding_half_width, points_in_volume
 from safe_traj.human.recordings import Recording, find_recordings, read_recording
 from safe_traj.human.state import HumanEstimate
 
 __all__ = [
     "PAPER_INTERVALS_MS", "T_S", "ConformanceConfig", "ConformanceResult", "run_conformance",
-    "write_outputs", "available_models",
+    "write_outputs", "available_models", "check_times", "OWNERS", "EXCLUSION_REASONS",
 ]
 
 #: Pereira & Althoff Tables I/II prediction intervals, ms
 PAPER_INTERVALS_MS: tuple[tuple[float, float], ...] = ((8.3, 16.7), (25.0, 33.3), (41.7, 50.0), (58.3, 66.7))
 #: the controller's stopping horizon T_s (s) for the extra interval [0, T_s]
 T_S = 0.377
-CARTESIAN = ("acc", "vel", "pos", "iso")
+CARTESIAN = ("acc", "vel", "pos", "iso", "still")
 EXPENSIVE = ("ragaglia", "ragaglia_pos", "js")
 ARM_PARTS = tuple(p for p in PARTS if p not in ("head", "thorax"))
+#: skeleton point -> the body parts whose skeleton contains it (the own-set check)
+OWNERS: dict[str, tuple[str, ...]] = {
+    q: tuple(p for p in PARTS if q in PART_POINTS[p] or (p == "thorax" and q in THORAX_POINTS)) for q in POINTS
+}
+#: why a frame was not checked, in the order they are tested
+EXCLUSION_REASONS = ("untracked", "glitch", "warm-up", "later untracked", "later glitch", "restart", "end",
+                     "stride", "ik", "error")
+_R = {r: i for i, r in enumerate(EXCLUSION_REASONS)}
 
 
 @dataclass(frozen=True)
 class ConformanceConfig:
-    """What to check. ``intervals`` in s (absolute, after the estimate); strides in frames."""
+    """What to check. ``intervals`` in s (absolute, after the estimate); strides in usable
+    frames; ``ragaglia`` / ``joint_space``: predictor parameters (None: the predictors'
+    defaults, Table 1 / :meth:`JointSpaceParams.default`); ``baseline``: also run ``still``."""
 
     models: tuple[str, ...] = ("acc", "vel", "pos", "iso")
     intervals: tuple[tuple[float, float], ...] = tuple((a / 1000, b / 1000) for a, b in PAPER_INTERVALS_MS) + ((0.0, T_S),)
     cartesian: CartesianParameters = field(default_factory=CartesianParameters.pereira2017)
+    ragaglia: Any = None
+    joint_space: Any = None
     kalman: KalmanParameters = field(default_factory=KalmanParameters)
     expensive_stride: int = 10
-    volume_stride: int = 50
-    volume_samples: int = 20_000
+    volume_stride: int = 100
+    volume_samples: int = 5_000
     volume_confidence: float = 0.99
     max_frames: int | None = None
     seed: int = 0
+    baseline: bool = True
+    preset_name: str = "pereira2017"
 
     def __post_init__(self) -> None:
         for a, b in self.intervals:
@@ -108,20 +155,96 @@ def available_models() -> dict[str, str | None]:
     return out
 
 
-def _make_expensive(name: str) -> Any:
+def _make_expensive(name: str, cfg: "ConformanceConfig | None" = None) -> Any:
     if name in ("ragaglia", "ragaglia_pos"):
-        from safe_traj.human.occupancy.ragaglia import ragaglia_predictor
+        from safe_traj.human.occupancy.ragaglia import RagagliaPredictor, ragaglia_predictor
 
+        if cfg is not None and cfg.ragaglia is not None:
+            return RagagliaPredictor(replace(cfg.ragaglia, velocity_only=name == "ragaglia_pos"))
         return ragaglia_predictor(velocity_only=name == "ragaglia_pos")
     from safe_traj.human.occupancy.joint_space import JointSpacePredictor
 
-    return JointSpacePredictor()
+    return JointSpacePredictor(cfg.joint_space if cfg is not None else None)
 
 
-# ---------------------------------------------------------------------------- containment
+def _make_cartesian(name: str, cfg: ConformanceConfig) -> CartesianPredictor:
+    if name == "iso":
+        return Iso13855Predictor()
+    if name == "still":
+        still = cfg.cartesian._replace(**{p: type(cfg.cartesian.hip)(0.0, 0.0) for p in POINTS},
+                                       source="still (v_max = a_max = 0)")
+        return CartesianPredictor(still, models=("vel",), name="still", labels={"vel": "still"})
+    return CartesianPredictor(cfg.cartesian, models=(name,), name=name)
+
+
+# ---------------------------------------------------------------------------- check times
+
+
+def check_times(rate: float, t_a: float, t_b: float) -> list[tuple[int, int, float]]:
+    """Check times of ``[t_a, t_b]`` as ``(j0, j1, w)``: the recorded position
+    ``(1 - w) x[k + j0] + w x[k + j1]`` after frame ``k`` (module docstring): both edges, exact
+    or interpolated, and every frame strictly inside."""
+    out: list[tuple[int, int, float]] = []
+
+    def edge(x: float) -> None:
+        j0 = math.floor(x + 1e-6)
+        w = x - j0
+        out.append((j0, j0, 0.0) if w < 1e-6 else (j0, j0 + 1, w))
+
+    lo, hi = t_a * rate, t_b * rate
+    edge(lo + 0.0)
+    first = math.floor(lo + 1e-6) + 1
+    last = math.ceil(hi - 1e-6) - 1
+    out += [(j, j, 0.0) for j in range(first, last + 1)]
+    if hi - lo > 1e-6:
+        edge(hi)
+    return list(dict.fromkeys(out))  # an edge on a frame equals that frame's entry
+
+
+def _availability(rec: Recording, track: PointTrack, times: list[tuple[int, int, float]]) -> np.ndarray:
+    """``(N,)`` reason code per frame (``len(EXCLUSION_REASONS)`` = checkable) for one interval."""
+    N = rec.n_frames
+    miss = rec.report.missing.any(axis=1)
+    gl = (rec.report.glitch & ~rec.report.missing).any(axis=1)
+    code = np.full(N, len(EXCLUSION_REASONS))
+    code[~track.frame_usable()] = _R["warm-up"]
+    code[gl] = _R["glitch"]
+    code[miss] = _R["untracked"]
+    base = code == len(EXCLUSION_REASONS)
+    js = sorted({j for j0, j1, _ in times for j in (j0, j1)})
+    k = np.arange(N)
+    for j in js:  # first failing check time wins, in time order
+        f = k + j
+        inr = f < N
+        fc = np.where(inr, f, k)
+        c = np.full(N, len(EXCLUSION_REASONS))
+        c[~(track.segment[fc] == track.segment[k]).all(axis=1)] = _R["restart"]
+        c[gl[fc]] = _R["later glitch"]
+        c[miss[fc]] = _R["later untracked"]
+        c[~inr] = _R["end"]
+        upd = base & (code == len(EXCLUSION_REASONS)) & (c < len(EXCLUSION_REASONS))
+        code[upd] = c[upd]
+    return code
+
+
+def _points_at(real: np.ndarray, frames: np.ndarray, times: list[tuple[int, int, float]]) -> np.ndarray:
+    """``(len(frames), T, 9, 3)`` recorded points at the check times after each frame."""
+    out = np.empty((frames.size, len(times), N_POINTS, 3))
+    for i, (j0, j1, w) in enumerate(times):
+        out[:, i] = real[frames + j0] if w == 0.0 else (1.0 - w) * real[frames + j0] + w * real[frames + j1]
+    return out
+
+
+# ---------------------------------------------------------------------------- geometry
 
 _TH = PARTS.index("thorax")
+_CAPS = [k for k in range(len(PARTS)) if k != _TH]
 _EDGES = [(i, j) for i in range(4) for j in range(i + 1, 4)]
+_FACES = [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]
+_OWN = np.zeros((N_POINTS, len(PARTS)), dtype=bool)
+for _q, _parts in OWNERS.items():
+    for _p in _parts:
+        _OWN[POINTS.index(_q), PARTS.index(_p)] = True
 
 
 def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -134,42 +257,217 @@ def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt((d * d).sum(-1))
 
 
-def contained_arrays(verts: np.ndarray, radii: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Point-in-union for the Cartesian arrays layout.
+def _tetra_dist(p: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Exact distance from points ``p (F, Q, 3)`` to ``conv(V[f])``, ``V (F, 4, 3)`` (any
+    degeneracy): 0 inside; otherwise the closest point lies inside a face (the projection onto
+    that face's plane falls inside the triangle: distance to the plane) or on an edge."""
+    d = np.min(np.stack([_seg_dist(p, V[:, None, i], V[:, None, j]) for i, j in _EDGES]), axis=0)
+    for i0, i1, i2 in _FACES:
+        a = V[:, None, i0]
+        e0 = V[:, None, i1] - a
+        e1 = V[:, None, i2] - a
+        n = np.cross(e0, e1)
+        nn = np.sqrt((n * n).sum(-1))
+        ap = p - a
+        d00, d01, d11 = (e0 * e0).sum(-1), (e0 * e1).sum(-1), (e1 * e1).sum(-1)
+        den = d00 * d11 - d01 * d01
+        d20, d21 = (ap * e0).sum(-1), (ap * e1).sum(-1)
+        ok = (den > 1e-18) & (nn > 1e-12)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bv = (d11 * d20 - d01 * d21) / den
+            bw = (d00 * d21 - d01 * d20) / den
+            s = np.abs((ap * n).sum(-1)) / nn
+            inside = ok & (bv >= 0) & (bw >= 0) & (bv + bw <= 1)
+        d = np.where(inside, np.minimum(d, s), d)
+    # inside the tetrahedron: barycentric coordinates of p - V0 in the edge basis
+    M = np.stack([V[:, 1] - V[:, 0], V[:, 2] - V[:, 0], V[:, 3] - V[:, 0]], axis=2)  # (F, 3, 3)
+    det = np.linalg.det(M)
+    good = np.abs(det) > 1e-15
+    if good.any():
+        Mi = np.zeros_like(M)
+        Mi[good] = np.linalg.inv(M[good])
+        lam = np.einsum("fij,fqj->fqi", Mi, p - V[:, None, 0])
+        inside = good[:, None] & (lam >= -1e-12).all(-1) & (lam.sum(-1) <= 1 + 1e-12)
+        d = np.where(inside, 0.0, d)
+    return d
 
-    ``verts (K, 8, 4, 3)``, ``radii (K, 8)``, ``pts (K, P, 3)`` -> ``(inside (K, P), excess (K, P))``
-    where ``excess`` (m) is how far outside the nearest part the point is (<= 0 inside; for the
-    thorax measured to its vertex-edge capsules, an upper bound, refined exactly when needed).
-    """
-    caps = [k for k in range(verts.shape[1]) if k != _TH]
-    a = verts[:, caps, 0][:, None]  # (K, 1, C, 3)
-    b = verts[:, caps, 1][:, None]
-    d = _seg_dist(pts[:, :, None, :], a, b) - radii[:, None, caps]  # (K, P, C)
-    ex = d.min(axis=2)
-    tv = verts[:, _TH]  # (K, 4, 3)
-    de = np.stack([_seg_dist(pts, tv[:, None, i], tv[:, None, j]) for i, j in _EDGES], axis=2).min(axis=2)
-    ex = np.minimum(ex, de - radii[:, None, _TH])
-    # exact hull test for the few points outside every capsule and thorax edge
-    for k, p in zip(*np.nonzero(ex > 1e-12)):
-        dh = float(point_hull_distance(pts[k, p][None], tv[k])[0]) - radii[k, _TH]
-        ex[k, p] = min(ex[k, p], dh)
-    return ex <= 1e-12, ex
+
+#: owners per point as two part slots (a point with one owner repeats it)
+_OWN2 = np.array([[PARTS.index(OWNERS[q][0]), PARTS.index(OWNERS[q][-1])] for q in POINTS])
 
 
-def contained_volumes(vols: Sequence[SweptVolume], pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Point-in-union for a list of volumes; ``pts (P, 3)`` -> ``(inside (P,), excess (P,) m)``
-    (excess computed exactly only for points outside every volume; <= 0 otherwise)."""
-    inside = np.zeros(len(pts), dtype=bool)
-    for v in vols:
+def _part_distances(verts: np.ndarray, pts: np.ndarray, parts: np.ndarray) -> np.ndarray:
+    """Distance from ``pts (F, Q, 3)`` to the core of part ``parts (Q,)`` (one part per point
+    column) of each frame's Cartesian arrays ``verts (F, 8, 4, 3)`` -> ``(F, Q)``."""
+    out = np.empty(pts.shape[:2])
+    th = parts == _TH
+    if (~th).any():
+        c = np.flatnonzero(~th)
+        out[:, c] = _seg_dist(pts[:, c], verts[:, parts[c], 0], verts[:, parts[c], 1])
+    if th.any():
+        c = np.flatnonzero(th)
+        out[:, c] = _tetra_dist(pts[:, c], verts[:, _TH])
+    return out
+
+
+def cartesian_excesses(verts: np.ndarray, radii: np.ndarray, thick: np.ndarray, pts: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Excess (m, > 0 outside) of every point ``pts (F, T, 9, 3)`` for the paper-style check
+    (union of inflated parts), the strict union and the own-set check (module docstring), for
+    the Cartesian arrays ``verts (F, 8, 4, 3)``, ``radii (F, 8)``, thickness ``(8,)``; each
+    ``(F, T, 9)``. The owning parts are tested first; the other parts only for the points
+    outside their own (the union checks need them), exactly."""
+    F, T = pts.shape[:2]
+    P = pts.reshape(F, T * N_POINTS, 3)
+    Rs_all = np.maximum(radii - thick, 0.0)
+    own_s = np.full((F, T * N_POINTS), -np.inf)
+    paper = np.full((F, T * N_POINTS), np.inf)
+    union_s = np.full((F, T * N_POINTS), np.inf)
+    for slot in range(2):
+        parts = np.tile(_OWN2[:, slot], T)
+        D = _part_distances(verts, P, parts)
+        R = radii[:, parts]
+        Rs = Rs_all[:, parts]
+        own_s = np.maximum(own_s, D - Rs)
+        paper = np.minimum(paper, D - R)
+        union_s = np.minimum(union_s, D - Rs)
+    # the union checks: other parts for the points outside their own parts
+    f, q = np.nonzero((paper > 0) | (union_s > 0))
+    if f.size:
+        for k in range(len(PARTS)):
+            pk = np.full(f.size, k)
+            if k == _TH:
+                d = _tetra_dist(P[f, q][:, None], verts[f, _TH])[:, 0]
+            else:
+                d = _seg_dist(P[f, q], verts[f, pk, 0], verts[f, pk, 1])
+            paper[f, q] = np.minimum(paper[f, q], d - radii[f, pk])
+            union_s[f, q] = np.minimum(union_s[f, q], d - Rs_all[f, pk])
+    shape = (F, T, N_POINTS)
+    return paper.reshape(shape), union_s.reshape(shape), own_s.reshape(shape)
+
+
+# ---------------------------------------------------------------------------- volumes
+
+
+def cartesian_union_volumes(verts: np.ndarray, radii: np.ndarray, n: int, rng: np.random.Generator,
+                            subset: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Monte Carlo volumes (m³) of the union of each frame's parts and of ``subset`` of them,
+    ``verts (F, 8, 4, 3)``, ``radii (F, 8)`` -> ``(all (F,), subset (F,), box (F,))``: ``n``
+    uniform samples in each frame's bounding box, exact membership tests (capsules, and
+    ``conv(thorax) ⊕ B(r)`` for the samples in its bounding box not inside a capsule), so
+    ``|V̂ - V| <= ε box`` with Hoeffding's ε
+    (:func:`safe_traj.human.occupancy.measure.hoeffding_half_width`)."""
+    F = verts.shape[0]
+    sub = np.zeros(len(PARTS), dtype=bool)
+    sub[list(subset)] = True
+    caps = np.array(_CAPS)
+    csub = sub[caps]
+    lo = (verts.min(axis=2) - radii[..., None]).min(axis=1)
+    hi = (verts.max(axis=2) + radii[..., None]).max(axis=1)
+    box = np.prod(hi - lo, axis=1)
+    v_all = np.empty(F)
+    v_sub = np.empty(F)
+    for f in range(F):
+        u = lo[f] + rng.random((n, 3)) * (hi[f] - lo[f])
+        d = _seg_dist(u[:, None, :], verts[f, caps, 0], verts[f, caps, 1]) <= radii[f, caps]  # (n, 7)
+        hit_sub = d[:, csub].any(axis=1)
+        hit = hit_sub | d[:, ~csub].any(axis=1)
+        tv, r = verts[f, _TH], radii[f, _TH]
+        cand = np.flatnonzero(~hit & ((u >= tv.min(axis=0) - r) & (u <= tv.max(axis=0) + r)).all(axis=1))
+        if cand.size:
+            ins = _tetra_dist(u[cand][None], tv[None])[0] <= r
+            hit[cand[ins]] = True
+            if sub[_TH]:
+                hit_sub[cand[ins]] = True
+        if sub[_TH]:  # thorax samples already inside a non-subset capsule
+            c2 = np.flatnonzero(hit & ~hit_sub)
+            if c2.size:
+                hit_sub[c2] = _tetra_dist(u[c2][None], tv[None])[0] <= r
+        v_all[f] = hit.mean() * box[f]
+        v_sub[f] = hit_sub.mean() * box[f]
+    return v_all, v_sub, box
+
+
+class _Hull:
+    """One swept volume's core ``conv(vertices)`` prepared once for many membership tests of
+    ``conv ⊕ B(r)`` at several radii (inflated and shrunk)."""
+
+    def __init__(self, vertices: np.ndarray) -> None:
+        v = np.asarray(vertices, dtype=np.float64)
+        self.v = v
+        self.lo = v.min(axis=0)
+        self.hi = v.max(axis=0)
+        first, last = v[0], v[-1]
+        self.segment = bool(np.all(np.all(np.abs(v - first) <= 1e-12, axis=1) | np.all(np.abs(v - last) <= 1e-12, axis=1)))
+        self.eq = None
+        if not self.segment:
+            from scipy.spatial import ConvexHull, QhullError
+
+            try:
+                h = ConvexHull(v)
+                self.eq = h.equations
+                self.hv = v[h.vertices]
+                self.hv2 = (self.hv * self.hv).sum(axis=1)
+            except QhullError:  # flat or degenerate: exact distances (points_in_volume handles it)
+                self.eq = None
+
+    def inside(self, pts: np.ndarray, r: float) -> np.ndarray:
+        """Exact ``dist(p, conv) <= r``: inside the facet planes, or within ``r`` of a hull
+        vertex (both sufficient), else far outside a facet plane (sufficient for outside),
+        else the exact test of :func:`points_in_volume`."""
+        # outside the core's bounding box grown by r: outside (sufficient), no further test
+        box = np.flatnonzero(((pts >= self.lo - r) & (pts <= self.hi + r)).all(axis=1))
+        res = np.zeros(pts.shape[0], dtype=bool)
+        if box.size:
+            res[box] = self._inside(pts[box], r)
+        return res
+
+    def _inside(self, pts: np.ndarray, r: float) -> np.ndarray:
+        if self.segment:
+            return _seg_dist(pts, self.v[0], self.v[-1]) <= r
+        if self.eq is None:
+            return points_in_volume(pts, self.v, r)
+        s = (pts @ self.eq[:, :3].T + self.eq[:, 3]).max(axis=1)
+        out = s <= 0.0
+        amb = np.flatnonzero((s > 0.0) & (s <= r))
+        if amb.size:
+            p = pts[amb]
+            d2 = (p * p).sum(axis=1) + (self.hv2[None, :] - 2.0 * (p @ self.hv.T)).min(axis=1)
+            ok = d2 <= r * r * (1.0 - 1e-9)  # rounding of the expanded square errs towards outside
+            rest = np.flatnonzero(~ok)
+            if rest.size:
+                ok[rest] = points_in_volume(p[rest], self.v, r)
+            out[amb] = ok
+        return out
+
+    def distance(self, pts: np.ndarray) -> np.ndarray:
+        return point_hull_distance(pts, self.v)
+
+
+def union_volume_fast(vols: Sequence[Any], n: int, confidence: float, rng: np.random.Generator,
+                      subset: Sequence[int]) -> tuple[float, float, float]:
+    """Monte Carlo volume (m³) of the union of ``vols`` and of ``subset`` of them, and the
+    Hoeffding half-width (m³): as :func:`safe_traj.human.occupancy.measure.union_volume` (same
+    box, same exact membership) with each hull prepared once and cheap sufficient tests first."""
+    lo = np.min([v.vertices.min(axis=0) - v.radius for v in vols], axis=0)
+    hi = np.max([v.vertices.max(axis=0) + v.radius for v in vols], axis=0)
+    box = float(np.prod(hi - lo))
+    u = lo + rng.random((n, 3)) * (hi - lo)
+    sub = set(int(i) for i in subset)
+    order = [i for i in range(len(vols)) if i in sub] + [i for i in range(len(vols)) if i not in sub]
+    inside = np.zeros(n, dtype=bool)
+    n_sub = 0
+    for pos, i in enumerate(order):
+        if pos == len(sub):
+            n_sub = int(inside.sum())
         rest = np.flatnonzero(~inside)
         if rest.size == 0:
             break
-        inside[rest] = points_in_volume(pts[rest], v.vertices, v.radius)
-    ex = np.zeros(len(pts))
-    out = np.flatnonzero(~inside)
-    if out.size:
-        ex[out] = np.min([point_hull_distance(pts[out], v.vertices) - v.radius for v in vols], axis=0)
-    return inside, ex
+        inside[rest] = _Hull(vols[i].vertices).inside(u[rest], vols[i].radius)
+    if len(sub) == len(vols):
+        n_sub = int(inside.sum())
+    eps = hoeffding_half_width(n, confidence)
+    return inside.mean() * box, n_sub / n * box, eps * box
 
 
 def _part_thickness(pred: Any, part: str) -> float:
@@ -182,6 +480,67 @@ def _part_thickness(pred: Any, part: str) -> float:
     if part == "thorax":
         return float(prm.thorax_radius)
     return float(prm.hand_radius if part.endswith("hand") else prm.arm_radius)
+
+
+def _volume_excesses(vols: Sequence[Any], pred: Any, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Paper-style, strict-union and own-set excess (m, > 0 outside; <= 0 inside) of
+    ``pts (T, 9, 3)`` for a list of part volumes (several volumes of one part form a union).
+    Exact distances are computed only where they decide or report something: for a point
+    outside an owning part, and for a point outside the whole union."""
+    T = pts.shape[0]
+    flat = pts.reshape(-1, 3)
+    n = flat.shape[0]
+    parts = [p for p in PARTS if any(v.part == p for v in vols)]
+    own = _OWN[:, [PARTS.index(p) for p in parts]]
+    own[~own.any(axis=1), :] = True  # a point no part of this model owns: any part will do
+    own_flat = np.tile(own, (T, 1))  # (n, parts)
+    prep = []
+    for part in parts:
+        pv = [v for v in vols if v.part == part]
+        th = _part_thickness(pred, part)
+        prep.append(([_Hull(v.vertices) for v in pv], [v.radius for v in pv], [max(v.radius - th, 0.0) for v in pv]))
+
+    def inside(i: int, idx: np.ndarray, shrunk: bool) -> np.ndarray:
+        hulls, rin, rsh = prep[i]
+        res = np.zeros(idx.size, dtype=bool)
+        for h, r in zip(hulls, rsh if shrunk else rin):
+            rest = np.flatnonzero(~res)
+            if rest.size == 0:
+                break
+            res[rest] = h.inside(flat[idx[rest]], r)
+        return res
+
+    def excess(i: int, idx: np.ndarray, shrunk: bool) -> np.ndarray:
+        hulls, rin, rsh = prep[i]
+        return np.min([h.distance(flat[idx]) - r for h, r in zip(hulls, rsh if shrunk else rin)], axis=0)
+
+    own_s = np.full(n, -np.inf)
+    in_paper = np.zeros(n, dtype=bool)
+    in_union = np.zeros(n, dtype=bool)
+    for i in range(len(parts)):
+        idx = np.flatnonzero(own_flat[:, i])
+        ins = inside(i, idx, True)
+        in_union[idx[ins]] = True
+        in_paper[idx[ins]] = True
+        e = np.zeros(idx.size)
+        o = np.flatnonzero(~ins)
+        if o.size:
+            e[o] = excess(i, idx[o], True)
+        own_s[idx] = np.maximum(own_s[idx], e)
+    for shrunk, flag in ((True, in_union), (False, in_paper)):
+        for i in range(len(parts)):
+            idx = np.flatnonzero(~flag)
+            if idx.size == 0:
+                break
+            flag[idx] = inside(i, idx, shrunk)
+    paper = np.zeros(n)
+    union_s = np.zeros(n)
+    for shrunk, flag, out in ((True, in_union, union_s), (False, in_paper, paper)):
+        idx = np.flatnonzero(~flag)
+        if idx.size:
+            out[idx] = np.min([excess(i, idx, shrunk) for i in range(len(parts))], axis=0)
+    shape = (T, N_POINTS)
+    return paper.reshape(shape), union_s.reshape(shape), own_s.reshape(shape)
 
 
 # ---------------------------------------------------------------------------- joint state
@@ -223,8 +582,10 @@ def _median_dimensions(track: PointTrack, usable: np.ndarray) -> HumanDimensions
 
 @dataclass
 class Tally:
-    """Counts for one (model, interval) on one recording."""
+    """Counts for one (model, interval) on one recording. ``excluded``: frames not checked per
+    reason (:data:`EXCLUSION_REASONS`); ``frames_checked + sum(excluded) = frames``."""
 
+    frames: int = 0
     frames_checked: int = 0
     frames_contained: int = 0
     points_checked: int = 0
@@ -233,11 +594,43 @@ class Tally:
     frames_contained_strict: int = 0
     points_outside_strict: int = 0
     worst_excess_strict: float = 0.0
+    frames_contained_union: int = 0
+    worst_excess_union: float = 0.0
     volume_sum_arms: float = 0.0
     volume_sum_body: float = 0.0
     volume_frames: int = 0
     volume_half_width: float = 0.0
-    errors: int = 0
+    volume_box_sq: float = 0.0
+    check_times: int = 0
+    stride: int = 1
+    excluded: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def errors(self) -> int:
+        return self.excluded.get("error", 0) + self.excluded.get("ik", 0)
+
+    def exclude(self, codes: np.ndarray) -> None:
+        for i, r in enumerate(EXCLUSION_REASONS):
+            n = int((codes == i).sum())
+            if n:
+                self.excluded[r] = self.excluded.get(r, 0) + n
+
+    def add(self, paper: np.ndarray, union_s: np.ndarray, own_s: np.ndarray) -> None:
+        """Excess arrays ``(F, T, 9)`` of ``F`` checked frames."""
+        tol = 1e-12
+        F = paper.shape[0]
+        self.frames_checked += F
+        if F == 0:
+            return
+        self.frames_contained += int((paper <= tol).all(axis=(1, 2)).sum())
+        self.frames_contained_strict += int((own_s <= tol).all(axis=(1, 2)).sum())
+        self.frames_contained_union += int((union_s <= tol).all(axis=(1, 2)).sum())
+        self.points_checked += paper.size
+        self.points_outside += int((paper > tol).sum())
+        self.points_outside_strict += int((own_s > tol).sum())
+        self.worst_excess = max(self.worst_excess, float(paper.max()))
+        self.worst_excess_strict = max(self.worst_excess_strict, float(own_s.max()))
+        self.worst_excess_union = max(self.worst_excess_union, float(union_s.max()))
 
 
 @dataclass
@@ -247,151 +640,137 @@ class RecordingResult:
     n_usable: int
     data_quality: str
     tallies: dict[tuple[str, int], Tally]
+    frame_rate: float = 100.0
+    seconds: float = 0.0
 
 
-def _pairs(track: PointTrack, valid: np.ndarray, frames: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """``(len(frames), len(offsets))``: the pair (k, k + j) can be checked -- the later frame
-    exists, all its recorded points are valid, and every point's continuity id is unchanged
-    (no lost tracking, no discontinuity in between)."""
-    N = track.times.shape[0]
-    f = frames[:, None] + offsets[None, :]
-    inr = f < N
-    fc = np.where(inr, f, frames[:, None])
-    same = (track.segment[fc] == track.segment[frames][:, None]).all(axis=2)
-    return inr & valid[fc].all(axis=2) & same
+def _truncated(rec: Recording, n: int) -> Recording:
+    return Recording(rec.times[:n], rec.points[:n], rec.valid[:n], rec.frame_rate, rec.source,
+                     _truncate_report(rec, n))
 
 
-def _offsets(rate: float, t_a: float, t_b: float) -> np.ndarray:
-    lo = math.ceil(t_a * rate - 1e-9)
-    hi = math.floor(t_b * rate + 1e-9)
-    return np.arange(lo, hi + 1)
-
-
-def check_recording(rec: Recording, cfg: ConformanceConfig,
-                    progress: Callable[[int], None] | None = None) -> RecordingResult:
-    """All models and intervals on one recording (module docstring)."""
+def check_recording(rec: Recording, cfg: ConformanceConfig, index: int = 0,
+                    progress: Callable[[float], None] | None = None) -> RecordingResult:
+    """All models and intervals on one recording (module docstring). ``index`` seeds the
+    recording's Monte Carlo stream (results do not depend on the order or the workers)."""
+    t0 = time.perf_counter()
     if cfg.max_frames is not None and rec.n_frames > cfg.max_frames:
-        from safe_traj.human.recordings.recording import Recording as _R
-
-        rec = _R(rec.times[:cfg.max_frames], rec.points[:cfg.max_frames], rec.valid[:cfg.max_frames],
-                 rec.frame_rate, rec.source, _truncate_report(rec, cfg.max_frames))
+        rec = _truncated(rec, cfg.max_frames)
     track = filter_recording(rec, cfg.kalman)
     usable = track.frame_usable()
-    frames = np.flatnonzero(usable)
+    N = rec.n_frames
     real = rec.points  # recorded (unfiltered) points are the ground truth being checked
-    rng = np.random.default_rng(cfg.seed)
+    rng = np.random.default_rng([cfg.seed, index])
     tallies: dict[tuple[str, int], Tally] = {}
-    cart = [m for m in cfg.models if m in CARTESIAN]
-    preds: dict[str, CartesianPredictor] = {}
-    for m in cart:
-        preds[m] = Iso13855Predictor() if m == "iso" else CartesianPredictor(cfg.cartesian, models=(m,), name=m)
-    exp = [m for m in cfg.models if m in EXPENSIVE]
-    exp_preds = {m: _make_expensive(m) for m in exp}
+    models = list(cfg.models)
+    cart = [m for m in models if m in CARTESIAN]
+    if cfg.baseline and cart and "still" not in cart:
+        cart.append("still")
+    preds = {m: _make_cartesian(m, cfg) for m in cart}
+    exp = [m for m in models if m in EXPENSIVE]
+    exp_preds = {m: _make_expensive(m, cfg) for m in exp}
     jmodel = HumanModel(_median_dimensions(track, usable)) if exp else None
-    est_cache: dict[int, HumanEstimate | None] = {}
+    est_cache: dict[int, HumanEstimate | str] = {}
+    # position of each frame among the usable frames: strides are over usable frames
+    upos = np.cumsum(usable) - 1
+    vol_mask = usable & (upos % cfg.volume_stride == 0)
+    exp_mask = usable & ((upos % cfg.expensive_stride == 0) | vol_mask)
+    arm_idx = [PARTS.index(p) for p in ARM_PARTS]
+    eps = hoeffding_half_width(cfg.volume_samples, cfg.volume_confidence)
+    n_steps = len(cfg.intervals) * (len(cart) + 4 * len(exp))
+    do_cs = {"acc", "vel", "pos"} <= set(cart)
     for ii, (t_a, t_b) in enumerate(cfg.intervals):
-        offs = _offsets(rec.frame_rate, t_a, t_b)
-        if offs.size == 0 or frames.size == 0:
-            for m in list(cart) + exp + (["cs"] if {"acc", "vel", "pos"} <= set(cart) else []):
-                tallies[(m, ii)] = Tally()
-            continue
-        ok = _pairs(track, rec.valid, frames, offs)  # (F, J)
-        has = ok.any(axis=1)
-        vol_frames = frames[::cfg.volume_stride]
-        cs_contained = cs_strict = None
+        times = check_times(rec.frame_rate, t_a, t_b)
+        code = _availability(rec, track, times)
+        ok = code == len(EXCLUSION_REASONS)
+        frames = np.flatnonzero(ok)
+        pts = _points_at(real, frames, times)  # (F, T, 9, 3)
+        F, T = frames.size, len(times)
+        cs_paper = cs_own = cs_union = None
+        vsel = np.flatnonzero(vol_mask[frames])
         for m in cart:
-            tl = tallies.setdefault((m, ii), Tally())
-            out = preds[m].predict_arrays(track.positions[frames], track.velocities[frames], t_a, t_b,
-                                          track.sigma * track.position_std[frames],
-                                          track.sigma * track.velocity_std[frames])
-            verts, radii = out[m]
-            thick = preds[m].part_thickness  # body thickness per part (m)
-            frame_ok = np.ones(frames.size, dtype=bool)
-            frame_ok_s = np.ones(frames.size, dtype=bool)
-            for jj, j in enumerate(offs):
-                sel = np.flatnonzero(ok[:, jj])
-                if sel.size == 0:
-                    continue
-                pts = real[frames[sel] + j]
-                V = np.ascontiguousarray(verts[sel])
-                Rr = np.ascontiguousarray(radii[sel])
-                inside, ex = contained_arrays(V, Rr, pts)
-                frame_ok[sel] &= inside.all(axis=1)
-                tl.points_checked += inside.size
-                tl.points_outside += int((~inside).sum())
-                tl.worst_excess = max(tl.worst_excess, float(ex.max()))
-                inside_s, ex_s = contained_arrays(V, np.maximum(Rr - thick, 0.0), pts)
-                frame_ok_s[sel] &= inside_s.all(axis=1)
-                tl.points_outside_strict += int((~inside_s).sum())
-                tl.worst_excess_strict = max(tl.worst_excess_strict, float(ex_s.max()))
-            tl.frames_checked += int(has.sum())
-            tl.frames_contained += int((frame_ok & has).sum())
-            tl.frames_contained_strict += int((frame_ok_s & has).sum())
-            if m in ("acc", "vel", "pos"):
-                cs_contained = frame_ok if cs_contained is None else cs_contained & frame_ok
-                cs_strict = frame_ok_s if cs_strict is None else cs_strict & frame_ok_s
-            # Table II volumes on a subsample
-            vsel = np.searchsorted(frames, vol_frames)
-            arm_idx = [PARTS.index(p) for p in ARM_PARTS]
-            for k in vsel:
-                vb, va = union_volume_arrays(verts[k], radii[k], cfg.volume_samples, cfg.volume_confidence, rng,
-                                             subset=arm_idx)
-                tl.volume_sum_arms += va.volume
-                tl.volume_sum_body += vb.volume
-                tl.volume_half_width = max(tl.volume_half_width, vb.half_width, va.half_width)
-                tl.volume_frames += 1
+            tl = tallies.setdefault((m, ii), Tally(frames=N, check_times=T))
+            tl.exclude(code)
+            if F:
+                out = preds[m].predict_arrays(track.positions[frames], track.velocities[frames], t_a, t_b,
+                                              track.sigma * track.position_std[frames],
+                                              track.sigma * track.velocity_std[frames])
+                verts, radii = next(iter(out.values()))
+                verts = np.ascontiguousarray(verts)
+                radii = np.ascontiguousarray(radii)
+                thick = preds[m].part_thickness
+                paper, union_s, own_s = cartesian_excesses(verts, radii, thick, pts)
+                paper = np.maximum(paper, 0.0)
+                tl.add(paper, union_s, own_s)
+                if m in ("acc", "vel", "pos"):
+                    fp = (paper <= 1e-12).all(axis=(1, 2))
+                    fo = (own_s <= 1e-12).all(axis=(1, 2))
+                    fu = (union_s <= 1e-12).all(axis=(1, 2))
+                    cs_paper = fp if cs_paper is None else cs_paper & fp
+                    cs_own = fo if cs_own is None else cs_own & fo
+                    cs_union = fu if cs_union is None else cs_union & fu
+                if vsel.size:
+                    vb, va, box = cartesian_union_volumes(verts[vsel], radii[vsel], cfg.volume_samples, rng, arm_idx)
+                    tl.volume_sum_arms += float(va.sum())
+                    tl.volume_sum_body += float(vb.sum())
+                    tl.volume_half_width = max(tl.volume_half_width, float(eps * box.max()))
+                    tl.volume_box_sq += float((box * box).sum())
+                    tl.volume_frames += int(vsel.size)
             if progress:
-                progress(1)
-        if cs_contained is not None:
-            tl = tallies.setdefault(("cs", ii), Tally())
-            tl.frames_checked = int(has.sum())
-            tl.frames_contained = int((cs_contained & has).sum())
-            tl.frames_contained_strict = int((cs_strict & has).sum())
+                progress(1.0 / n_steps)
+        if do_cs:
+            tl = tallies.setdefault(("cs", ii), Tally(frames=N, check_times=T))
+            tl.exclude(code)
+            tl.frames_checked = F
+            if F:
+                tl.frames_contained = int(cs_paper.sum())
+                tl.frames_contained_strict = int(cs_own.sum())
+                tl.frames_contained_union = int(cs_union.sum())
+        sub = np.flatnonzero(ok & exp_mask)
         for m in exp:
-            tl = tallies.setdefault((m, ii), Tally())
+            tl = tallies.setdefault((m, ii), Tally(frames=N, check_times=T, stride=cfg.expensive_stride))
+            c2 = code.copy()
+            c2[ok & ~exp_mask] = _R["stride"]
             pred = exp_preds[m]
-            sub = np.arange(0, frames.size, cfg.expensive_stride)
-            for fi in sub:
-                if not has[fi]:
-                    continue
-                k = int(frames[fi])
-                if k not in est_cache:
-                    try:
-                        est_cache[k] = joint_estimate(track, k, jmodel)
-                    except (SafeTrajError, np.linalg.LinAlgError, ValueError):
-                        est_cache[k] = None
-                est = est_cache[k]
+            P, U, O = [], [], []
+            for k in sub:
+                k = int(k)
+                est = est_cache.get(k)
                 if est is None:
-                    tl.errors += 1
+                    try:
+                        est = joint_estimate(track, k, jmodel)
+                    except (SafeTrajError, np.linalg.LinAlgError, ValueError) as exc:
+                        est = "ik"
+                        _ = exc
+                    est_cache[k] = est
+                if isinstance(est, str):
+                    c2[k] = _R["ik"]
                     continue
                 try:
                     vols = pred.predict(est, t_a, t_b)
                 except (SafeTrajError, ValueError, np.linalg.LinAlgError):
-                    tl.errors += 1
+                    c2[k] = _R["error"]
                     continue
-                js = offs[ok[fi]]
-                pts = real[k + js].reshape(-1, 3)
-                inside, ex = contained_volumes(vols, pts)
-                tl.frames_checked += 1
-                tl.frames_contained += int(inside.all())
-                tl.points_checked += inside.size
-                tl.points_outside += int((~inside).sum())
-                tl.worst_excess = max(tl.worst_excess, float(ex.max()))
-                shrunk = [SweptVolume(v.vertices, max(v.radius - _part_thickness(pred, v.part), 0.0)) for v in vols]
-                inside_s, ex_s = contained_volumes(shrunk, pts)
-                tl.frames_contained_strict += int(inside_s.all())
-                tl.points_outside_strict += int((~inside_s).sum())
-                tl.worst_excess_strict = max(tl.worst_excess_strict, float(ex_s.max()))
-                if fi % max(cfg.volume_stride, cfg.expensive_stride) == 0:  # Table II subsample
+                fi = int(np.searchsorted(frames, k))
+                pe, ue, oe = _volume_excesses(vols, pred, pts[fi])
+                P.append(pe)
+                U.append(ue)
+                O.append(oe)
+                if vol_mask[k]:  # Table II subsample
                     arms = [i for i, v in enumerate(vols) if v.part in ARM_PARTS]
-                    vb, va = union_volume(vols, cfg.volume_samples, cfg.volume_confidence, rng, subset=arms)
-                    tl.volume_sum_arms += va.volume
-                    tl.volume_sum_body += vb.volume
-                    tl.volume_half_width = max(tl.volume_half_width, va.half_width, vb.half_width)
+                    vb, va, hw = union_volume_fast(vols, cfg.volume_samples, cfg.volume_confidence, rng, arms)
+                    tl.volume_sum_arms += va
+                    tl.volume_sum_body += vb
+                    tl.volume_half_width = max(tl.volume_half_width, hw)
+                    tl.volume_box_sq += (hw / eps) ** 2
                     tl.volume_frames += 1
+            tl.exclude(c2)
+            if P:
+                tl.add(np.maximum(np.stack(P), 0.0), np.stack(U), np.stack(O))
             if progress:
-                progress(1)
-    return RecordingResult(rec.source, rec.n_frames, int(usable.sum()), rec.report.summary(), tallies)
+                progress(4.0 / n_steps)
+    return RecordingResult(rec.source, N, int(usable.sum()), rec.report.summary(), tallies, rec.frame_rate,
+                           time.perf_counter() - t0)
 
 
 def _truncate_report(rec: Recording, n: int):
@@ -411,6 +790,8 @@ class ConformanceResult:
     recordings: list[RecordingResult]
     unavailable: dict[str, str]
     failed: dict[str, str]
+    wall_seconds: float = 0.0
+    workers: int = 1
 
     def models(self) -> list[str]:
         seen: list[str] = []
@@ -418,31 +799,49 @@ class ConformanceResult:
             for m, _ in r.tallies:
                 if m not in seen:
                     seen.append(m)
-        order = [m for m in (*self.config.models, "cs") if m in seen]
-        return order
+        return [m for m in (*self.config.models, "cs", "still") if m in seen]
+
+    def _tallies(self, m: str, ii: int) -> list[Tally]:
+        return [r.tallies[(m, ii)] for r in self.recordings if (m, ii) in r.tallies]
+
+    def frames_note(self, m: str) -> str:
+        """Which frames a model was checked on."""
+        if m in EXPENSIVE:
+            return (f"every {self.config.expensive_stride}th usable frame and every volume frame "
+                    f"(every {self.config.volume_stride}th)")
+        return "every usable frame"
 
     def table1(self) -> list[dict[str, Any]]:
         rows = []
         for m in self.models():
             for ii, (t_a, t_b) in enumerate(self.config.intervals):
-                ts = [r.tallies[(m, ii)] for r in self.recordings if (m, ii) in r.tallies]
+                ts = self._tallies(m, ii)
                 with_frames = [t for t in ts if t.frames_checked > 0]
                 fc = sum(t.frames_checked for t in ts)
                 fk = sum(t.frames_contained for t in ts)
                 fs = sum(t.frames_contained_strict for t in ts)
+                fu = sum(t.frames_contained_union for t in ts)
+                excl = {r: sum(t.excluded.get(r, 0) for t in ts) for r in EXCLUSION_REASONS}
                 rows.append({
                     "model": m, "t_a_ms": round(t_a * 1000, 1), "t_b_ms": round(t_b * 1000, 1),
+                    "check_times": max((t.check_times for t in ts), default=0),
+                    "frames": sum(t.frames for t in ts),
                     "recordings": len(with_frames),
-                    "recordings_accounted": sum(t.frames_contained == t.frames_checked for t in with_frames),
-                    "frames_checked": fc, "frames_contained": fk,
-                    "fraction_contained": (fk / fc) if fc else float("nan"),
-                    "points_outside": sum(t.points_outside for t in ts),
-                    "worst_excess_m": max((t.worst_excess for t in ts), default=0.0),
+                    "frames_checked": fc,
                     "recordings_accounted_strict": sum(t.frames_contained_strict == t.frames_checked for t in with_frames),
                     "fraction_contained_strict": (fs / fc) if fc else float("nan"),
                     "points_outside_strict": sum(t.points_outside_strict for t in ts),
                     "worst_excess_strict_m": max((t.worst_excess_strict for t in ts), default=0.0),
-                    "errors": sum(t.errors for t in ts),
+                    "recordings_accounted_union": sum(t.frames_contained_union == t.frames_checked for t in with_frames),
+                    "fraction_contained_union": (fu / fc) if fc else float("nan"),
+                    "worst_excess_union_m": max((t.worst_excess_union for t in ts), default=0.0),
+                    "recordings_accounted": sum(t.frames_contained == t.frames_checked for t in with_frames),
+                    "frames_contained": fk,
+                    "fraction_contained": (fk / fc) if fc else float("nan"),
+                    "points_outside": sum(t.points_outside for t in ts),
+                    "worst_excess_m": max((t.worst_excess for t in ts), default=0.0),
+                    "errors": excl["ik"] + excl["error"],
+                    **{f"excluded_{r.replace(' ', '_').replace('-', '_')}": n for r, n in excl.items()},
                 })
         return rows
 
@@ -452,55 +851,137 @@ class ConformanceResult:
             if m == "cs":
                 continue
             for ii, (t_a, t_b) in enumerate(self.config.intervals):
-                ts = [r.tallies[(m, ii)] for r in self.recordings if (m, ii) in r.tallies]
+                ts = self._tallies(m, ii)
                 n = sum(t.volume_frames for t in ts)
+                # Hoeffding on all n * samples independent draws of the mean: each draw of frame f
+                # contributes [0, box_f / (samples n)], so the mean is within
+                # sqrt(ln(2/δ) Σ_f box_f² / (2 samples n²)) with probability 1 - δ
+                c = self.config
+                mean_hw = math.sqrt(math.log(2.0 / (1.0 - c.volume_confidence)) * sum(t.volume_box_sq for t in ts)
+                                    / (2.0 * c.volume_samples)) / n if n else float("nan")
                 rows.append({
                     "model": m, "t_a_ms": round(t_a * 1000, 1), "t_b_ms": round(t_b * 1000, 1),
                     "frames": n,
                     "mean_volume_arms_m3": sum(t.volume_sum_arms for t in ts) / n if n else float("nan"),
                     "mean_volume_body_m3": sum(t.volume_sum_body for t in ts) / n if n else float("nan"),
                     "max_mc_half_width_m3": max((t.volume_half_width for t in ts), default=0.0),
+                    "mean_half_width_m3": mean_hw,
                 })
         return rows
 
 
-def run_conformance(paths: Sequence[str | Path], cfg: ConformanceConfig, show_progress: bool = True) -> ConformanceResult:
-    """Read, filter, predict and check every recording (module docstring)."""
+class Progress:
+    """Progress on stderr: a bar on a terminal, a line per ``every`` (fraction) when piped."""
+
+    def __init__(self, total: float, label: str = "conformance", every: float = 0.02, stream: Any = None) -> None:
+        self.total = max(float(total), 1e-12)
+        self.done = 0.0
+        self.label = label
+        self.every = every
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+        self._last = -1.0
+
+    def update(self, amount: float, note: str = "") -> None:
+        self.done = min(self.total, self.done + amount)
+        frac = self.done / self.total
+        if not self.tty and frac - self._last < self.every and frac < 1.0:
+            return
+        self._last = frac
+        el = time.perf_counter() - self.t0
+        eta = el / frac * (1.0 - frac) if frac > 0 else float("nan")
+        msg = f"{self.label}: {100 * frac:5.1f} % | {el:6.0f} s elapsed, ~{eta:4.0f} s left {note}"
+        if self.tty:
+            self.stream.write("\r" + msg[:120].ljust(120))
+            if frac >= 1.0:
+                self.stream.write("\n")
+        else:
+            self.stream.write(msg + "\n")
+        self.stream.flush()
+
+
+def single_thread_blas() -> bool:
+    """Limit numpy's OpenBLAS to one thread (the kernels here are many small products, for
+    which BLAS threads only contend with the worker processes for the cores); True if done."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as fh:
+            libs = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ln.split()[-1].startswith("/")})
+    except OSError:
+        return False
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads"):
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn(1)
+                return True
+    return False
+
+
+def _worker(job: tuple[int, str, ConformanceConfig]) -> tuple[int, str, RecordingResult | str]:
+    index, path, cfg = job
+    single_thread_blas()
+    try:
+        rec = read_recording(path)
+    except ConfigurationError as exc:
+        return index, path, str(exc)
+    return index, path, check_recording(rec, cfg, index)
+
+
+def run_conformance(paths: Sequence[str | Path], cfg: ConformanceConfig, show_progress: bool = True,
+                    workers: int = 1) -> ConformanceResult:
+    """Read, filter, predict and check every recording (module docstring); ``workers`` > 1
+    checks recordings in that many processes (results identical: each recording has its own
+    random stream)."""
+    t0 = time.perf_counter()
     avail = available_models()
     unknown = [m for m in cfg.models if m not in avail]
     if unknown:
         raise ConfigurationError(f"unknown models {unknown} (known: {sorted(avail)})")
+    if int(workers) < 1:
+        raise ConfigurationError(f"workers must be >= 1, got {workers!r}")
     unavailable = {m: str(avail[m]) for m in cfg.models if avail[m] is not None}
     models = tuple(m for m in cfg.models if avail[m] is None)
     if not models:
         raise ConfigurationError(f"none of the selected models is available: {unavailable}")
-    run_cfg = ConformanceConfig(**{**cfg.__dict__, "models": models})
+    run_cfg = replace(cfg, models=models)
     files = find_recordings(paths)
-    steps = len(files) * len(run_cfg.intervals) * len(models)
-    bar = None
-    if show_progress:
-        try:
-            from tqdm import tqdm
-
-            bar = tqdm(total=steps, unit="check", desc="conformance")
-        except ImportError:  # progress is optional
-            bar = None
-    results: list[RecordingResult] = []
+    sizes = [max(f.stat().st_size, 1) for f in files]
+    bar = Progress(sum(sizes)) if show_progress else None
+    results: dict[int, RecordingResult] = {}
     failed: dict[str, str] = {}
-    for f in files:
+    jobs = [(i, str(f), run_cfg) for i, f in enumerate(files)]
+
+    def take(index: int, path: str, out: RecordingResult | str) -> None:
+        if isinstance(out, str):
+            failed[path] = out
+        else:
+            results[index] = out
         if bar is not None:
-            bar.set_postfix_str(f"{f.parent.name}/{f.name}")
-        try:
-            rec = read_recording(f)
-        except ConfigurationError as exc:
-            failed[str(f)] = str(exc)
-            if bar is not None:
-                bar.update(len(run_cfg.intervals) * len(models))
-            continue
-        results.append(check_recording(rec, run_cfg, bar.update if bar is not None else None))
-    if bar is not None:
-        bar.close()
-    return ConformanceResult(run_cfg, results, unavailable, failed)
+            p = Path(path)
+            bar.update(sizes[index], f"{p.parent.name}/{p.name}")
+
+    if workers == 1 or len(jobs) == 1:
+        for job in jobs:
+            take(*_worker(job))
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        import multiprocessing as mp
+
+        # biggest first so that the last job is short
+        order = sorted(jobs, key=lambda j: -sizes[j[0]])
+        with ProcessPoolExecutor(max_workers=int(workers), mp_context=mp.get_context("fork")) as pool:
+            futs = [pool.submit(_worker, j) for j in order]
+            for fut in as_completed(futs):
+                take(*fut.result())
+    recs = [results[i] for i in sorted(results)]
+    return ConformanceResult(run_cfg, recs, unavailable, failed, time.perf_counter() - t0, int(workers))
 
 
 # ---------------------------------------------------------------------------- outputs
@@ -524,62 +1005,95 @@ def _intervals_label(t_a: float, t_b: float) -> str:
     return f"[{t_a:.1f}, {t_b:.1f}]"
 
 
+def _grid(res: ConformanceResult, rows: list[dict[str, Any]], models: list[str],
+          cell: Callable[[dict[str, Any]], str]) -> list[str]:
+    ivs = [(round(a * 1000, 1), round(b * 1000, 1)) for a, b in res.config.intervals]
+    out = ["| model | frames checked | " + " | ".join(f"{_intervals_label(a, b)} ms" for a, b in ivs) + " |",
+           "|---|---|" + "---|" * len(ivs)]
+    for m in models:
+        cells = []
+        for a, b in ivs:
+            r = next(x for x in rows if x["model"] == m and (x["t_a_ms"], x["t_b_ms"]) == (a, b))
+            cells.append(cell(r) if r["frames_checked"] else "no frames")
+        out.append(f"| {m} | {res.frames_note(m) if m != 'cs' else 'every usable frame'} | " + " | ".join(cells) + " |")
+    return out
+
+
 def table1_markdown(res: ConformanceResult) -> str:
     rows = res.table1()
-    ivs = sorted({(r["t_a_ms"], r["t_b_ms"]) for r in rows})
-    out = ["# Table I: conformance (recordings fully accounted for; fraction of frames contained)", "",
-           "| model | " + " | ".join(f"{_intervals_label(a, b)} ms" for a, b in ivs) + " |",
-           "|---|" + "---|" * len(ivs)]
-    for m in res.models():
-        cells = []
-        for a, b in ivs:
-            r = next(x for x in rows if x["model"] == m and (x["t_a_ms"], x["t_b_ms"]) == (a, b))
-            frac = r["fraction_contained"]
-            cells.append(f"{r['recordings_accounted']}/{r['recordings']} rec, "
-                         + (f"{100 * frac:.3f} % of {r['frames_checked']} frames" if r["frames_checked"] else "no frames")
-                         + (f", worst {1000 * r['worst_excess_m']:.0f} mm outside" if r["points_outside"] else ""))
-        out.append(f"| {m} | " + " | ".join(cells) + " |")
-    out += ["", "## Strict: skeleton points inside the volumes shrunk by the body thickness", "",
-            "(each point against the motion model's own reachable set; the table above, like Pereira, lets a",
-            "point lie anywhere in the inflated body volumes, which hides up to the arm/hand radius of error)", "",
-            "| model | " + " | ".join(f"{_intervals_label(a, b)} ms" for a, b in ivs) + " |",
-            "|---|" + "---|" * len(ivs)]
-    for m in res.models():
-        cells = []
-        for a, b in ivs:
-            r = next(x for x in rows if x["model"] == m and (x["t_a_ms"], x["t_b_ms"]) == (a, b))
-            frac = r["fraction_contained_strict"]
-            cells.append(f"{r['recordings_accounted_strict']}/{r['recordings']} rec, "
-                         + (f"{100 * frac:.3f} %" if r["frames_checked"] else "no frames")
-                         + (f", worst {1000 * r['worst_excess_strict_m']:.0f} mm outside"
-                            if r["points_outside_strict"] else ""))
-        out.append(f"| {m} | " + " | ".join(cells) + " |")
+    models = [m for m in res.models() if m != "still"]
+    cfg = res.config
+
+    def own(r: dict[str, Any]) -> str:
+        return (f"{r['recordings_accounted_strict']}/{r['recordings']} rec, {100 * r['fraction_contained_strict']:.3f} %"
+                f" of {r['frames_checked']}"
+                + (f", worst {1000 * r['worst_excess_strict_m']:.0f} mm" if r["points_outside_strict"] else ""))
+
+    def union(r: dict[str, Any]) -> str:
+        return (f"{r['recordings_accounted_union']}/{r['recordings']} rec, {100 * r['fraction_contained_union']:.3f} %"
+                + (f", worst {1000 * r['worst_excess_union_m']:.0f} mm" if r["fraction_contained_union"] < 1 else ""))
+
+    def paper(r: dict[str, Any]) -> str:
+        return (f"{r['recordings_accounted']}/{r['recordings']} rec, {100 * r['fraction_contained']:.3f} %"
+                + (f", worst {1000 * r['worst_excess_m']:.0f} mm" if r["points_outside"] else ""))
+
+    times = ", ".join(f"{_intervals_label(1000 * a, 1000 * b)} ms: "
+                      f"{max((x['check_times'] for x in rows if x['t_a_ms'] == round(1000 * a, 1) and x['t_b_ms'] == round(1000 * b, 1)), default=0)}"
+                      for a, b in cfg.intervals)
+    out = ["# Table I: conformance (recordings fully accounted for; fraction of checked frames contained)", "",
+           f"Preset: {cfg.preset_name} (Cartesian: {cfg.cartesian.source}). Check times per frame "
+           f"(both interval edges, interpolated when not a frame time, and every frame inside): {times}.", "",
+           "## Own set (strict): every skeleton point inside the volume of each body part it belongs to, "
+           "shrunk by that part's thickness", ""]
+    out += _grid(res, rows, models, own)
+    out += ["", "## Union of the shrunk volumes (extra: a point may lie in any part's set)", ""]
+    out += _grid(res, rows, models, union)
+    out += ["", "## Paper-style: points inside the union of the inflated body volumes (Pereira & Althoff)", "",
+            "Vacuous at the paper's horizons: `still` predicts no motion at all (v_max = a_max = 0, the current "
+            "body inflated by the error bounds) and scores the fraction in its row; a point passes whenever it "
+            "moved less than its part's thickness (arm 0.1 m, hand 0.205 m).", ""]
+    out += _grid(res, rows, res.models(), paper)
+    out += ["", "## Frames not checked, per reason (summed over recordings; frames = checked + excluded)", "",
+            "| model | interval (ms) | frames | checked | " + " | ".join(EXCLUSION_REASONS) + " |",
+            "|---|---|---|---|" + "---|" * len(EXCLUSION_REASONS)]
+    for r in rows:
+        if r["model"] in ("cs", "still"):
+            continue
+        ex = [str(r[f"excluded_{k.replace(' ', '_').replace('-', '_')}"]) for k in EXCLUSION_REASONS]
+        out.append(f"| {r['model']} | {_intervals_label(r['t_a_ms'], r['t_b_ms'])} | {r['frames']} | "
+                   f"{r['frames_checked']} | " + " | ".join(ex) + " |")
     if res.unavailable:
         out += ["", "Unavailable models: " + "; ".join(f"{k}: {v}" for k, v in res.unavailable.items())]
     if res.failed:
         out += ["", "Recordings that could not be read: " + "; ".join(f"{k}: {v}" for k, v in res.failed.items())]
-    out += ["", "Data quality per recording:", ""] + [f"- `{r.source}`: {r.data_quality}; {r.n_usable} usable frames"
-                                                     for r in res.recordings]
+    out += ["", f"Wall time {res.wall_seconds:.0f} s with {res.workers} worker(s); {len(res.recordings)} recordings.",
+            "", "Data quality per recording:", ""]
+    out += [f"- `{r.source}`: {r.data_quality}; {r.n_usable} usable frames; {r.seconds:.0f} s" for r in res.recordings]
     return "\n".join(out) + "\n"
 
 
 def table2_markdown(res: ConformanceResult) -> str:
     rows = res.table2()
-    ivs = sorted({(r["t_a_ms"], r["t_b_ms"]) for r in rows})
     models = [m for m in res.models() if m != "cs"]
     hw = max((r["max_mc_half_width_m3"] for r in rows), default=0.0)
+    mhw = max((r["mean_half_width_m3"] for r in rows if r["frames"]), default=0.0)
     out = ["# Table II: mean occupancy volume (m³), both arms / whole body", "",
+           f"Every {res.config.volume_stride}th usable frame (joint-space models: of those with a prediction); "
            f"Monte Carlo, {res.config.volume_samples} samples per frame; each frame's estimate is within "
            f"{100 * hoeffding_half_width(res.config.volume_samples, res.config.volume_confidence):.2f} % of its "
            f"bounding box (at most {hw:.4f} m³) with probability {res.config.volume_confidence} (Hoeffding); "
-           "the means average many such frames.", "",
+           f"each mean, from all its frames' independent samples, within {mhw:.4f} m³ (worst table entry; "
+           "`mean_half_width_m3` per entry in table2.csv).", "",
            "| interval (ms) | " + " | ".join(models) + " |", "|---|" + "---|" * len(models)]
-    for a, b in ivs:
+    for a, b in res.config.intervals:
+        a, b = round(a * 1000, 1), round(b * 1000, 1)
         cells = []
         for m in models:
             r = next(x for x in rows if x["model"] == m and (x["t_a_ms"], x["t_b_ms"]) == (a, b))
             cells.append(f"{r['mean_volume_arms_m3']:.3f} / {r['mean_volume_body_m3']:.3f}" if r["frames"] else "n/a")
         out.append(f"| {_intervals_label(a, b)} | " + " | ".join(cells) + " |")
+    out += ["", "Frames per mean: " + ", ".join(
+        f"{m} {max((r['frames'] for r in rows if r['model'] == m), default=0)}" for m in models)]
     return "\n".join(out) + "\n"
 
 
@@ -593,14 +1107,14 @@ def plot(res: ConformanceResult, path: Path) -> None:
     t1, t2 = res.table1(), res.table2()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for m in res.models():
-        pts = sorted((r["t_b_ms"], r["fraction_contained"]) for r in t1 if r["model"] == m and r["frames_checked"])
+        pts = sorted((r["t_b_ms"], r["fraction_contained_strict"]) for r in t1 if r["model"] == m and r["frames_checked"])
         if pts:
             ax1.plot(*zip(*pts), marker="o", label=m)
         vs = sorted((r["t_b_ms"], r["mean_volume_arms_m3"]) for r in t2 if r["model"] == m and r["frames"])
         if vs:
             ax2.plot(*zip(*vs), marker="o", label=m)
     ax1.set_xlabel("t_b (ms)")
-    ax1.set_ylabel("fraction of frames contained")
+    ax1.set_ylabel("fraction of frames contained (own set, strict)")
     ax1.set_xscale("log")
     ax1.grid(True, alpha=0.3)
     ax1.legend()
@@ -631,7 +1145,12 @@ def write_outputs(res: ConformanceResult, out_dir: Path, make_plot: bool = True)
     _atomic_write(files["table2_md"], table2_markdown(res))
     summary = {
         "models": res.models(), "intervals_s": [list(i) for i in res.config.intervals],
-        "cartesian_preset": res.config.cartesian.source, "unavailable": res.unavailable, "failed": res.failed,
+        "check_times": {f"{a}:{b}": check_times(r.frame_rate, a, b) for a, b in res.config.intervals
+                        for r in res.recordings[:1]},
+        "frames_checked": {m: res.frames_note(m) for m in res.models()},
+        "volume_stride": res.config.volume_stride, "expensive_stride": res.config.expensive_stride,
+        "wall_seconds": res.wall_seconds, "workers": res.workers,
+        "preset": res.config.preset_name, "cartesian_preset": res.config.cartesian.source, "unavailable": res.unavailable, "failed": res.failed,
         "recordings": [{"source": r.source, "frames": r.n_frames, "usable": r.n_usable, "quality": r.data_quality}
                        for r in res.recordings],
         "table1": res.table1(), "table2": res.table2(),

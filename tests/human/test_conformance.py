@@ -14,7 +14,7 @@ from safe_traj.human.estimation_offline import KalmanParameters
 from safe_traj.human.occupancy.cartesian import CartesianParameters
 from tests.human.test_recordings import IDX, smooth_motion, write_vicon
 
-FAST = dict(volume_samples=2000, volume_stride=40)
+FAST = dict(volume_samples=2000, volume_stride=40, baseline=False)
 
 
 @pytest.fixture()
@@ -38,7 +38,7 @@ def test_admissible_motion_is_fully_contained(recording, tmp_path):
     assert len(res.recordings) == 1 and not res.failed
     for m in ("acc", "vel", "pos", "iso", "cs"):
         for r in _rows(res, m):
-            assert r["frames_checked"] > 150, r
+            assert r["frames_checked"] > (100 if r["t_b_ms"] > 300 else 150), r
             assert r["fraction_contained"] == 1.0 and r["recordings_accounted"] == 1, r
     # volumes grow with the horizon for the velocity and acceleration models
     for m in ("acc", "vel"):
@@ -71,9 +71,17 @@ def test_the_glitch_and_the_gap_are_excluded_not_counted(recording):
     res = C.run_conformance([recording], cfg, show_progress=False)
     r = _rows(res, "vel")[0]
     assert r["fraction_contained"] == 1.0  # the 0.3 m glitch would fail if it were used
-    # frames around the glitch and the gap (and the filter warm-ups after them) are not checked
+    # every frame is either checked or excluded with its reason: the glitch frame, the 4-frame
+    # gap, the filter warm-ups (start, after the glitch, after the gap), the 5 frames whose
+    # [0, 50] ms check times reach the glitch / the gap, and the last 5 frames (interval past the end)
     w = KalmanParameters().warmup - 1  # frames before a (re)started filter is usable
-    assert r["frames_checked"] == rec.n_frames - w - (1 + w) - (4 + w)
+    expect = {"untracked": 4, "glitch": 1, "warm-up": 3 * w, "later glitch": 5, "later untracked": 5, "end": 5}
+    for reason in C.EXCLUSION_REASONS:
+        assert r[f"excluded_{reason.replace(' ', '_').replace('-', '_')}"] == expect.get(reason, 0), reason
+    assert r["frames_checked"] == rec.n_frames - sum(expect.values())
+    assert r["frames"] == rec.n_frames
+    md = C.table1_markdown(res)
+    assert "Frames not checked, per reason" in md and "later untracked" in md
 
 
 def test_unavailable_models_are_reported_not_fatal(recording, monkeypatch):
@@ -98,6 +106,9 @@ def test_joint_space_models_run_on_a_recording(recording):
     for m in ("ragaglia", "js"):
         r = _rows(res, m)[0]
         assert r["frames_checked"] >= 3 and r["errors"] == 0
+        # stride-skipped frames are counted, not silently dropped
+        assert r["excluded_stride"] > 0
+        assert r["frames_checked"] + sum(r[k] for k in r if k.startswith("excluded_")) == r["frames"]
 
 
 def test_cli(recording, tmp_path, capsys):
