@@ -192,7 +192,7 @@ def check_times(rate: float, t_a: float, t_b: float) -> list[tuple[int, int, flo
         out.append((j0, j0, 0.0) if w < 1e-6 else (j0, j0 + 1, w))
 
     lo, hi = t_a * rate, t_b * rate
-    edge(lo + 0.0)
+    edge(lo)
     first = math.floor(lo + 1e-6) + 1
     last = math.ceil(hi - 1e-6) - 1
     out += [(j, j, 0.0) for j in range(first, last + 1)]
