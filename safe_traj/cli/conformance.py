@@ -20,22 +20,31 @@ from safe_traj.errors import ConfigurationError
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("paths", nargs="+", metavar="PATH", help="recordings (.csv Vicon Objects, .bvh) or directories")
     parser.add_argument("--models", default="ragaglia,acc,vel,pos,iso,js",
-                        help="comma-separated: acc, vel, pos, iso, ragaglia, ragaglia_pos, js (default: %(default)s)")
+                        help="comma-separated: acc, vel, pos, iso, still, ragaglia, ragaglia_pos, js (default: %(default)s)")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--preset", default="pereira2017",
-                        help="Cartesian parameters: pereira2017 or a TOML written by `safe-traj fit` (default: %(default)s)")
+                        help="bounds for EVERY model: pereira2017 (Cartesian; Table 1 for ragaglia, defaults for js), "
+                             "iso13855, or a TOML written by `safe-traj fit` (default: %(default)s)")
     parser.add_argument("--intervals", default=None,
                         help="override intervals, ms, e.g. '8.3:16.7,25:33.3' (default: the paper's four and [0, 377])")
-    parser.add_argument("--expensive-stride", type=int, default=20,
-                        help="evaluate ragaglia/js on every N-th usable frame (default: %(default)s)")
-    parser.add_argument("--volume-stride", type=int, default=50,
+    parser.add_argument("--expensive-stride", type=int, default=10,
+                        help="check ragaglia/ragaglia_pos/js on every N-th usable frame (and every volume frame); "
+                             "Cartesian models are checked on every usable frame (default: %(default)s)")
+    parser.add_argument("--volume-stride", type=int, default=100,
                         help="Table II volumes on every N-th usable frame (default: %(default)s)")
-    parser.add_argument("--volume-samples", type=int, default=20_000,
+    parser.add_argument("--volume-samples", type=int, default=5_000,
                         help="Monte Carlo samples per volume (default: %(default)s)")
+    parser.add_argument("--bvh-scale", type=float, default=None,
+                        help="metres per BVH file unit (default: inferred from the skeleton's arm length)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes checking recordings in parallel (default: %(default)s)")
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="skip the `still` baseline (v_max = a_max = 0) that shows the paper-style check's vacuity")
     parser.add_argument("--max-frames", type=int, default=None, help="only the first N frames of each recording")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-plot", action="store_true", help="skip conformance.png")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true", help="no progress (otherwise on stderr: a bar on a terminal, "
+                                                            "a line per 2 % when piped)")
 
 
 def _parse_intervals(text: str) -> tuple[tuple[float, float], ...]:
@@ -50,20 +59,26 @@ def _parse_intervals(text: str) -> tuple[tuple[float, float], ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from safe_traj.experiment.conformance import ConformanceConfig, run_conformance, write_outputs
-    from safe_traj.human.occupancy.cartesian import CartesianParameters
+    from safe_traj.experiment.conformance import (
+        ConformanceConfig, run_conformance, single_thread_blas, table1_markdown, table2_markdown, write_outputs,
+    )
+    from safe_traj.experiment.fit import load_preset
 
     models = tuple(m.strip() for m in args.models.split(",") if m.strip())
     kw = {}
     if args.intervals:
         kw["intervals"] = _parse_intervals(args.intervals)
-    cfg = ConformanceConfig(models=models, cartesian=CartesianParameters.preset(args.preset),
+    preset = load_preset(args.preset)
+    cfg = ConformanceConfig(models=models, cartesian=preset.cartesian, ragaglia=preset.ragaglia,
+                            joint_space=preset.joint_space, preset_name=preset.name,
                             expensive_stride=args.expensive_stride, volume_stride=args.volume_stride,
-                            volume_samples=args.volume_samples, max_frames=args.max_frames, seed=args.seed, **kw)
-    res = run_conformance(args.paths, cfg, show_progress=not args.quiet)
+                            volume_samples=args.volume_samples, max_frames=args.max_frames, seed=args.seed,
+                            baseline=not args.no_baseline, bvh_scale=args.bvh_scale, **kw)
+    single_thread_blas()
+    res = run_conformance(args.paths, cfg, show_progress=not args.quiet, workers=args.workers)
+    if not res.recordings and res.failed:
+        raise ConfigurationError("; ".join(f"{k}: {v}" for k, v in res.failed.items()))
     files = write_outputs(res, args.out, make_plot=not args.no_plot)
-    from safe_traj.experiment.conformance import table1_markdown, table2_markdown
-
     print(table1_markdown(res).split("\nData quality")[0])
     print(table2_markdown(res))
     for m, why in res.unavailable.items():

@@ -128,6 +128,7 @@ class ConformanceConfig:
     seed: int = 0
     baseline: bool = True
     preset_name: str = "pereira2017"
+    bvh_scale: float | None = None
 
     def __post_init__(self) -> None:
         for a, b in self.intervals:
@@ -928,7 +929,7 @@ def _worker(job: tuple[int, str, ConformanceConfig]) -> tuple[int, str, Recordin
     index, path, cfg = job
     single_thread_blas()
     try:
-        rec = read_recording(path)
+        rec = read_recording(path, bvh_scale=cfg.bvh_scale)
     except ConfigurationError as exc:
         return index, path, str(exc)
     return index, path, check_recording(rec, cfg, index)

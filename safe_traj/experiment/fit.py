@@ -11,9 +11,25 @@ with ``q = 0.999`` and ``margin = 1.5`` by default (both written into the preset
 values describe the recorded tasks only: a bound fitted on slow collaborative tasks does not
 cover reflex or sport motion. The raw maxima are written alongside so the margin can be judged.
 
-Joint-rate bounds (``alpha1..alpha4`` of both arms, pooled per DOF) come from the closed-form IK
-of the filtered points and ``pdot = J⁺ ẋ``; joint accelerations from finite differences of
-``pdot``; both as margin × quantiles ``1 - q`` and ``q`` (signed).
+Joint-rate bounds come from the closed-form IK of the filtered points and ``pdot = J⁺ ẋ``
+(Pereira's appendix), joint accelerations from finite differences of ``pdot`` over consecutive
+usable frames; both as margin × the signed quantiles ``1 - q`` and ``q`` (widened to contain 0).
+One preset serves every predictor:
+
+- ``[cartesian]``: per-point v_max / a_max (Γ_ACC, Γ_VEL, Γ_POS; loaded by
+  :meth:`CartesianParameters.from_toml`);
+- ``[ragaglia.<dof>]``: the human model's velocity and acceleration bounds of every DOF for
+  ``ragaglia`` / ``ragaglia_pos`` -- walking speeds ``x`` (forward, signed: backward steps give
+  ``vel_min < 0``), ``y`` (lateral) in the body frame, ``theta``, ``rho``, and each arm joint
+  (``r1..r4`` and ``l1..l4``, left and right pooled per ``alpha_i``); positions keep Table 1 and
+  its shoulder coupling (eq. 34), which are anatomical, not fitted;
+- ``[joint_space]``: the ``js`` predictor's ``alpha1..alpha4`` velocity/acceleration bounds
+  (the same pooled fits), ``shoulder_acc_max`` (a_S,max: the shoulders' fitted Cartesian
+  acceleration bound) and ``frame_angular_acc_max`` (u_max: margin × quantile of
+  ``|(θ̈, ρ̈)|``).
+
+:func:`load_preset` reads any of them (``pereira2017``, ``iso13855`` or a TOML) into the
+parameters of every predictor.
 """
 
 from __future__ import annotations
@@ -28,11 +44,13 @@ import numpy as np
 
 from safe_traj.errors import ConfigurationError, SafeTrajError
 from safe_traj.human.estimation_offline import KalmanParameters, filter_recording
-from safe_traj.human.model import DOF_NAMES, L1, L2, L3, L4, N_DOF, N_POINTS, POINTS, R1, R2, R3, R4, HumanModel
+from safe_traj.human.model import (
+    DOF_NAMES, L1, L2, L3, L4, N_DOF, N_POINTS, POINTS, R1, R2, R3, R4, RHO, THETA, X, Y, HumanModel,
+)
 from safe_traj.human.occupancy.cartesian import CartesianParameters, PointLimits
 from safe_traj.human.recordings import find_recordings, read_recording
 
-__all__ = ["FitConfig", "FitResult", "fit_recordings", "write_preset", "load_joint_bounds"]
+__all__ = ["FitConfig", "FitResult", "Preset", "fit_recordings", "write_preset", "load_joint_bounds", "load_preset"]
 
 #: arm DOFs pooled per alpha_i: (right, left)
 ARM_DOFS = {"alpha1": (R1, L1), "alpha2": (R2, L2), "alpha3": (R3, L3), "alpha4": (R4, L4)}
@@ -50,6 +68,7 @@ class FitConfig:
     joint_stride: int = 5
     kalman: KalmanParameters = field(default_factory=KalmanParameters)
     max_frames: int | None = None
+    bvh_scale: float | None = None
 
     def __post_init__(self) -> None:
         if not (0.5 < self.quantile <= 1.0):
@@ -72,6 +91,8 @@ class FitResult:
     recordings: list[str]
     joint: dict[str, dict[str, float]] | None = None
     joint_samples: int = 0
+    dofs: dict[str, dict[str, float]] | None = None
+    frame_angular_acc: float | None = None
 
 
 def fit_recordings(paths: Sequence[str | Path], cfg: FitConfig | None = None) -> FitResult:
@@ -84,7 +105,7 @@ def fit_recordings(paths: Sequence[str | Path], cfg: FitConfig | None = None) ->
     ja: list[np.ndarray] = []
     used: list[str] = []
     for f in files:
-        rec = read_recording(f)
+        rec = read_recording(f, bvh_scale=cfg.bvh_scale)
         if cfg.max_frames is not None:
             from safe_traj.experiment.conformance import _truncate_report
             from safe_traj.human.recordings import Recording
@@ -116,26 +137,47 @@ def fit_recordings(paths: Sequence[str | Path], cfg: FitConfig | None = None) ->
         lims[p] = PointLimits(cfg.margin * sq[p], cfg.margin * aq[p])
     base = CartesianParameters.pereira2017()
     params = base._replace(**lims, source=f"safe-traj fit: q={q}, margin={cfg.margin}, {len(used)} recordings")
-    joint = None
+    joint = dofs = None
+    u_max = None
     nj = 0
     if cfg.joint and jv:
         V = np.concatenate(jv)
         A = np.concatenate(ja)
         nj = int(V.shape[0])
-        joint = {}
         if nj:
-            for name, dofs in ARM_DOFS.items():
-                v = V[:, list(dofs)].reshape(-1)
-                a = A[:, list(dofs)].reshape(-1)
-                v, a = v[np.isfinite(v)], a[np.isfinite(a)]
-                joint[name] = {
-                    "vel_min": cfg.margin * min(float(np.quantile(v, 1 - q)), 0.0),
-                    "vel_max": cfg.margin * max(float(np.quantile(v, q)), 0.0),
-                    "acc_min": cfg.margin * min(float(np.quantile(a, 1 - q)), 0.0),
-                    "acc_max": cfg.margin * max(float(np.quantile(a, q)), 0.0),
-                    "vel_abs_max": float(np.abs(v).max()), "acc_abs_max": float(np.abs(a).max()),
-                }
-    return FitResult(cfg, params, sq, aq, smax, amax, ns, used, joint, nj)
+            joint = {name: _signed_bounds(V[:, list(d)].reshape(-1), A[:, list(d)].reshape(-1), q, cfg.margin)
+                     for name, d in ARM_DOFS.items()}
+            dofs = {}
+            for i, name in enumerate(DOF_NAMES):
+                arm = next((a for a, d in ARM_DOFS.items() if i in d), None)
+                dofs[name] = joint[arm] if arm else _signed_bounds(V[:, i], A[:, i], q, cfg.margin)
+            w = np.hypot(A[:, THETA], A[:, RHO])
+            w = w[np.isfinite(w)]
+            u_max = cfg.margin * float(np.quantile(w, q)) if w.size else None
+    return FitResult(cfg, params, sq, aq, smax, amax, ns, used, joint, nj, dofs, u_max)
+
+
+def _signed_bounds(v: np.ndarray, a: np.ndarray, q: float, margin: float) -> dict[str, float]:
+    """margin × the signed quantiles 1 - q and q of velocities ``v`` and accelerations ``a``,
+    widened to contain 0, plus the raw absolute maxima."""
+    v, a = v[np.isfinite(v)], a[np.isfinite(a)]
+    return {
+        "vel_min": margin * min(float(np.quantile(v, 1 - q)), 0.0),
+        "vel_max": margin * max(float(np.quantile(v, q)), 0.0),
+        "acc_min": margin * min(float(np.quantile(a, 1 - q)), 0.0),
+        "acc_max": margin * max(float(np.quantile(a, q)), 0.0),
+        "vel_abs_max": float(np.abs(v).max()), "acc_abs_max": float(np.abs(a).max()),
+    }
+
+
+def _body_frame(pd: np.ndarray, theta: float) -> np.ndarray:
+    """``pdot`` with the base velocity (x, y) expressed in the body frame (forward, lateral),
+    as Ragaglia's walking bounds are."""
+    out = pd.copy()
+    c, s_ = np.cos(theta), np.sin(theta)
+    out[X] = c * pd[X] + s_ * pd[Y]
+    out[Y] = -s_ * pd[X] + c * pd[Y]
+    return out
 
 
 def _joint_rates(tr: Any, stride: int) -> tuple[np.ndarray, np.ndarray]:
@@ -157,7 +199,7 @@ def _joint_rates(tr: Any, stride: int) -> tuple[np.ndarray, np.ndarray]:
             for kk in (k, k + 1):
                 p, _ = inverse_kinematics(tr.positions[kk])
                 J = model.point_jacobians(p).reshape(3 * N_POINTS, N_DOF)
-                pd.append(np.linalg.lstsq(J, tr.velocities[kk].reshape(-1), rcond=None)[0])
+                pd.append(_body_frame(np.linalg.lstsq(J, tr.velocities[kk].reshape(-1), rcond=None)[0], p[THETA]))
         except (SafeTrajError, np.linalg.LinAlgError, ValueError):
             continue
         vs.append(pd[0])
@@ -179,9 +221,21 @@ def preset_toml(res: FitResult) -> str:
         out += [f"[fit.points.{p}]", f"samples = {res.samples[p]}",
                 f"speed_quantile = {res.speed_quantile[p]!r}", f"speed_max = {res.speed_max[p]!r}",
                 f"accel_quantile = {res.accel_quantile[p]!r}", f"accel_max = {res.accel_max[p]!r}", ""]
+    if res.dofs:
+        out += ["# Ragaglia's human model: velocity/acceleration bounds per DOF (x, y body frame, m/s;",
+                "# angles rad/s); positions and the shoulder coupling stay Table 1's."]
+        for name, b in res.dofs.items():
+            out += [f"[ragaglia.{name}]"] + [f"{k} = {b[k]!r}" for k in ("vel_min", "vel_max", "acc_min", "acc_max")]
+            out += [f"# raw |vel| max {b['vel_abs_max']:.4g}, |acc| max {b['acc_abs_max']:.4g}", ""]
     if res.joint:
+        sh = max(res.params.r_shoulder.a_max, res.params.l_shoulder.a_max)
+        out += ["[joint_space]", f"shoulder_acc_max = {sh!r}"]
+        if res.frame_angular_acc is not None:
+            out.append(f"frame_angular_acc_max = {res.frame_angular_acc!r}")
+        out.append("")
         for name, b in res.joint.items():
-            out += [f"[joint.{name}]"] + [f"{k} = {v!r}" for k, v in b.items()] + [""]
+            out += [f"[joint_space.{name}]"] + [f"{k} = {b[k]!r}" for k in ("vel_min", "vel_max", "acc_min", "acc_max")]
+            out += [f"# raw |vel| max {b['vel_abs_max']:.4g}, |acc| max {b['acc_abs_max']:.4g}", ""]
     return "\n".join(out)
 
 
@@ -192,21 +246,106 @@ def write_preset(res: FitResult, path: str | Path) -> Path:
     return write_text_atomic(path, preset_toml(res))
 
 
-def load_joint_bounds(path: str | Path) -> dict[str, dict[str, float]]:
-    """The ``[joint]`` tables of a fitted preset (rad/s, rad/s²): ``{alpha_i: {vel_min, ...}}``."""
+def _read_toml(path: str | Path) -> dict[str, Any]:
     import tomllib
 
     try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (FileNotFoundError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigurationError(f"preset {str(path)!r}: {exc}") from None
-    joint = data.get("joint", {})
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigurationError(f"preset file {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"preset file {str(path)!r}: invalid TOML ({exc})") from None
+
+
+def load_joint_bounds(path: str | Path) -> dict[str, dict[str, float]]:
+    """The ``[joint_space.alpha_i]`` tables of a fitted preset (rad/s, rad/s²):
+    ``{alpha_i: {vel_min, ...}}`` (an older preset's ``[joint]`` tables are read too)."""
+    data = _read_toml(path)
+    js = data.get("joint_space", data.get("joint", {}))
+    joint = {k: v for k, v in js.items() if isinstance(v, dict)}
     for name, b in joint.items():
         if name not in ARM_DOFS:
             raise ConfigurationError(f"preset {str(path)!r}: unknown joint table {name!r}")
         if not (b.get("vel_min", 0) <= 0 <= b.get("vel_max", 0) and b.get("acc_min", 0) <= 0 <= b.get("acc_max", 0)):
-            raise ConfigurationError(f"preset {str(path)!r}: joint.{name} bounds must bracket 0")
+            raise ConfigurationError(f"preset {str(path)!r}: joint_space.{name} bounds must bracket 0")
     return joint
+
+
+_RATE_KEYS = ("vel_min", "vel_max", "acc_min", "acc_max")
+
+
+def _with_rates(base: Any, table: Any, where: str) -> Any:
+    """``base`` (a :class:`DofBounds`) with the velocity/acceleration bounds of ``table``."""
+    from dataclasses import replace as _replace
+
+    if not isinstance(table, dict):
+        raise ConfigurationError(f"{where} must be a table with {', '.join(_RATE_KEYS)}")
+    unknown = [k for k in table if k not in _RATE_KEYS]
+    if unknown:
+        raise ConfigurationError(f"{where}: unknown keys {unknown} (allowed: {list(_RATE_KEYS)})")
+    try:
+        return _replace(base, **{k: float(v) for k, v in table.items()})
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"{where}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Preset:
+    """The parameters of every predictor from one preset: ``cartesian``
+    (:class:`CartesianParameters`, acc/vel/pos), ``ragaglia`` (:class:`RagagliaParams`, None:
+    Table 1), ``joint_space`` (:class:`JointSpaceParams`, None: its defaults), ``name``."""
+
+    cartesian: CartesianParameters
+    ragaglia: Any = None
+    joint_space: Any = None
+    name: str = "pereira2017"
+
+
+def load_preset(name: str | Path) -> Preset:
+    """``"pereira2017"``, ``"iso13855"`` or a preset TOML written by ``safe-traj fit``: every
+    table present is applied (``[cartesian]``, ``[ragaglia.<dof>]``, ``[joint_space]``); an
+    unknown table or key raises :class:`ConfigurationError` naming it."""
+    if str(name) in ("pereira2017", "iso13855"):
+        return Preset(CartesianParameters.preset(str(name)), name=str(name))
+    path = Path(name)
+    if not (path.suffix == ".toml" or path.exists()):
+        raise ConfigurationError(f"unknown preset {str(name)!r} (pereira2017, iso13855 or a .toml file)")
+    data = _read_toml(path)
+    unknown = [k for k in data if k not in ("cartesian", "ragaglia", "joint_space", "joint", "fit")]
+    if unknown:
+        raise ConfigurationError(f"preset {path.name}: unknown tables {unknown} (cartesian, ragaglia, joint_space, fit)")
+    cart = (CartesianParameters.from_mapping(data["cartesian"], where=f"{path.name}:cartesian")._replace(source=str(path))
+            if "cartesian" in data else CartesianParameters.pereira2017())
+    rag = js = None
+    if "ragaglia" in data:
+        from safe_traj.human.limits import HumanLimits
+        from safe_traj.human.occupancy.ragaglia import RagagliaParams
+
+        tab = data["ragaglia"]
+        bad = [k for k in tab if k not in DOF_NAMES]
+        if bad:
+            raise ConfigurationError(f"preset {path.name}: unknown ragaglia DOFs {bad} (DOFs: {list(DOF_NAMES)})")
+        lim = HumanLimits.ragaglia2018()
+        lim = lim.replace(**{k: _with_rates(getattr(lim, k), v, f"{path.name}:ragaglia.{k}") for k, v in tab.items()})
+        rag = RagagliaParams(limits=lim)
+    jtab = data.get("joint_space", data.get("joint"))
+    if jtab is not None:
+        from safe_traj.human.occupancy.joint_space import JointSpaceParams
+
+        d = JointSpaceParams.default()
+        kw: dict[str, Any] = {}
+        for k, v in jtab.items():
+            if k in ARM_DOFS:
+                kw[k] = _with_rates(getattr(d, k), v, f"{path.name}:joint_space.{k}")
+            elif k in ("shoulder_acc_max", "frame_angular_acc_max"):
+                kw[k] = v
+            else:
+                raise ConfigurationError(f"preset {path.name}: joint_space: unknown key {k!r} "
+                                         f"(alpha1..alpha4, shoulder_acc_max, frame_angular_acc_max)")
+        from dataclasses import replace as _replace
+
+        js = _replace(d, **kw)
+    return Preset(cart, rag, js, str(path))
 
 
 _ = DOF_NAMES  # DOF order documented in safe_traj.human.model

@@ -7,7 +7,7 @@ import pytest
 
 from safe_traj.cli import main
 from safe_traj.errors import ConfigurationError
-from safe_traj.experiment.fit import FitConfig, fit_recordings, load_joint_bounds, write_preset
+from safe_traj.experiment.fit import FitConfig, fit_recordings, load_joint_bounds, load_preset, write_preset
 from safe_traj.human.occupancy.cartesian import CartesianParameters
 from tests.human.test_recordings import IDX, write_vicon
 from tests.human.occupancy_helpers import nominal_points
@@ -58,6 +58,16 @@ def test_preset_round_trip_joint_tables_and_cli(tmp_path, capsys):
     assert loaded == res.params
     joint = load_joint_bounds(path)
     assert set(joint) == {"alpha1", "alpha2", "alpha3", "alpha4"}
+    preset = load_preset(path)  # every predictor's parameters from the one file
+    assert preset.cartesian == res.params
+    assert preset.joint_space.alpha4.vel_max == pytest.approx(joint["alpha4"]["vel_max"])
+    assert preset.ragaglia.limits.r4.vel_max == pytest.approx(joint["alpha4"]["vel_max"])
+    assert preset.ragaglia.limits.x.vel_max == pytest.approx(res.dofs["x"]["vel_max"])
+    # positions and the shoulder coupling stay Table 1's
+    from safe_traj.human.limits import HumanLimits
+
+    t1 = HumanLimits.ragaglia2018()
+    assert preset.ragaglia.limits.r2.pos_min == t1.r2.pos_min and preset.ragaglia.limits.coupled_shoulder
     for b in joint.values():
         assert b["vel_min"] <= 0 <= b["vel_max"] and b["acc_min"] <= 0 <= b["acc_max"]
     out = tmp_path / "cli.toml"
@@ -72,9 +82,10 @@ def test_fitted_preset_contains_its_own_data(tmp_path):
 
     f = _write(tmp_path, "a.csv", _motion(300))
     res = fit_recordings([f], FitConfig(quantile=1.0, margin=1.5, joint=False))
-    cfg = ConformanceConfig(models=("acc", "vel", "pos"), cartesian=res.params, volume_samples=1000, volume_stride=100)
+    cfg = ConformanceConfig(models=("acc", "vel", "pos"), cartesian=res.params, volume_samples=1000, volume_stride=100,
+                            baseline=False)
     conf = run_conformance([f], cfg, show_progress=False)
-    assert all(r["fraction_contained"] == 1.0 for r in conf.table1())
+    assert all(r["fraction_contained_strict"] == 1.0 for r in conf.table1())
 
 
 def test_bad_config():
@@ -82,3 +93,77 @@ def test_bad_config():
         FitConfig(quantile=0.2)
     with pytest.raises(ConfigurationError):
         FitConfig(margin=0.9)
+
+
+def _joint_motion(n: int = 500, rate: float = 100.0, w4: float = 2 * np.pi * 1.2, a4: float = 0.5,
+                  walk: float = 0.6):
+    """A person walking forward at ``walk`` m/s (heading 0.7 rad) bending the right elbow
+    ``alpha4 = 1.2 + a4 sin(w4 t)``: joint-rate truth for the fit."""
+    from safe_traj.human.model import R4, THETA, X, Y, HumanDimensions, HumanModel
+
+    t = np.arange(n) / rate
+    model = HumanModel(HumanDimensions.default())
+    p = np.zeros((n, 12))
+    p[:, 4:8] = [0.3, 0.2, 0.1, 1.2]
+    p[:, 8:12] = [0.3, 0.2, 0.1, 1.2]
+    p[:, THETA] = 0.7
+    p[:, X] = walk * np.cos(0.7) * t
+    p[:, Y] = walk * np.sin(0.7) * t
+    p[:, R4] = 1.2 + a4 * np.sin(w4 * t)
+    return np.stack([model.points(q) for q in p])
+
+
+def test_joint_rates_and_walking_speed_are_recovered(tmp_path):
+    """Known motion: elbow rate amplitude a4 w4 = 3.77 rad/s, acceleration a4 w4² = 28.4 rad/s²,
+    forward walking 0.6 m/s in the body frame (heading 0.7 rad), no lateral motion."""
+    f = _write(tmp_path, "j.csv", _joint_motion())
+    res = fit_recordings([f], FitConfig(quantile=1.0, margin=1.0, joint=True, joint_stride=1))
+    a4, w4 = 0.5, 2 * np.pi * 1.2
+    assert res.dofs["r4"]["vel_max"] == pytest.approx(a4 * w4, rel=0.1)
+    assert res.dofs["r4"]["vel_min"] == pytest.approx(-a4 * w4, rel=0.1)
+    assert res.dofs["r4"]["acc_max"] == pytest.approx(a4 * w4 * w4, rel=0.3)
+    assert res.dofs["x"]["vel_max"] == pytest.approx(0.6, rel=0.1)
+    assert abs(res.dofs["y"]["vel_max"]) < 0.1 and abs(res.dofs["y"]["vel_min"]) < 0.1
+    assert res.dofs["r4"] == res.dofs["l4"]  # pooled per alpha_i
+
+
+def test_conformance_applies_a_preset_to_every_model(tmp_path, capsys):
+    """`--preset` changes ragaglia and js too: a preset with tiny joint rates shrinks their
+    volumes and does not gain containment (the Cartesian models are unchanged)."""
+    f = _write(tmp_path, "j.csv", _joint_motion(300))
+    tiny = tmp_path / "tiny.toml"
+    rates = "vel_min = -0.01\nvel_max = 0.01\nacc_min = -0.01\nacc_max = 0.01\n"
+    tiny.write_text("".join(f"[ragaglia.{d}]\n{rates}" for d in ("x", "y", "theta", "rho", "r1", "r2", "r3", "r4",
+                                                                   "l1", "l2", "l3", "l4"))
+                    + "[joint_space]\nshoulder_acc_max = 0.01\nframe_angular_acc_max = 0.01\n"
+                    + "".join(f"[joint_space.alpha{i}]\n{rates}" for i in range(1, 5)))
+    tables = {}
+    for preset in ("pereira2017", str(tiny)):
+        out = tmp_path / f"o{len(tables)}"
+        assert main(["conformance", str(f), "--models", "ragaglia,js,vel", "--out", str(out), "--quiet", "--no-plot",
+                     "--preset", preset, "--intervals", "0:377", "--expensive-stride", "20",
+                     "--volume-samples", "500"]) == 0
+        import csv
+
+        tables[preset] = ({r["model"]: r for r in csv.DictReader((out / "table1.csv").open())},
+                          {r["model"]: r for r in csv.DictReader((out / "table2.csv").open())})
+    capsys.readouterr()
+    (small, vsmall), (ref, vref) = tables[str(tiny)], tables["pereira2017"]
+    for m in ("ragaglia", "js"):
+        assert float(vsmall[m]["mean_volume_body_m3"]) < 0.9 * float(vref[m]["mean_volume_body_m3"]), m
+        assert float(small[m]["fraction_contained_strict"]) <= float(ref[m]["fraction_contained_strict"]), m
+    assert float(small["js"]["fraction_contained_strict"]) < float(ref["js"]["fraction_contained_strict"])
+    assert small["vel"]["fraction_contained_strict"] == ref["vel"]["fraction_contained_strict"]
+    assert vsmall["vel"]["mean_volume_body_m3"] == vref["vel"]["mean_volume_body_m3"]
+
+
+def test_preset_errors_name_the_key(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[ragaglia.knee]\nvel_max = 1.0\n")
+    with pytest.raises(ConfigurationError, match="knee"):
+        load_preset(bad)
+    bad.write_text("[joint_space.alpha1]\nspeed = 1.0\n")
+    with pytest.raises(ConfigurationError, match="speed"):
+        load_preset(bad)
+    with pytest.raises(ConfigurationError, match="nope"):
+        load_preset("nope")

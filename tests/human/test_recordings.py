@@ -272,3 +272,70 @@ def test_real_wrist_motion_is_not_flagged_by_the_neighbour_test():
         x = rec.clean_points()
         sd = np.linalg.norm(x[2:] - 2 * x[1:-1] + x[:-2], axis=2)
         assert np.nanmax(sd) * rec.frame_rate**2 <= GlitchParameters().a_spike
+
+
+def _clip(tmp_path, scale_cm_to_file: float = 1.0, n: int = 30):
+    t = np.arange(n) / 120.0
+    root = np.stack([100 * t, 20 * np.sin(3 * t), np.full(n, 93.0)], axis=1)
+    f = tmp_path / "clip.bvh"
+    write_bvh(f, root, 30.0 * t, 120.0)
+    if scale_cm_to_file != 1.0:  # rewrite every number of OFFSETs and positions in another unit
+        out = []
+        for ln in f.read_text().splitlines():
+            parts = ln.split()
+            if parts and parts[0] == "OFFSET":
+                ln = ln[:ln.index("OFFSET")] + "OFFSET " + " ".join(f"{float(v) * scale_cm_to_file:.6f}" for v in parts[1:])
+            elif parts and all(c in "0123456789.-e " for c in ln) and len(parts) > 6:
+                vals = [float(v) for v in parts]
+                vals[:3] = [v * scale_cm_to_file for v in vals[:3]]
+                ln = " ".join(f"{v:.6f}" for v in vals)
+            out.append(ln)
+        f.write_text("\n".join(out) + "\n")
+    return f
+
+
+@pytest.mark.parametrize("unit,factor", [("m", 0.01), ("cm", 1.0), ("mm", 10.0), ("inch", 1 / 2.54)])
+def test_bvh_unit_is_read_from_the_skeleton(tmp_path, unit, factor):
+    ref = read_bvh(_clip(tmp_path))
+    rec = read_bvh(_clip(tmp_path, factor))
+    assert f"unit {unit}" in rec.source
+    np.testing.assert_allclose(rec.points, ref.points, atol=1e-5)
+
+
+def test_bvh_scale_option_and_millimetre_people_refused(tmp_path, capsys):
+    from safe_traj.cli import main
+
+    f = _clip(tmp_path, 0.01)  # a file in metres
+    with pytest.raises(ConfigurationError, match="not a person"):
+        read_bvh(f, unit_scale=0.01)  # read as centimetres: a 2.7 mm forearm
+    rec = read_recording(f, bvh_scale=1.0)
+    assert "given" in rec.source
+    out = tmp_path / "out"
+    assert main(["conformance", str(f), "--models", "vel", "--out", str(out), "--quiet", "--no-plot",
+                 "--bvh-scale", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert "not a person" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("cut", ["mid-line", "lines", "header", "garbage"])
+def test_truncated_or_corrupt_bvh_is_a_one_line_error(tmp_path, capsys, cut):
+    from safe_traj.cli import main
+
+    f = _clip(tmp_path)
+    text = f.read_text()
+    if cut == "mid-line":
+        text = text[: len(text) - 40]
+    elif cut == "lines":
+        text = "\n".join(text.splitlines()[:-7]) + "\n"
+    elif cut == "header":
+        text = text[: text.index("MOTION") - 30]
+    else:
+        text = text.replace("MOTION", "MOTION\n\x00\x01garbage")
+    f.write_text(text)
+    with pytest.raises(ConfigurationError, match="BVH"):
+        read_bvh(f)
+    for cmd in (["conformance", str(f), "--models", "vel", "--out", str(tmp_path / "o"), "--quiet", "--no-plot"],
+                ["fit", str(f), "--out", str(tmp_path / "p.toml")]):
+        assert main(cmd) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "BVH" in err[0], err

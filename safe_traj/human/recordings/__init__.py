@@ -34,13 +34,15 @@ def read_bvh(*args, **kwargs) -> Recording:  # re-exported lazily (bvhio importe
 read_bvh.__doc__ = "See :func:`safe_traj.human.recordings.bvh.read_bvh`."
 
 
-def read_recording(path: str | Path, params: GlitchParameters | None = None) -> Recording:
-    """Read a ``.csv`` (Vicon Objects) or ``.bvh`` file."""
+def read_recording(path: str | Path, params: GlitchParameters | None = None,
+                   bvh_scale: float | None = None) -> Recording:
+    """Read a ``.csv`` (Vicon Objects) or ``.bvh`` file; ``bvh_scale``: metres per BVH file
+    unit (None: inferred from the skeleton, :mod:`safe_traj.human.recordings.bvh`)."""
     p = Path(path)
     if p.suffix.lower() == ".csv":
         return read_vicon_csv(p, params)
     if p.suffix.lower() == ".bvh":
-        return read_bvh(p, params=params)
+        return read_bvh(p, unit_scale=bvh_scale, params=params)
     raise ConfigurationError(f"unsupported recording {str(p)!r} (expected .csv or .bvh)")
 
 
