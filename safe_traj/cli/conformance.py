@@ -40,6 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="processes checking recordings in parallel (default: %(default)s)")
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the `still` baseline (v_max = a_max = 0) that shows the paper-style check's vacuity")
+    parser.add_argument("--cross-validate", action="store_true",
+                        help="leave one task category (recording folder) out: fit a preset on the others "
+                             "(--fit-quantile, --fit-margin), check the left-out one with it and with --preset; "
+                             "writes cross_validation.md")
+    parser.add_argument("--fit-quantile", type=float, default=0.999, help="quantile for --cross-validate fits (default: %(default)s)")
+    parser.add_argument("--fit-margin", type=float, default=1.5, help="safety factor for --cross-validate fits (default: %(default)s)")
     parser.add_argument("--max-frames", type=int, default=None, help="only the first N frames of each recording")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-plot", action="store_true", help="skip conformance.png")
@@ -75,6 +81,19 @@ def run(args: argparse.Namespace) -> int:
                             volume_samples=args.volume_samples, max_frames=args.max_frames, seed=args.seed,
                             baseline=not args.no_baseline, bvh_scale=args.bvh_scale, **kw)
     single_thread_blas()
+    if args.cross_validate:
+        from safe_traj.atomic_file import write_text_atomic
+        from safe_traj.experiment.fit import FitConfig, cross_validate, cross_validation_markdown
+
+        fcfg = FitConfig(quantile=args.fit_quantile, margin=args.fit_margin, max_frames=args.max_frames,
+                         bvh_scale=args.bvh_scale)
+        cv = cross_validate(args.paths, cfg, fcfg, workers=args.workers, show_progress=not args.quiet)
+        text = cross_validation_markdown(cv)
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(args.out / "cross_validation.md", text)
+        print(text)
+        print(f"wrote {args.out / 'cross_validation.md'}")
+        return 0
     res = run_conformance(args.paths, cfg, show_progress=not args.quiet, workers=args.workers)
     if not res.recordings and res.failed:
         raise ConfigurationError("; ".join(f"{k}: {v}" for k, v in res.failed.items()))

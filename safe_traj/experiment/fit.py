@@ -349,3 +349,95 @@ def load_preset(name: str | Path) -> Preset:
 
 
 _ = DOF_NAMES  # DOF order documented in safe_traj.human.model
+
+
+# ---------------------------------------------------------------------------- cross-validation
+
+
+@dataclass
+class CrossValidation:
+    """Leave-one-task-category-out results: per left-out category, the conformance results on
+    its recordings with the preset fitted on the other categories (``fitted``) and with the
+    reference preset (``reference``), and the fitted presets."""
+
+    categories: list[str]
+    fitted: dict[str, Any]
+    reference: dict[str, Any]
+    presets: dict[str, FitResult]
+    reference_name: str
+
+
+def categories_of(files: Sequence[Path]) -> dict[str, list[Path]]:
+    """Task category of each recording: its folder name (``CollaborativeLifting/3.csv``)."""
+    out: dict[str, list[Path]] = {}
+    for f in files:
+        out.setdefault(Path(f).parent.name, []).append(Path(f))
+    return out
+
+
+def cross_validate(paths: Sequence[str | Path], conf_cfg: Any, fit_cfg: FitConfig | None = None,
+                   workers: int = 1, show_progress: bool = False) -> CrossValidation:
+    """For every task category: fit a preset on all other categories (``fit_cfg``), check the
+    left-out category with it and with ``conf_cfg``'s own preset (the reference). Needs at
+    least two categories."""
+    from dataclasses import replace as _replace
+
+    from safe_traj.experiment.conformance import run_conformance
+
+    fit_cfg = fit_cfg or FitConfig()
+    cats = categories_of(find_recordings(paths))
+    if len(cats) < 2:
+        raise ConfigurationError(f"cross-validation needs recordings in >= 2 task folders, got {sorted(cats)}")
+    fitted, reference, presets = {}, {}, {}
+    for c, files in cats.items():
+        train = [f for k, fs in cats.items() if k != c for f in fs]
+        res = fit_recordings(train, fit_cfg)
+        presets[c] = res
+        pre = _preset_from_fit(res, f"fitted without {c}")
+        cfg = _replace(conf_cfg, cartesian=pre.cartesian, ragaglia=pre.ragaglia, joint_space=pre.joint_space,
+                       preset_name=pre.name)
+        fitted[c] = run_conformance(files, cfg, show_progress=show_progress, workers=workers)
+        reference[c] = run_conformance(files, conf_cfg, show_progress=show_progress, workers=workers)
+    return CrossValidation(sorted(cats), fitted, reference, presets, conf_cfg.preset_name)
+
+
+def _preset_from_fit(res: FitResult, name: str) -> Preset:
+    """The :class:`Preset` a fit result's TOML would load (same code path: through the text)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "preset.toml"
+        p.write_text(preset_toml(res), encoding="utf-8")
+        pre = load_preset(p)
+    return Preset(pre.cartesian._replace(source=name), pre.ragaglia, pre.joint_space, name)
+
+
+def cross_validation_markdown(cv: CrossValidation) -> str:
+    """Per left-out category and model: own-set (strict) and paper-style containment and the
+    mean whole-body volume, fitted preset vs reference, at every interval."""
+    out = ["# Cross-validation: leave one task category out", "",
+           f"Each category is checked with a preset fitted on the others (q = {next(iter(cv.presets.values())).config.quantile}, "
+           f"margin = {next(iter(cv.presets.values())).config.margin}) and with `{cv.reference_name}`. "
+           "Cells: own-set strict % / paper-style % / mean body volume m³, fitted -> reference.", ""]
+    for c in cv.categories:
+        fr, rr = cv.fitted[c], cv.reference[c]
+        t1f, t1r = fr.table1(), rr.table1()
+        t2f, t2r = {(r["model"], r["t_b_ms"]): r for r in fr.table2()}, {(r["model"], r["t_b_ms"]): r for r in rr.table2()}
+        ivs = [(round(a * 1000, 1), round(b * 1000, 1)) for a, b in fr.config.intervals]
+        out += [f"## left out: {c} ({len(fr.recordings)} recordings)", "",
+                "| model | " + " | ".join(f"[{a}, {b}] ms" for a, b in ivs) + " |", "|---|" + "---|" * len(ivs)]
+        for m in [m for m in fr.models() if m not in ("cs", "still")]:
+            cells = []
+            for a, b in ivs:
+                f = next(x for x in t1f if x["model"] == m and (x["t_a_ms"], x["t_b_ms"]) == (a, b))
+                r = next(x for x in t1r if x["model"] == m and (x["t_a_ms"], x["t_b_ms"]) == (a, b))
+                vf, vr = t2f.get((m, b), {}), t2r.get((m, b), {})
+                cells.append(f"{100 * f['fraction_contained_strict']:.2f} -> {100 * r['fraction_contained_strict']:.2f} / "
+                             f"{100 * f['fraction_contained']:.2f} -> {100 * r['fraction_contained']:.2f} / "
+                             f"{vf.get('mean_volume_body_m3', float('nan')):.3g} -> {vr.get('mean_volume_body_m3', float('nan')):.3g}")
+            out.append(f"| {m} | " + " | ".join(cells) + " |")
+        out.append("")
+    out += ["Fitted bounds (right wrist v_max m/s, a_max m/s²; ragaglia r4 vel_max rad/s) per left-out category: "
+            + "; ".join(f"{c}: {p.params.r_wrist.v_max:.2f}, {p.params.r_wrist.a_max:.1f}"
+                        + (f", {p.dofs['r4']['vel_max']:.2f}" if p.dofs else "") for c, p in cv.presets.items())]
+    return "\n".join(out) + "\n"

@@ -167,3 +167,39 @@ def test_preset_errors_name_the_key(tmp_path):
         load_preset(bad)
     with pytest.raises(ConfigurationError, match="nope"):
         load_preset("nope")
+
+
+def test_cross_validation_leaves_each_category_out(tmp_path, capsys):
+    """Two task folders: each is checked with a preset fitted on the other only, and with the
+    reference preset; a slow category's fit does not contain a fast category's motion."""
+    from safe_traj.experiment.conformance import ConformanceConfig
+    from safe_traj.experiment.fit import categories_of, cross_validate, cross_validation_markdown
+
+    slow, fast = tmp_path / "Slow", tmp_path / "Fast"
+    slow.mkdir()
+    fast.mkdir()
+    for i in range(2):
+        p = _motion(300)
+        p[:, IDX["r_wrist"]] = nominal_points()[IDX["r_wrist"]] + (p[:, IDX["r_wrist"]] - nominal_points()[IDX["r_wrist"]]) * 0.2
+        write_vicon(slow / f"{i}.csv", p)
+        write_vicon(fast / f"{i}.csv", _motion(300))
+    assert {k: len(v) for k, v in categories_of(sorted(tmp_path.rglob("*.csv"))).items()} == {"Slow": 2, "Fast": 2}
+    cfg = ConformanceConfig(models=("acc", "vel"), intervals=((0.0, 0.2),), volume_samples=500, volume_stride=50,
+                            baseline=False)
+    cv = cross_validate([tmp_path], cfg, FitConfig(quantile=1.0, margin=1.2, joint=False))
+    assert cv.categories == ["Fast", "Slow"]
+    # the slow fit (wrist 0.38 m/s) is checked on the fast recordings (1.9 m/s): it misses
+    assert cv.presets["Fast"].params.r_wrist.v_max < 0.6
+    fast_vel = next(r for r in cv.fitted["Fast"].table1() if r["model"] == "vel")
+    assert fast_vel["fraction_contained_strict"] < 0.5
+    assert {r.source.split("/")[-2] for r in cv.fitted["Fast"].recordings} == {"Fast"}
+    # the fast fit contains the slow motion
+    slow_vel = next(r for r in cv.fitted["Slow"].table1() if r["model"] == "vel")
+    assert slow_vel["fraction_contained_strict"] == 1.0
+    md = cross_validation_markdown(cv)
+    assert "left out: Fast" in md and "left out: Slow" in md
+    out = tmp_path / "cv"
+    assert main(["conformance", str(tmp_path), "--models", "vel", "--out", str(out), "--quiet", "--no-plot",
+                 "--cross-validate", "--no-baseline", "--intervals", "0:200", "--volume-samples", "500",
+                 "--fit-quantile", "1.0"]) == 0
+    assert (out / "cross_validation.md").exists() and "left out" in capsys.readouterr().out
