@@ -20,7 +20,7 @@ is not a whole number of frames.
 A frame is *checked* for an interval when it and every frame its check times use are usable
 and no point lost tracking or jumped in between; otherwise it is *excluded* and counted with
 the first reason that applies (tables "Exclusions"): ``untracked`` (a point missing at the
-frame), ``glitch`` (a point glitched or after a step at the frame), ``warm-up`` (the filter
+frame), ``glitch`` (a point glitched, after a fast jump or after a neighbour-inconsistent step), ``warm-up`` (the filter
 restarted less than ``warmup`` frames ago), ``later untracked`` / ``later glitch`` (at a frame
 of the check times), ``restart`` (tracking restarted between the frame and a check time),
 ``end`` (the interval reaches past the recording), for the joint-space models ``stride`` (not
@@ -206,7 +206,7 @@ def _availability(rec: Recording, track: PointTrack, times: list[tuple[int, int,
     """``(N,)`` reason code per frame (``len(EXCLUSION_REASONS)`` = checkable) for one interval."""
     N = rec.n_frames
     miss = rec.report.missing.any(axis=1)
-    gl = (rec.report.glitch & ~rec.report.missing).any(axis=1)
+    gl = ((rec.report.glitch | rec.report.steps) & ~rec.report.missing).any(axis=1)
     code = np.full(N, len(EXCLUSION_REASONS))
     code[~track.frame_usable()] = _R["warm-up"]
     code[gl] = _R["glitch"]
@@ -779,7 +779,7 @@ def _truncate_report(rec: Recording, n: int):
 
     r = rec.report
     return GlitchReport(r.missing[:n], r.glitch[:n], tuple(d for d in r.discontinuities if d[0] < n),
-                        tuple(g for g in r.glitch_speeds if g[0] < n))
+                        tuple(g for g in r.glitch_speeds if g[0] < n), r.steps[:n])
 
 
 # ---------------------------------------------------------------------------- all recordings

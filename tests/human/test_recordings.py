@@ -227,16 +227,19 @@ def test_centimetre_steps_inconsistent_with_the_neighbours_are_flagged():
     for name, f0, n, _ in cases:
         i = IDX[name]
         near = slice(f0 - 1, f0 + 2)
-        assert not old.glitch[near, i].any(), name  # the second-difference threshold lets them through
-        assert new.glitch[near, i].any(), name
+        assert not old.invalid[near, i].any(), name  # the second-difference threshold lets them through
+        assert new.steps[near, i].any(), name
         if n < 300:  # an excursion that comes back: its return step is caught too
-            assert new.glitch[f0 + n - 1:f0 + n + 2, i].any(), name
+            assert new.steps[f0 + n - 1:f0 + n + 2, i].any(), name
     # nothing else is flagged
     expect = np.zeros_like(new.glitch)
     for name, f0, n, _ in cases:
         expect[f0 - 1:f0 + 2, IDX[name]] = True
         expect[f0 + n - 1:f0 + n + 2, IDX[name]] = True
-    assert not (new.glitch & ~expect).any()
+    assert not (new.invalid & ~expect).any()
+    assert not new.glitch.any()  # reported apart from the spikes and fast jumps
+    ids = segment_ids(new)
+    assert ids[328, IDX["head"]] != ids[335, IDX["head"]]  # tracking restarts after the head step at 330
 
 
 def test_fast_rigid_arm_motion_is_not_a_step():
@@ -257,7 +260,7 @@ def test_fast_rigid_arm_motion_is_not_a_step():
     acc = np.linalg.norm(np.diff(w, 2, axis=0), axis=1) * rate**2
     assert acc.max() > 150.0  # genuinely fast
     rep = detect_glitches(pts, rate)
-    assert not rep.glitch.any() and not rep.discontinuities
+    assert not rep.invalid.any() and not rep.discontinuities
 
 
 @pytest.mark.skipif(not DATA.exists(), reason="../shared/data/hrc-mocap not present")
@@ -268,7 +271,7 @@ def test_real_wrist_motion_is_not_flagged_by_the_neighbour_test():
         old = read_recording(f, GlitchParameters(a_relative=0.0)).report
         rec = read_recording(f)
         for p in ("r_wrist", "l_wrist"):
-            assert rec.report.glitch[:, IDX[p]].sum() == old.glitch[:, IDX[p]].sum()
+            assert rec.report.invalid[:, IDX[p]].sum() == old.invalid[:, IDX[p]].sum()
         x = rec.clean_points()
         sd = np.linalg.norm(x[2:] - 2 * x[1:-1] + x[:-2], axis=2)
         assert np.nanmax(sd) * rec.frame_rate**2 <= GlitchParameters().a_spike

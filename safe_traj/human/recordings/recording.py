@@ -28,7 +28,7 @@ e.g. L = 0.3 m at ω = 20 rad/s and α = 267 rad/s²). A second difference ``Δ�
 therefore a *step* when, for EVERY skeleton neighbour ``q``, ``|Δ²(x_p - x_q)(k)| > a_relative
 dt²`` and ``|Δ²x_p(k)| > |Δ²x_q(k)|`` (the point, not its neighbour, is the one that jumped).
 It is then handled as a step above (the sample after the larger of its two steps is invalid
-and tracking restarts). On the development recordings no wrist sample meets the test while
+and tracking restarts), reported in :attr:`GlitchReport.steps` rather than ``glitch``. On the development recordings no wrist sample meets the test while
 elbows, shoulders, hip and head steps of 20-49 mm (neighbours' second differences below 5 mm)
 do.
 """
@@ -81,12 +81,31 @@ class GlitchReport:
     ``missing (N, 9)``: not tracked (NaN). ``glitch (N, 9)``: detected tracking glitch.
     ``discontinuities``: ``(frame, point, implied speed m/s)`` jumps that are not glitches.
     ``glitch_speeds``: ``(frame, point, implied speed m/s)`` of the jump into each glitch run.
+    ``steps (N, 9)``: the sample after a step inconsistent with the skeleton neighbours (module
+    docstring; also listed in ``discontinuities``), kept apart from ``glitch`` (spikes and fast
+    jumps) because at centimetres it is below what a sensor-level gate can tell from noise.
+    Invalid like a glitch.
     """
 
     missing: np.ndarray
     glitch: np.ndarray
     discontinuities: tuple[tuple[int, str, float], ...] = ()
     glitch_speeds: tuple[tuple[int, str, float], ...] = ()
+    steps: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.steps is None:
+            object.__setattr__(self, "steps", np.zeros_like(np.asarray(self.missing, dtype=bool)))
+
+    @property
+    def invalid(self) -> np.ndarray:
+        """``(N, 9)``: missing, glitched or after a neighbour-inconsistent step."""
+        return self.missing | self.glitch | self.steps
+
+    @property
+    def n_step_frames(self) -> int:
+        """Frames where at least one point is after a neighbour-inconsistent step."""
+        return int(self.steps.any(axis=1).sum())
 
     @property
     def n_missing_frames(self) -> int:
@@ -99,14 +118,15 @@ class GlitchReport:
         return int(self.glitch.any(axis=1).sum())
 
     def per_point(self) -> dict[str, dict[str, int]]:
-        return {p: {"missing": int(self.missing[:, i].sum()), "glitch": int(self.glitch[:, i].sum())}
-                for i, p in enumerate(POINTS)}
+        return {p: {"missing": int(self.missing[:, i].sum()), "glitch": int(self.glitch[:, i].sum()),
+                    "step": int(self.steps[:, i].sum())} for i, p in enumerate(POINTS)}
 
     def summary(self) -> str:
         n = self.missing.shape[0]
         worst = max((s for *_, s in self.glitch_speeds), default=0.0)
         return (f"{n} frames: {self.n_missing_frames} with missing points, {self.n_glitch_frames} with glitches"
                 f" ({len(self.glitch_speeds)} glitch runs, fastest implied jump {worst:.1f} m/s),"
+                f" {self.n_step_frames} after neighbour-inconsistent steps,"
                 f" {len(self.discontinuities)} discontinuities")
 
 
@@ -275,6 +295,7 @@ def detect_glitches(points: np.ndarray, frame_rate: float,
             glitch[f:f + L, pp] = True
             speeds.append((f, names[pp], float(np.linalg.norm(x[f, pp] - x[f - 1, pp]) / dt)))
     disc: list[tuple[int, str, float]] = []
+    steps = np.zeros((N, P), dtype=bool)
     nbr_step = _neighbour_steps(xf, ~missing & ~glitch, prm.a_relative * dt * dt) if P == len(POINTS) \
         and prm.a_relative > 0 else np.zeros((N, P), dtype=bool)
     # steps: an implausible second difference that is not a spike (the segment stays there)
@@ -286,30 +307,34 @@ def detect_glitches(points: np.ndarray, frame_rate: float,
         gap = np.diff(use) * dt  # time between consecutive usable samples
         step = np.linalg.norm(np.diff(q, axis=0), axis=1)
         jump = step / gap > prm.max_speed
+        nbr_jump = np.zeros_like(jump)
         if use.size >= 3:
             # consecutive triples without gaps: |x_{k+1} - 2 x_k + x_{k-1}| / dt^2 > a_spike
             tight = (np.diff(use)[:-1] == 1) & (np.diff(use)[1:] == 1)
             acc = np.linalg.norm(q[2:] - 2 * q[1:-1] + q[:-2], axis=1) / (dt * dt)
-            bad = np.flatnonzero(tight & ((acc > prm.a_spike) | nbr_step[use[1:-1], pp]))
-            # the jump is the larger of the two steps around the middle sample
-            first = step[bad] >= step[bad + 1]
-            jump[bad[first]] = True
-            jump[bad[~first] + 1] = True
-        for i in np.flatnonzero(jump):
-            f = int(use[i + 1])
-            if not glitch[f, pp]:
-                glitch[f, pp] = True  # the sample after an implausible jump is not trusted
-                disc.append((f, names[pp], float(step[i] / gap[i])))
+            spike = tight & (acc > prm.a_spike)
+            for sel, target in ((spike, jump), (tight & ~spike & nbr_step[use[1:-1], pp], nbr_jump)):
+                bad = np.flatnonzero(sel)
+                # the jump is the larger of the two steps around the middle sample
+                first = step[bad] >= step[bad + 1]
+                target[bad[first]] = True
+                target[bad[~first] + 1] = True
+        for mask, flag in ((jump, glitch), (nbr_jump & ~jump, steps)):
+            for i in np.flatnonzero(mask):
+                f = int(use[i + 1])
+                if not (glitch[f, pp] or steps[f, pp]):
+                    flag[f, pp] = True  # the sample after an implausible jump is not trusted
+                    disc.append((f, names[pp], float(step[i] / gap[i])))
     speeds.sort()
     disc.sort()
-    return GlitchReport(missing, glitch, tuple(disc), tuple(speeds))
+    return GlitchReport(missing, glitch, tuple(disc), tuple(speeds), steps)
 
 
 def segment_ids(report: GlitchReport) -> np.ndarray:
     """``(N, 9)`` continuity id per point: increases after every invalid sample and at every
     discontinuity, so that two frames with equal ids (and valid samples) are connected by
     continuously tracked, glitch-free data. Estimators restart when the id changes."""
-    invalid = report.missing | report.glitch
+    invalid = report.invalid
     starts = np.zeros_like(invalid)
     starts[1:] = invalid[:-1] & ~invalid[1:]
     for f, name, _ in report.discontinuities:
@@ -324,6 +349,6 @@ def make_recording(points: np.ndarray, frame_rate: float, source: str,
     """Build a :class:`Recording` from raw ``(N, 9, 3)`` points (m, NaN = missing)."""
     x = np.asarray(points, dtype=np.float64)
     report = detect_glitches(x, frame_rate, params)
-    valid = ~report.missing & ~report.glitch
+    valid = ~report.invalid
     times = t0 + np.arange(x.shape[0]) / float(frame_rate)
     return Recording(times, x, valid, frame_rate, source, report)
