@@ -1132,6 +1132,19 @@ def plot(res: ConformanceResult, path: Path) -> None:
         plt.close(fig)
 
 
+def _json_safe(x: Any) -> Any:
+    """NaN/inf -> None (``null``: strict JSON), numpy scalars -> Python numbers."""
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
 def write_outputs(res: ConformanceResult, out_dir: Path, make_plot: bool = True) -> dict[str, Path]:
     """Table I/II as CSV and Markdown, ``summary.json`` and ``conformance.png`` in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -1159,7 +1172,7 @@ def write_outputs(res: ConformanceResult, out_dir: Path, make_plot: bool = True)
                          "relative_half_width_of_box": hoeffding_half_width(res.config.volume_samples,
                                                                             res.config.volume_confidence)},
     }
-    _atomic_write(files["summary"], json.dumps(summary, indent=2, default=float) + "\n")
+    _atomic_write(files["summary"], json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n")
     if make_plot:
         files["plot"] = out_dir / "conformance.png"
         plot(res, files["plot"])

@@ -197,3 +197,16 @@ def test_progress_prints_lines_when_piped():
         bar.update(1)
     lines = out.getvalue().splitlines()
     assert 18 <= len(lines) <= 21 and "100.0 %" in lines[-1]
+
+
+def test_summary_is_strict_json_with_nulls(tmp_path):
+    import json
+
+    f = tmp_path / "short.csv"
+    write_vicon(f, smooth_motion(30, 100.0, seed=5))  # too short for [0, 377] ms: no frames there
+    res = C.run_conformance([f], C.ConformanceConfig(models=("vel",), **FAST), show_progress=False)
+    files = C.write_outputs(res, tmp_path / "o", make_plot=False)
+    data = json.loads(files["summary"].read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
+    long = [r for r in data["table1"] if r["t_b_ms"] == 377.0 and r["model"] == "vel"][0]
+    assert long["frames_checked"] == 0 and long["fraction_contained_strict"] is None
+    assert long["excluded_end"] > 0
