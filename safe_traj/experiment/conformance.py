@@ -311,6 +311,18 @@ def _part_distances(verts: np.ndarray, pts: np.ndarray, parts: np.ndarray) -> np
     return out
 
 
+def _thorax_distance_or_bound(verts: np.ndarray, pts: np.ndarray, rs: np.ndarray) -> np.ndarray:
+    """Distance from ``pts (F, Q, 3)`` to each frame's thorax core where it exceeds ``rs (F, 1)``
+    (the shrunk radius), else an upper bound <= ``rs`` (the nearest vertex): every containment
+    decision and every reported excess is exact, the cheap bound settling the points inside."""
+    tv = verts[:, _TH]  # (F, 4, 3)
+    ub = np.sqrt(((pts[:, :, None, :] - tv[:, None]) ** 2).sum(-1)).min(axis=2)
+    f, q = np.nonzero(ub > rs)
+    if f.size:
+        ub[f, q] = _tetra_dist(pts[f, q][:, None], tv[f])[:, 0]
+    return ub
+
+
 def cartesian_excesses(verts: np.ndarray, radii: np.ndarray, thick: np.ndarray, pts: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Excess (m, > 0 outside) of every point ``pts (F, T, 9, 3)`` for the paper-style check
@@ -326,7 +338,11 @@ def cartesian_excesses(verts: np.ndarray, radii: np.ndarray, thick: np.ndarray, 
     union_s = np.full((F, T * N_POINTS), np.inf)
     for slot in range(2):
         parts = np.tile(_OWN2[:, slot], T)
-        D = _part_distances(verts, P, parts)
+        th = parts == _TH
+        D = _part_distances(verts, P, np.where(th, _CAPS[0], parts))
+        if th.any():
+            c = np.flatnonzero(th)
+            D[:, c] = _thorax_distance_or_bound(verts, P[:, c], Rs_all[:, _TH, None])
         R = radii[:, parts]
         Rs = Rs_all[:, parts]
         own_s = np.maximum(own_s, D - Rs)
@@ -400,17 +416,20 @@ class _Hull:
         self.hi = v.max(axis=0)
         first, last = v[0], v[-1]
         self.segment = bool(np.all(np.all(np.abs(v - first) <= 1e-12, axis=1) | np.all(np.abs(v - last) <= 1e-12, axis=1)))
-        self.eq = None
-        if not self.segment:
+        self.v2 = (v * v).sum(axis=1)
+        self._eq: np.ndarray | None = None
+        self._flat = False
+
+    def _hull(self) -> np.ndarray | None:
+        """Facet planes (computed on first need; None when flat or degenerate)."""
+        if self._eq is None and not self._flat:
             from scipy.spatial import ConvexHull, QhullError
 
             try:
-                h = ConvexHull(v)
-                self.eq = h.equations
-                self.hv = v[h.vertices]
-                self.hv2 = (self.hv * self.hv).sum(axis=1)
+                self._eq = ConvexHull(self.v).equations
             except QhullError:  # flat or degenerate: exact distances (points_in_volume handles it)
-                self.eq = None
+                self._flat = True
+        return self._eq
 
     def inside(self, pts: np.ndarray, r: float) -> np.ndarray:
         """Exact ``dist(p, conv) <= r``: inside the facet planes, or within ``r`` of a hull
@@ -426,19 +445,23 @@ class _Hull:
     def _inside(self, pts: np.ndarray, r: float) -> np.ndarray:
         if self.segment:
             return _seg_dist(pts, self.v[0], self.v[-1]) <= r
-        if self.eq is None:
-            return points_in_volume(pts, self.v, r)
-        s = (pts @ self.eq[:, :3].T + self.eq[:, 3]).max(axis=1)
-        out = s <= 0.0
+        # within r of a vertex: inside (sufficient); the hull only for the others
+        d2 = (pts * pts).sum(axis=1) + (self.v2[None, :] - 2.0 * (pts @ self.v.T)).min(axis=1)
+        out = d2 <= r * r * (1.0 - 1e-9)  # rounding of the expanded square errs towards outside
+        rest = np.flatnonzero(~out)
+        if rest.size == 0:
+            return out
+        eq = self._hull()
+        if eq is None:
+            out[rest] = points_in_volume(pts[rest], self.v, r)
+            return out
+        p = pts[rest]
+        s = (p @ eq[:, :3].T + eq[:, 3]).max(axis=1)
+        ok = s <= 0.0
         amb = np.flatnonzero((s > 0.0) & (s <= r))
         if amb.size:
-            p = pts[amb]
-            d2 = (p * p).sum(axis=1) + (self.hv2[None, :] - 2.0 * (p @ self.hv.T)).min(axis=1)
-            ok = d2 <= r * r * (1.0 - 1e-9)  # rounding of the expanded square errs towards outside
-            rest = np.flatnonzero(~ok)
-            if rest.size:
-                ok[rest] = points_in_volume(p[rest], self.v, r)
-            out[amb] = ok
+            ok[amb] = points_in_volume(p[amb], self.v, r)
+        out[rest] = ok
         return out
 
     def distance(self, pts: np.ndarray) -> np.ndarray:
