@@ -208,3 +208,137 @@ def test_real_recordings_are_read_and_their_defects_reported():
     assert 13_000 <= frames["HumanRobotHandover"] <= 14_500
     assert 11_500 <= frames["CollaborativeHammering"] <= 12_500
     assert 600 <= missing_hammering <= 1_100  # "about 800 of 12,000 frames"
+
+
+def test_centimetre_steps_inconsistent_with_the_neighbours_are_flagged():
+    """Steps of 43-49 mm (second differences below the 5 cm of a_spike at 100 Hz) of one point
+    whose neighbours stay put are caught by the neighbour test, and were not caught without it."""
+    rate = 100.0
+    truth = smooth_motion(400, rate, seed=3)
+    # (single-frame spikes of this size are already caught by the chord test): re-fits that stay
+    # 40 frames, 6 frames (longer than a glitch run) and to the end
+    cases = [("r_elbow", 100, 40, 0.043), ("hip", 180, 6, 0.045), ("r_shoulder", 260, 40, 0.049),
+             ("head", 330, 300, 0.048)]
+    raw = truth.copy()
+    for name, f0, n, size in cases:
+        raw[f0:f0 + n, IDX[name]] += size * np.array([0.6, 0.8, 0.0])
+    old = detect_glitches(raw, rate, GlitchParameters(a_relative=0.0))
+    new = detect_glitches(raw, rate)
+    for name, f0, n, _ in cases:
+        i = IDX[name]
+        near = slice(f0 - 1, f0 + 2)
+        assert not old.invalid[near, i].any(), name  # the second-difference threshold lets them through
+        assert new.steps[near, i].any(), name
+        if n < 300:  # an excursion that comes back: its return step is caught too
+            assert new.steps[f0 + n - 1:f0 + n + 2, i].any(), name
+    # nothing else is flagged
+    expect = np.zeros_like(new.glitch)
+    for name, f0, n, _ in cases:
+        expect[f0 - 1:f0 + 2, IDX[name]] = True
+        expect[f0 + n - 1:f0 + n + 2, IDX[name]] = True
+    assert not (new.invalid & ~expect).any()
+    assert not new.glitch.any()  # reported apart from the spikes and fast jumps
+    ids = segment_ids(new)
+    assert ids[328, IDX["head"]] != ids[335, IDX["head"]]  # tracking restarts after the head step at 330
+
+
+def test_fast_rigid_arm_motion_is_not_a_step():
+    """A whole arm swinging as a rigid chain (shoulder fixed, ω up to 14 rad/s, α up to 280 rad/s²,
+    wrist at 7.7 m/s and 180 m/s² absolute) moves every point with its neighbours: not flagged."""
+    rate = 100.0
+    n = 300
+    t = np.arange(n) / rate
+    pts = np.repeat(nominal_points()[None], n, axis=0)
+    S = pts[0, IDX["r_shoulder"]]
+    L_u, L_f = 0.3, 0.27
+    phi = 0.7 * np.sin(20.0 * t)  # ω = 14 rad/s, α = 280 rad/s²
+    bend = 0.3 + 0.2 * np.sin(12.0 * t)
+    e = S + L_u * np.stack([np.sin(phi), np.zeros(n), -np.cos(phi)], axis=1)
+    w = e + L_f * np.stack([np.sin(phi + bend), np.zeros(n), -np.cos(phi + bend)], axis=1)
+    pts[:, IDX["r_elbow"]] = e
+    pts[:, IDX["r_wrist"]] = w
+    acc = np.linalg.norm(np.diff(w, 2, axis=0), axis=1) * rate**2
+    assert acc.max() > 150.0  # genuinely fast
+    rep = detect_glitches(pts, rate)
+    assert not rep.invalid.any() and not rep.discontinuities
+
+
+@pytest.mark.skipif(not DATA.exists(), reason="../shared/data/hrc-mocap not present")
+def test_real_wrist_motion_is_not_flagged_by_the_neighbour_test():
+    """On real recordings the neighbour test adds no wrist sample (the fastest real motion) and
+    leaves no second difference above its threshold."""
+    for f in find_recordings([DATA / "CollaborativeHammering"])[:4]:
+        old = read_recording(f, GlitchParameters(a_relative=0.0)).report
+        rec = read_recording(f)
+        for p in ("r_wrist", "l_wrist"):
+            assert rec.report.invalid[:, IDX[p]].sum() == old.invalid[:, IDX[p]].sum()
+        x = rec.clean_points()
+        sd = np.linalg.norm(x[2:] - 2 * x[1:-1] + x[:-2], axis=2)
+        assert np.nanmax(sd) * rec.frame_rate**2 <= GlitchParameters().a_spike
+
+
+def _clip(tmp_path, scale_cm_to_file: float = 1.0, n: int = 30):
+    t = np.arange(n) / 120.0
+    root = np.stack([100 * t, 20 * np.sin(3 * t), np.full(n, 93.0)], axis=1)
+    f = tmp_path / "clip.bvh"
+    write_bvh(f, root, 30.0 * t, 120.0)
+    if scale_cm_to_file != 1.0:  # rewrite every number of OFFSETs and positions in another unit
+        out = []
+        for ln in f.read_text().splitlines():
+            parts = ln.split()
+            if parts and parts[0] == "OFFSET":
+                ln = ln[:ln.index("OFFSET")] + "OFFSET " + " ".join(f"{float(v) * scale_cm_to_file:.6f}" for v in parts[1:])
+            elif parts and all(c in "0123456789.-e " for c in ln) and len(parts) > 6:
+                vals = [float(v) for v in parts]
+                vals[:3] = [v * scale_cm_to_file for v in vals[:3]]
+                ln = " ".join(f"{v:.6f}" for v in vals)
+            out.append(ln)
+        f.write_text("\n".join(out) + "\n")
+    return f
+
+
+@pytest.mark.parametrize("unit,factor", [("m", 0.01), ("cm", 1.0), ("mm", 10.0), ("inch", 1 / 2.54)])
+def test_bvh_unit_is_read_from_the_skeleton(tmp_path, unit, factor):
+    ref = read_bvh(_clip(tmp_path))
+    rec = read_bvh(_clip(tmp_path, factor))
+    assert f"unit {unit}" in rec.source
+    np.testing.assert_allclose(rec.points, ref.points, atol=1e-5)
+
+
+def test_bvh_scale_option_and_millimetre_people_refused(tmp_path, capsys):
+    from safe_traj.cli import main
+
+    f = _clip(tmp_path, 0.01)  # a file in metres
+    with pytest.raises(ConfigurationError, match="not a person"):
+        read_bvh(f, unit_scale=0.01)  # read as centimetres: a 2.7 mm forearm
+    rec = read_recording(f, bvh_scale=1.0)
+    assert "given" in rec.source
+    out = tmp_path / "out"
+    assert main(["conformance", str(f), "--models", "vel", "--out", str(out), "--quiet", "--no-plot",
+                 "--bvh-scale", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert "not a person" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("cut", ["mid-line", "lines", "header", "garbage"])
+def test_truncated_or_corrupt_bvh_is_a_one_line_error(tmp_path, capsys, cut):
+    from safe_traj.cli import main
+
+    f = _clip(tmp_path)
+    text = f.read_text()
+    if cut == "mid-line":
+        text = text[: len(text) - 40]
+    elif cut == "lines":
+        text = "\n".join(text.splitlines()[:-7]) + "\n"
+    elif cut == "header":
+        text = text[: text.index("MOTION") - 30]
+    else:
+        text = text.replace("MOTION", "MOTION\n\x00\x01garbage")
+    f.write_text(text)
+    with pytest.raises(ConfigurationError, match="BVH"):
+        read_bvh(f)
+    for cmd in (["conformance", str(f), "--models", "vel", "--out", str(tmp_path / "o"), "--quiet", "--no-plot"],
+                ["fit", str(f), "--out", str(tmp_path / "p.toml")]):
+        assert main(cmd) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "BVH" in err[0], err
