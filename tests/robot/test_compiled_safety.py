@@ -35,7 +35,7 @@ ref_tests = _load_reference_tests()
 
 @pytest.fixture
 def on_compiled(monkeypatch):
-    monkeypatch.setattr(ref_tests, "SafeTrajectoryController", compiled.CompiledController)
+    monkeypatch.setattr(ref_tests, "QPController", compiled.CompiledController)
     return ref_tests
 
 
@@ -70,5 +70,5 @@ def test_degenerate_volumes_are_valid_obstacles(irb140, on_compiled):
 
 
 def test_the_controller_under_test_is_compiled(irb140, on_compiled):
-    ctrl = on_compiled.SafeTrajectoryController(irb140)
+    ctrl = on_compiled.QPController(irb140)
     assert isinstance(ctrl, compiled.CompiledController) and ctrl.backend == "compiled"

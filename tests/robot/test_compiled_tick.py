@@ -158,12 +158,12 @@ def test_recorded_simulation_ticks_match_the_reference(irb140, monkeypatch):
     """Ticks recorded from the closed-loop simulation (default scenario, ragaglia occupancy):
     the QP tick inside the default verified controller sees exactly these inputs."""
     from safe_traj.geometry.occupancy import TimedOccupancy
-    from safe_traj.robot.controller import verified
+    from safe_traj.robot.controller import compiled as compiled_module
     from safe_traj.sim.loop import run_simulation
     from safe_traj.sim.scenario import default_scenario
 
     recorded = []
-    base = verified.QPController
+    base = compiled_module.CompiledController
 
     class Recording(base):  # type: ignore[misc, valid-type]
         def step(self, q, qdot, occupancy, reference):
@@ -171,7 +171,7 @@ def test_recorded_simulation_ticks_match_the_reference(irb140, monkeypatch):
             recorded.append((np.array(q), np.array(qdot), list(vols), reference))
             return super().step(q, qdot, occupancy, reference)
 
-    monkeypatch.setattr(verified, "QPController", Recording)
+    monkeypatch.setattr(compiled_module, "CompiledController", Recording)
     run_simulation(default_scenario(), seed=0, max_duration_s=1.2)
     monkeypatch.undo()
     assert len(recorded) > 200

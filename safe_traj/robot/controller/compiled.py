@@ -42,6 +42,7 @@ from typing import Sequence
 import numpy as np
 
 from safe_traj.errors import ConfigurationError, ModelError
+from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.constraints.safety import SafetyConstraintBuilder, SafetyRows
 from safe_traj.robot.controller import controller as _ref
@@ -49,6 +50,7 @@ from safe_traj.robot.controller import controller as _ref
 from safe_traj.robot.controller.controller import QPController as ReferenceTick
 from safe_traj.robot.controller.brake import brake_command
 from safe_traj.robot.controller.reference import TaskReference
+from safe_traj.robot.controller.stop import check_braking_time
 from safe_traj.robot.model import RobotModel
 
 ControllerParameters = _ref.ControllerParameters
@@ -158,9 +160,15 @@ class CompiledController:
         self.solver = solver
         self.model = model
         self.params = params or ControllerParameters()
+        check_braking_time(model.limits, self.params.safety.braking_time, "ControllerParameters.safety.braking_time")
         self.backend = backend
         #: ticks the compiled backend handed to the reference (volumes with > 32 vertices)
         self.fallback_ticks = 0
+        #: the compiled backend does not keep copies of its QPs (``record_qp`` is the reference's tool)
+        self.record_qp = False
+        self.last_qp: tuple[np.ndarray, ...] | None = None
+        self._packed_src: tuple[SweptVolume, ...] | None = None
+        self._packed: VolumeArrays | None = None
         self._reference: ReferenceTick | None = None
         if backend == "reference":
             self._reference = ReferenceTick(model, self.params)
@@ -190,7 +198,7 @@ class CompiledController:
         cp.verify_tolerance = p.verify_tolerance
         cp.max_safety_rows = p.max_safety_rows
         cp.solver = SOLVERS.index(solver)
-        builder = SafetyConstraintBuilder(model, p.safety)
+        self.builder = builder = SafetyConstraintBuilder(model, p.safety)
         lim = model.limits
         try:
             self._core = core.Tick(
@@ -207,6 +215,11 @@ class CompiledController:
         self._check_same_model()
 
     # ------------------------------------------------------------------ public API
+    @property
+    def dt(self) -> float:
+        """Control period Δt (s)."""
+        return self.params.dt
+
     def reset(self) -> None:
         """Forget the warm start and the last commanded state."""
         if self._reference is not None:
@@ -229,15 +242,31 @@ class CompiledController:
                           min_distance=md, min_distance_link=int(d[D_MIN_DISTANCE_LINK]),
                           min_distance_volume=int(d[D_MIN_DISTANCE_VOLUME]), distance_ms=float(d[D_T_DISTANCES]))
 
-    def step(self, q: np.ndarray, qdot: np.ndarray, volumes: Sequence[SweptVolume] | VolumeArrays,
-             reference: TaskReference) -> StepResult:
-        """One control tick. Never raises; on any problem it brakes and says why."""
+    def step(self, q: np.ndarray, qdot: np.ndarray,
+             volumes: TimedOccupancy | Sequence[SweptVolume] | VolumeArrays, reference: TaskReference) -> StepResult:
+        """One control tick. Never raises; on any problem it brakes and says why.
+
+        A :class:`TimedOccupancy` contributes its union ``volumes`` (the safety rows use the
+        occupancy over the whole horizon); its arrays are packed once per occupancy, not per tick
+        (the union tuple is immutable and SweptVolume vertices are read-only)."""
+        if isinstance(volumes, TimedOccupancy):
+            union = volumes.volumes
+            if union is not self._packed_src:
+                self._packed_src, self._packed = union, None
+            volumes = union
         if self._core is None:
             return self._reference.step(q, qdot, volumes, reference)  # type: ignore[union-attr,arg-type]
         t0 = time.perf_counter()
         diag = TickDiagnostics()
         try:
-            arrays = volumes if isinstance(volumes, VolumeArrays) else VolumeArrays.from_volumes(volumes)
+            if isinstance(volumes, VolumeArrays):
+                arrays = volumes
+            elif volumes is self._packed_src and self._packed is not None:
+                arrays = self._packed
+            else:
+                arrays = VolumeArrays.from_volumes(volumes)
+                if volumes is self._packed_src:
+                    self._packed = arrays
             if not isinstance(reference, TaskReference):
                 raise TypeError("reference is not a TaskReference")
             try:

@@ -288,11 +288,22 @@ class SafeTrajectoryController(VerifiedStop):
     """
 
     def __init__(self, model: RobotModel, params: ControllerParameters | None = None,
-                 stop_params: VerifiedStopParameters | None = None) -> None:
-        super().__init__(QPController(model, params), stop_params)
+                 stop_params: VerifiedStopParameters | None = None, backend: str = "compiled") -> None:
+        # the QP tick: compiled (safe_traj._core, the default) or the numpy reference oracle
+        if backend == "compiled" and model.urdf_path is not None:
+            from safe_traj.robot.controller.compiled import CompiledController
+
+            inner: Controller = CompiledController(model, params)
+        elif backend in ("compiled", "reference"):  # a model built in memory has no URDF for the core
+            inner = QPController(model, params)
+        else:
+            raise ConfigurationError(f"SafeTrajectoryController backend must be 'compiled' or 'reference', got {backend!r}")
+        self.backend = "reference" if isinstance(inner, QPController) else "compiled"
+        super().__init__(inner, stop_params)
 
     @property
-    def qp(self) -> QPController:
+    def qp(self) -> Controller:
+        """The QP tick behind the verified stop (compiled or reference)."""
         return self.inner
 
     # pass-throughs for tools that inspect the QP (bench, metrics)
