@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -49,7 +49,8 @@ import pinocchio as pin
 from safe_traj.errors import ConfigurationError
 from safe_traj.sim import metrics as M
 from safe_traj.sim.path import PickAndPlacePath, ProgressClock
-from safe_traj.sim.motion.adversarial import AdversarialMotion
+from safe_traj.sim.motion.adversaries import make_adversary
+from safe_traj.sim.motion.bounded import Adversary, AdversaryParams
 from safe_traj.sim.motion.keyframe import KeyframeMotion, scripted_motion
 from safe_traj.sim.motion.replay import ReplayMotion, replay_motion
 from safe_traj.sim.scenario import HumanConfig, Scenario
@@ -140,18 +141,27 @@ def body_volumes(points: np.ndarray, human_id: int = 0) -> list[SweptVolume]:
 class HumanAgent:
     """One person's ground truth: points at t, the joint state when the source has one."""
 
-    def __init__(self, cfg: HumanConfig, index: int, limits: HumanLimits) -> None:
+    def __init__(self, cfg: HumanConfig, index: int, limits: HumanLimits, dt: float = 0.004,
+                 rng: np.random.Generator | None = None) -> None:
         self.cfg = cfg
         self.index = index
         self.limits = limits
         where = f"[human.{index}]"
-        self.adversary: AdversarialMotion | None = None
+        self.adversary: Adversary | None = None
         self.keyframes: KeyframeMotion | None = None
         self.replay: ReplayMotion | None = None
         if cfg.behaviour == "scripted":
             self.keyframes = scripted_motion(cfg, limits, where)
         elif cfg.behaviour == "adversarial":
-            self.adversary = AdversarialMotion(cfg, limits)
+            extra: dict[str, float] = {}
+            if cfg.adversary == "cautious":
+                extra["standoff_m"] = cfg.standoff_m
+            elif cfg.adversary == "hider":
+                extra["trigger_m"] = cfg.trigger_m
+            params = AdversaryParams(start=cfg.start, heading=math.radians(cfg.heading_deg), speed=cfg.speed_mps,
+                                     t_start=cfg.t_start_s, stature=cfg.stature_m)
+            self.adversary = make_adversary(cfg.adversary, params, limits, dt,
+                                            rng if rng is not None else np.random.default_rng(0), **extra)
         elif cfg.behaviour == "replay":
             self.replay = replay_motion(cfg, where)
         else:
@@ -361,15 +371,19 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     path = scenario.task_path()
     limits = HumanLimits.ragaglia2018(backward_speed=pred_cfg.backward_speed)
     predictors = make_predictors(pred_cfg.name, limits)
-    agents = [HumanAgent(h, i, limits) for i, h in enumerate(scenario.humans)]
+    # every random draw from the seed (SeedSequence children: 0 sensors, 1 truth noise, 2 the people's
+    # jitter, 3 the adversaries' sampling): same seed, same run, bit for bit
+    rng_root = np.random.SeedSequence(seed)
+    rng_sensors, rng_truth, rng_people, rng_adv = rng_root.spawn(4)
+    people = [h.jittered(np.random.default_rng(c)) for h, c in zip(scenario.humans, rng_people.spawn(len(scenario.humans)))]
+    agents = [HumanAgent(h, i, limits, dt, np.random.default_rng(c))
+              for (i, h), c in zip(enumerate(people), rng_adv.spawn(len(people)))]
     try:
         q = solve_ik(model, pin.SE3(path.rotation, path.waypoints[0]), IRB140_SEED)
     except Exception as exc:
         raise ConfigurationError(f"the first waypoint {path.waypoints[0].tolist()} is not reachable: {exc}") from exc
     v = np.zeros(model.nq)
     controller = _Controller(ctrl_cfg.name, model, path, scenario)
-    rng_root = np.random.SeedSequence(seed)
-    rng_sensors, rng_truth = rng_root.spawn(2)
     tracker = rig = None
     truth_est = None
     if agents and sens.mode == "fusion":
@@ -419,7 +433,8 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     snapshots: list[dict[str, Any]] = []
     max_dev = -1.0
     max_dev_snapshot: dict[str, Any] | None = None
-    counters = dict(contacts=0, contacts_robot_moving=0, violations=0, brake_ticks=0, qp_retries=0, qp_failures=0,
+    counters = dict(contacts=0, contacts_robot_moving=0, contacts_robot_at_rest=0, contacts_joint_moving=0,
+                    violations=0, brake_ticks=0, qp_retries=0, qp_failures=0,
                     shield_overrides=0, human_out_of_bounds_ticks=0, untracked_human_ticks=0)
     tick_ms: list[float] = []
     occ_ms: list[float] = []
@@ -430,6 +445,8 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     done_at: float | None = None
     finished = False
     gaps = [math.inf] * len(agents)
+    min_true_moving = math.inf
+    first_moving_contact: dict[str, Any] | None = None
     k = 0
     bar = None
     if progress:
@@ -453,9 +470,21 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
                 gaps[i] = M.true_separation(data.r_a, data.r_b, model.capsule_radii, b)
                 true_d = min(true_d, gaps[i])
             moving = bool(np.max(np.abs(v)) > M.STOP_SPEED)
+            if moving:
+                min_true_moving = min(min_true_moving, true_d)
             contact = true_d <= 0.0
             counters["contacts"] += contact
-            counters["contacts_robot_moving"] += contact and moving
+            counters["contacts_joint_moving"] += contact and moving
+            if contact:  # robot-moving: some link point in contact approaches the body (metrics.robot_approach_speed)
+                va, vb = data.J_a @ v, data.J_b @ v
+                appr = max(M.robot_approach_speed(data.r_a, data.r_b, va, vb, model.capsule_radii, b)[0]
+                           for b, g in zip(bodies, gaps) if g <= 0.0)
+                robot_moving = appr > M.APPROACH_SPEED
+                counters["contacts_robot_moving"] += robot_moving
+                counters["contacts_robot_at_rest"] += not robot_moving
+                if robot_moving and first_moving_contact is None:
+                    first_moving_contact = {"t": t, "approach_speed_mps": appr, "true_distance_m": true_d,
+                                            "q": q.tolist(), "qdot": v.tolist()}
             # joint states for out-of-bounds checks and the truth estimator
             oob = False
             snaps = []
@@ -472,7 +501,8 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
                         snaps.append((pts, None, a.model()))
                         joint_rows.append((np.full(N_DOF, np.nan), np.full(N_DOF, np.nan)))
                 else:
-                    oob |= bool(a.adversary is not None and a.adversary.out_of_bounds)
+                    if a.adversary is not None:  # its own report and the loop's independent check
+                        oob |= bool(a.adversary.out_of_bounds) or a.out_of_bounds(js[0], js[1], js[2])
                     snaps.append((pts, (js[0], js[1], js[2], None), a.model()))
                     joint_rows.append((js[0], js[1]))
             counters["human_out_of_bounds_ticks"] += oob
@@ -557,10 +587,8 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
             # ---- 5. robot: ideal tracking of eqs. (68)-(69); humans: the adversary moves
             q, v = res.q_next, res.qdot_next
             for i, a in enumerate(agents):
-                if a.adversary is not None:
-                    if gaps[i] < 0.5 * a.cfg.standoff_m:
-                        a.adversary.freeze()
-                    a.adversary.advance(t, dt, data.r_a, data.r_b, gaps[i])
+                if a.adversary is not None:  # (the cautious one brakes below half its standoff itself)
+                    a.adversary.advance(t, dt, data.r_a, data.r_b, gaps[i], model.capsule_radii, data.tcp_position)
             model.forward(data, q, v)
             k += 1
             if done and done_at is None:
@@ -582,6 +610,9 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
                    "completed": bool(done_at is not None and all(placed)),
                    "cycle_time_s": done_at,
                    **summary, **counters,
+                   "min_true_distance_moving_m": min_true_moving if math.isfinite(min_true_moving) else None,
+                   "first_robot_moving_contact": first_moving_contact,
+                   "humans": [asdict(h) for h in people],
                    "tick_ms": M.percentile_summary(tick_ms),
                    "occupancy_ms": M.percentile_summary(occ_ms),
                    "fusion_ms": M.percentile_summary(fus_ms),

@@ -55,6 +55,7 @@ METRICS_KEYS: tuple[str, ...] = (
     "controller", "predictor", "behaviour", "seed", "pieces_total", "pieces_placed", "completed", "cycle_time_s",
     "simulated_s", "ticks", "stopped_fraction", "stopped_within_0p5m_fraction", "path_deviation_max_m",
     "path_deviation_mean_m", "min_true_distance_m", "min_volume_distance_m", "contacts", "contacts_robot_moving",
+    "contacts_robot_at_rest", "contacts_joint_moving", "min_true_distance_moving_m",
     "violations", "brake_ticks", "qp_retries", "qp_failures", "shield_overrides", "human_out_of_bounds_ticks",
     "untracked_human_ticks", "tick_ms", "occupancy_ms", "fusion_ms", "sensing", "partial",
 )
@@ -68,8 +69,12 @@ TICK_COLUMNS: tuple[str, ...] = (
     "out_of_bounds", "tick_ms", "occupancy_ms", "fusion_ms",
 )
 
-#: a robot joint speed below this (rad/s, every joint) counts as at rest (contacts_robot_moving).
+#: a robot joint speed below this (rad/s, every joint) counts as at rest (the former contacts criterion,
+#: kept as ``contacts_joint_moving``; the run ends once the path is done and every joint is below it).
 STOP_SPEED = 1e-3
+#: a contact is *robot-moving* when some robot link point in contact approaches the body faster than
+#: this (m/s, its velocity along the separation direction): :func:`robot_approach_speed`.
+APPROACH_SPEED = 1e-3
 #: "stopped" for the time fractions: TCP slower than this (m/s) while the nominal timing law at the
 #: current path time is faster than it (a null velocity where the task wants motion; the slow
 #: starts and ends of the quintic segments do not count; a robot crawling at < 1 cm/s does no work).
@@ -169,6 +174,58 @@ def true_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, body: Sequen
                 d = np.minimum(d, segment_triangle_distance(ra, rb, V[0], V[1], V[3]))
         best = min(best, float(np.min(d - rr - v.radius)))
     return best
+
+
+def _closest_on_segments(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """For points ``P (n, 3)`` and segments ``a, b (k, 3)``: closest points ``(n, k, 3)``."""
+    ab = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    t = np.clip(np.einsum("nkj,kj->nk", P[:, None, :] - a[None], ab) / L2, 0.0, 1.0)
+    return a[None] + t[..., None] * ab[None]
+
+
+def robot_approach_speed(ra: np.ndarray, rb: np.ndarray, va: np.ndarray, vb: np.ndarray, rr: np.ndarray,
+                         body: Sequence[SweptVolume], samples: int = 21) -> tuple[float, float]:
+    """How fast the robot itself moves toward the body where they are closest or in contact.
+
+    Each capsule axis ``ra``-``rb`` (m) is sampled at ``samples`` points whose velocities are
+    interpolated from the end-point velocities ``va = J_a qdot``, ``vb = J_b qdot`` (m/s; exact for a
+    rigid link). For every sample and body part (axis segments of the part's vertices, Table 2
+    radius) the separation direction ``n`` points from the sample to the nearest body-axis point;
+    the approach speed is ``v . n``. Returns ``(approach, gap)``: the largest approach speed (m/s)
+    over the sample/part pairs in contact (surface gap <= 0), or over the closest pair when none of
+    the samples is (a contact between samples), and that pair's gap (m). Only the robot's velocity
+    enters: a person walking into a robot at rest gives 0 (an *at-rest* contact, which ISO/TS 15066
+    allows), a robot moving away from the body gives < 0.
+    """
+    s = np.linspace(0.0, 1.0, samples)[:, None, None]
+    P = (ra[None] + s * (rb - ra)[None]).reshape(-1, 3)  # (samples * m, 3)
+    V = (va[None] + s * (vb - va)[None]).reshape(-1, 3)
+    R = np.broadcast_to(rr[None], (samples, rr.size)).reshape(-1)
+    best_in, best_gap, best_any = -math.inf, math.inf, -math.inf
+    for vol in body:
+        W = vol.vertices
+        if W.shape[0] == 1:
+            a, b = W, W
+        else:
+            idx = [(i, j) for i in range(W.shape[0]) for j in range(i + 1, W.shape[0])]
+            a = np.array([W[i] for i, _ in idx])
+            b = np.array([W[j] for _, j in idx])
+        C = _closest_on_segments(P, a, b)  # (n, k, 3)
+        D = C - P[:, None, :]
+        dist = np.linalg.norm(D, axis=-1)
+        k = np.argmin(dist, axis=1)
+        n_ = np.arange(P.shape[0])
+        d = dist[n_, k]
+        n = D[n_, k] / np.maximum(d, 1e-12)[:, None]
+        appr = np.einsum("ij,ij->i", V, n)
+        gap = d - R - vol.radius
+        if np.any(gap <= 0):
+            best_in = max(best_in, float(appr[gap <= 0].max()))
+        j = int(np.argmin(gap))
+        if gap[j] < best_gap:
+            best_gap, best_any = float(gap[j]), float(appr[j])
+    return (best_in if math.isfinite(best_in) else best_any), best_gap
 
 
 # ============================================================================ independent row check

@@ -22,7 +22,10 @@ fusion; ``truth``: the documented fallback, ground truth + bounded noise), ``sen
 ``rate_hz``, ``latency_s``, ``noise_m``, ``dropout_prob``, ``outlier_prob``, ``truth_position_error_m``,
 ``truth_velocity_error_mps``. ``[[human]]`` (zero or more): ``behaviour`` (:data:`BEHAVIOURS`),
 ``variant`` (scripted: :data:`SCRIPTED_VARIANTS`), ``start`` ``[x, y]`` (m), ``heading_deg``,
-``t_start_s``, ``stature_m``, ``standoff_m`` (adversarial), ``file``/``format``/``translation``/
+``t_start_s``, ``stature_m``, ``standoff_m`` (adversarial), ``adversary`` (:data:`ADVERSARIES`, default
+``cautious``), ``speed_mps`` (initial forward walking speed of an adversary), ``trigger_m`` (hider: distance
+of a link that makes it step in), ``jitter`` (default true: the run's seed varies the start, heading,
+timing, speeds and the scripted variant's parameters; false: exactly as written), ``file``/``format``/``translation``/
 ``yaw_deg``/``time_offset_s`` (replay).
 
 The behaviours themselves (scripted keyframes, replay, the adversary) are motion sources in
@@ -48,6 +51,9 @@ CONTROLLERS: tuple[str, ...] = ("qp", "scaling", "qp+shield")
 PREDICTORS: tuple[str, ...] = ("ragaglia", "ragaglia_pos", "acc", "vel", "pos", "cartesian", "iso", "js", "combined")
 BEHAVIOURS: tuple[str, ...] = ("none", "scripted", "replay", "adversarial")
 SCRIPTED_VARIANTS: tuple[str, ...] = ("reach", "reach_both", "lean", "walk_by")
+#: adversaries of ``behaviour = "adversarial"`` (``adversary = NAME`` or ``--behaviour adversarial:NAME``),
+#: motion sources in :mod:`safe_traj.sim.motion` (bounded.py); plain ``adversarial`` is ``cautious``.
+ADVERSARIES: tuple[str, ...] = ("cautious", "greedy", "lunge", "hider")
 SENSING_MODES: tuple[str, ...] = ("fusion", "truth")
 
 DEFAULT_SCENARIO_TOML = """\
@@ -165,6 +171,12 @@ class _Table:
             raise self._err(key, f"must be one of {', '.join(options)}; got {v!r}")
         return v
 
+    def boolean(self, key: str, default: bool) -> bool:
+        v = self.raw(key, default)
+        if not isinstance(v, bool):
+            raise self._err(key, f"must be true or false, got {v!r}")
+        return v
+
     def string(self, key: str, default: str | None) -> str | None:
         v = self.raw(key, default)
         if v is not None and not isinstance(v, str):
@@ -274,6 +286,31 @@ class HumanConfig:
     t_start_s: float = 0.0
     stature_m: float = 1.75
     standoff_m: float = 0.05
+    adversary: str = "cautious"
+    speed_mps: float = 0.0
+    trigger_m: float = 0.6
+    jitter: bool = True
+    pace: float = 1.0
+    hold_scale: float = 1.0
+    reach_offset_rad: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    def jittered(self, rng: np.random.Generator) -> "HumanConfig":
+        """This person as the seed varies them (``jitter = true``): start +-0.10 m per axis, heading
+        +-8 deg, start time + [0, 0.6] s, stature +-0.04 m, an adversary's speed x [0.85, 1], a
+        script's pace x [1, 1.3] (slower only: the script stays within the bounds it was checked
+        against), holds x [0.7, 1.3], reach angles +-0.08 rad. ``jitter = false``: unchanged."""
+        if not self.jitter:
+            return self
+        u = rng.uniform
+        return replace(self,
+                       start=(self.start[0] + u(-0.1, 0.1), self.start[1] + u(-0.1, 0.1)),
+                       heading_deg=self.heading_deg + u(-8.0, 8.0),
+                       t_start_s=self.t_start_s + u(0.0, 0.6),
+                       stature_m=float(np.clip(self.stature_m + u(-0.04, 0.04), 1.4, 2.1)),
+                       speed_mps=self.speed_mps * u(0.85, 1.0),
+                       pace=self.pace * u(1.0, 1.3),
+                       hold_scale=self.hold_scale * u(0.7, 1.3),
+                       reach_offset_rad=tuple(float(x) for x in np.asarray(self.reach_offset_rad) + u(-0.08, 0.08, 4)))
     file: str | None = None
     format: str = "auto"
     translation: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -359,14 +396,20 @@ class Scenario:
         if behaviour is not None:
             name, _, variant = behaviour.partition(":")
             if name not in BEHAVIOURS:
-                raise ConfigurationError(f"--behaviour must be one of {', '.join(BEHAVIOURS)} (scripted:VARIANT allowed); got {behaviour!r}")
-            if variant and (name != "scripted" or variant not in SCRIPTED_VARIANTS):
-                raise ConfigurationError(f"--behaviour {behaviour!r}: variants are scripted:{{{','.join(SCRIPTED_VARIANTS)}}}")
+                raise ConfigurationError(f"--behaviour must be one of {', '.join(BEHAVIOURS)} "
+                                         f"(scripted:VARIANT, adversarial:ADVERSARY allowed); got {behaviour!r}")
+            if variant and not ((name == "scripted" and variant in SCRIPTED_VARIANTS)
+                                or (name == "adversarial" and variant in ADVERSARIES)):
+                raise ConfigurationError(f"--behaviour {behaviour!r}: variants are scripted:{{{','.join(SCRIPTED_VARIANTS)}}} "
+                                         f"and adversarial:{{{','.join(ADVERSARIES)}}}")
             if name == "none":
                 humans: tuple[HumanConfig, ...] = ()
             else:
                 base = s.humans or (HumanConfig(),)
-                humans = tuple(replace(h, behaviour=name, variant=variant or h.variant) for h in base)
+                if name == "adversarial":
+                    humans = tuple(replace(h, behaviour=name, adversary=variant or h.adversary) for h in base)
+                else:
+                    humans = tuple(replace(h, behaviour=name, variant=variant or h.variant) for h in base)
                 if name == "replay":
                     for i, h in enumerate(humans):
                         if h.file is None:
@@ -377,7 +420,8 @@ class Scenario:
     def behaviour_label(self) -> str:
         if not self.humans:
             return "none"
-        labels = [h.behaviour + (f":{h.variant}" if h.behaviour == "scripted" else "") for h in self.humans]
+        labels = [h.behaviour + (f":{h.variant}" if h.behaviour == "scripted" else
+                                 f":{h.adversary}" if h.behaviour == "adversarial" else "") for h in self.humans]
         return "+".join(labels)
 
     def to_dict(self) -> dict[str, Any]:
@@ -486,6 +530,10 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
                 t_start_s=ht.number("t_start_s", 0.0, 0.0, 600.0, unit="s"),
                 stature_m=ht.number("stature_m", 1.75, 1.4, 2.1, unit="m"),
                 standoff_m=ht.number("standoff_m", 0.05, 0.0, 1.0, unit="m"),
+                adversary=ht.choice("adversary", "cautious", ADVERSARIES),
+                speed_mps=ht.number("speed_mps", 0.0, 0.0, 0.8, unit="m/s"),
+                trigger_m=ht.number("trigger_m", 0.6, 0.0, 5.0, lo_open=True, unit="m"),
+                jitter=ht.boolean("jitter", True),
                 file=ht.string("file", None),
                 format=ht.choice("format", "auto", ("auto", "vicon_csv", "bvh")),
                 translation=ht.vector("translation", (0.0, 0.0, 0.0), 3, -20.0, 20.0),  # type: ignore[arg-type]

@@ -8,7 +8,8 @@ joint state (p, p', p'') (what an estimate is compared with). Sources in this pa
 - :class:`~safe_traj.sim.motion.sinusoid.SinusoidMotion` and its presets (analytic, exact derivatives);
 - :class:`~safe_traj.sim.motion.keyframe.KeyframeMotion`: scripted joint-space keyframes;
 - :class:`~safe_traj.sim.motion.replay.ReplayMotion`: recorded points (no joint state);
-- :class:`~safe_traj.sim.motion.adversarial.AdversarialMotion`: closed loop (reacts to the robot).
+- the adversaries (:mod:`~safe_traj.sim.motion.adversaries`: cautious, greedy, lunge, hider on
+  :mod:`~safe_traj.sim.motion.bounded`): closed loop (react to the robot), always within the bounds.
 
 A source with a joint state satisfies :class:`JointMotionSource`; one that reacts to the robot
 every tick satisfies :class:`ClosedLoopMotion` (the loop calls :meth:`ClosedLoopMotion.advance`
@@ -45,12 +46,15 @@ class JointMotionSource(MotionSource, Protocol):
 class ClosedLoopMotion(JointMotionSource, Protocol):
     """A joint motion source integrated by the loop, one tick at a time, seeing the robot.
 
-    ``out_of_bounds`` is True after a tick where the source had to leave the model's bounds.
+    ``out_of_bounds`` is True after a tick where the source had to leave the model's bounds
+    (``out_of_bounds_ticks`` counts them; the adversaries keep it 0). ``seg_a, seg_b`` (m, (m, 3)):
+    the robot's capsule axes, ``gap`` (m) the true separation, ``radii`` (m) the capsule radii,
+    ``tcp`` (m) the tool point.
     """
 
     model: HumanModel
     out_of_bounds: bool
+    out_of_bounds_ticks: int
 
-    def advance(self, t: float, dt: float, seg_a: np.ndarray, seg_b: np.ndarray, gap: float) -> None: ...
-
-    def freeze(self) -> None: ...
+    def advance(self, t: float, dt: float, seg_a: np.ndarray, seg_b: np.ndarray, gap: float,
+                radii: np.ndarray | None = None, tcp: np.ndarray | None = None) -> None: ...

@@ -113,7 +113,9 @@ def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front
     Variants: ``reach`` (right arm over the table), ``reach_both`` (both arms), ``lean`` (torso
     flexion plus right-arm reach), ``walk_by`` (walks sideways past the cell without stopping,
     arm swinging). Keyframe spacing comes from the Table 1 velocity/acceleration bounds (cosine
-    blends with a 15 % margin); :func:`check_joint_motion` verifies the whole script.
+    blends with a 15 % margin, times ``h.pace >= 1``); holds are scaled by ``h.hold_scale`` and the
+    reach posture's arm angles offset by ``h.reach_offset_rad`` (the seed's jitter, :meth:`HumanConfig.jittered`);
+    :func:`check_joint_motion` verifies the whole script.
     """
     model = HumanModel(HumanDimensions.from_stature(h.stature_m))
     a = limits.arrays()
@@ -134,15 +136,16 @@ def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front
         nonlocal t, cur
         d = target - cur
         body = np.array([fwd @ d[:2], lat @ d[:2]])
-        T = max(_blend_time(body[0], a["acc_max"][0], a["vel_max"][0]),
-                _blend_time(body[1], a["acc_max"][1], a["vel_max"][1]),
-                max((_blend_time(d[j], a["acc_max"][j], a["vel_max"][j]) for j in range(2, N_DOF)), default=0.0), 0.05)
+        mg = 1.15 * max(h.pace, 1.0)
+        T = max(_blend_time(body[0], a["acc_max"][0], a["vel_max"][0], mg),
+                _blend_time(body[1], a["acc_max"][1], a["vel_max"][1], mg),
+                max((_blend_time(d[j], a["acc_max"][j], a["vel_max"][j], mg) for j in range(2, N_DOF)), default=0.0), 0.05)
         t += T
         cur = target.copy()
         poses.append(cur.copy())
         times.append(t)
         if hold > 0:
-            t += hold
+            t += hold * h.hold_scale
             poses.append(cur.copy())
             times.append(t)
 
@@ -168,6 +171,9 @@ def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front
         if h.variant == "lean":
             reach[3] = 0.6  # deep torso flexion
             reach[4:8] = (0.1, 0.8, 0.1, 2.9)
+        reach[4:8] += h.reach_offset_rad
+        if h.variant == "reach_both":
+            reach[8:12] += h.reach_offset_rad
         go(reach, hold=1.5)
         back = cur.copy()
         back[3:12] = neutral_pose(0, 0, 0)[3:12]

@@ -1,28 +1,25 @@
-"""Adversarial humans within the model's bounds (closed-loop motion sources with feedback).
+"""The adversaries of ``behaviour = "adversarial"``: name -> class (closed-loop motion sources within the bounds).
 
 ``cautious`` (the former ``adversarial``: slows near the robot, stops at a standoff), ``greedy``
 (the admissible acceleration nearest to the links, every tick), ``lunge`` (from far, at full speed
 toward the TCP), ``hider`` (waits beside the path, steps in when the arm comes near). See
-:mod:`.base` for why none leaves the Table 1 / eq. (34)-(35) bounds.
+:mod:`.bounded` for why none leaves the Table 1 / eq. (34)-(35) bounds.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.experiment.adversaries.base import Adversary, AdversaryParams, BoundedHumanDynamics, state_in_bounds
-from safe_traj.experiment.adversaries.cautious import CautiousAdversary
-from safe_traj.experiment.adversaries.greedy import GreedyAdversary
-from safe_traj.experiment.adversaries.hider import HiderAdversary
-from safe_traj.experiment.adversaries.lunge import LungeAdversary
+from safe_traj.sim.motion.bounded import Adversary, AdversaryParams, BoundedHumanDynamics, state_in_bounds
+from safe_traj.sim.motion.cautious import CautiousAdversary
+from safe_traj.sim.motion.greedy import GreedyAdversary
+from safe_traj.sim.motion.hider import HiderAdversary
+from safe_traj.sim.motion.lunge import LungeAdversary
 from safe_traj.human.limits import HumanLimits
-
-#: adversary names (``adversarial:NAME``)
-ADVERSARIES: tuple[str, ...] = ("cautious", "greedy", "lunge", "hider")
+from safe_traj.sim.scenario import ADVERSARIES
 _CLASSES: dict[str, type[Adversary]] = {"cautious": CautiousAdversary, "greedy": GreedyAdversary,
                                         "lunge": LungeAdversary, "hider": HiderAdversary}
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_traj.experiment.adversaries.base import Adversary, AdversaryParams, body_distance
+from safe_traj.sim.motion.bounded import Adversary, AdversaryParams, body_distance
 from safe_traj.errors import ConfigurationError
 from safe_traj.human.limits import HumanLimits
 

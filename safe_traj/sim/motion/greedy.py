@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_traj.experiment.adversaries.base import Adversary, body_distance
+from safe_traj.sim.motion.bounded import Adversary, body_distance
 
 
 class GreedyAdversary(Adversary):

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from safe_traj.experiment.adversaries.base import Adversary, AdversaryParams
+from safe_traj.sim.motion.bounded import Adversary, AdversaryParams
 from safe_traj.errors import ConfigurationError
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import N_DOF

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_traj.experiment.adversaries.base import Adversary, body_to_point
+from safe_traj.sim.motion.bounded import Adversary, body_to_point
 
 
 class LungeAdversary(Adversary):

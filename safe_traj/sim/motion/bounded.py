@@ -47,6 +47,7 @@ import numpy as np
 
 from safe_traj.errors import ConfigurationError
 from safe_traj.human.limits import A1_MAX, A1_MIN, A4_MAX, A4_MIN, HumanLimits, alpha2_range, alpha3_range
+from safe_traj.sim.motion.keyframe import neutral_pose
 from safe_traj.human.model import (
     L1, L4, N_DOF, PART_POINTS, R1, R4, RHO, TABLE2_RADII, THETA, X, Y, HumanDimensions, HumanModel, PointIndex,
 )
@@ -297,15 +298,6 @@ def state_in_bounds(limits: HumanLimits, p: np.ndarray, v: np.ndarray, a: np.nda
         if np.any(Yv < lo - tol) or np.any(Yv > hi + tol):
             return False
     return True
-
-
-def neutral_pose(x: float, y: float, heading: float) -> np.ndarray:
-    """Standing, arms relaxed (as the scripted behaviours' start)."""
-    p = np.zeros(N_DOF)
-    p[0], p[1], p[2], p[3] = x, y, heading, 0.05
-    p[4:8] = (0.25, 0.25, 0.2, 2.2)
-    p[8:12] = (0.25, 0.25, 0.2, 2.2)
-    return p
 
 
 class Adversary:
