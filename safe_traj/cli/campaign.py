@@ -18,7 +18,9 @@ from safe_traj.errors import ConfigurationError
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", metavar="CONFIG",
                         help="scenario TOML with an optional [campaign] table, or 'default' for the embedded example")
-    parser.add_argument("--seeds", type=int, default=3, help="seeds per combination (default 3)")
+    parser.add_argument("--seeds", type=int, default=3, help="seeds per combination (default 3; grid campaigns)")
+    parser.add_argument("--episodes", type=int, metavar="N",
+                        help="safety campaigns ([safety] table): episodes per controller (default [safety].episodes, 1000)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--out", metavar="DIR", help="output folder (default ./campaigns/<timestamp>)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -29,10 +31,18 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    out = Path(args.out) if args.out else Path("campaigns") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    if out.exists() and not out.is_dir():
+        raise ConfigurationError(f"--out {str(out)!r} is an existing file, not a folder")
+    from safe_traj.analysis.safety import is_safety_campaign
+
+    if is_safety_campaign(args.config):
+        return _run_safety(args, out)
+    if args.episodes is not None:
+        raise ConfigurationError(f"--episodes applies to safety campaigns (a [safety] table); {str(args.config)!r} has none")
     from safe_traj.analysis.campaign import load_campaign, make_specs, run_campaign
 
     text, camp = load_campaign(args.config)
-    out = Path(args.out) if args.out else Path("campaigns") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     specs = make_specs(text, repr(str(args.config)), camp, args.seeds, out)
     print(f"safe-traj campaign: {len(specs)} runs on {args.workers} workers -> {out}")
@@ -40,3 +50,20 @@ def run(args: argparse.Namespace) -> int:
     print((out / "summary.md").read_text())
     bad = [r for r in rows if r.get("error") or (r.get("contacts") or 0) > 0 or (r.get("violations") or 0) > 0]
     return 1 if bad else 0
+
+
+def _run_safety(args: argparse.Namespace, out: Path) -> int:
+    """The safety campaign (:mod:`safe_traj.analysis.safety`): exit 1 when the first controller listed
+    (the one whose safety is claimed) has a robot-moving contact, a violation or a failed episode."""
+    from safe_traj.analysis.safety import load_safety_campaign, make_episodes, run_safety_campaign
+
+    if args.episodes is not None and args.episodes < 1:
+        raise ConfigurationError(f"--episodes must be >= 1, got {args.episodes}")
+    text, cfg = load_safety_campaign(args.config)
+    eps = make_episodes(text, repr(str(args.config)), cfg, args.episodes)
+    print(f"safe-traj campaign: safety, {len(eps) // len(cfg.controllers)} episodes x {len(cfg.controllers)} controllers "
+          f"on {args.workers} workers -> {out}", flush=True)
+    summary = run_safety_campaign(eps, args.workers, out, progress=not args.no_progress)
+    print((out / "summary.md").read_text())
+    s = summary["controllers"][cfg.controllers[0]]
+    return 1 if (s["contacts_robot_moving"] or s["violations"] or s["failed_episodes"]) else 0

@@ -41,6 +41,7 @@ import numpy as np
 from safe_traj.atomic_file import write_text_atomic
 
 from safe_traj.geometry.distance import (
+    segments_points_distance,
     LinkShapes,
     VolumeCollisionCache,
     capsule_volume_distance,
@@ -157,23 +158,69 @@ def segment_triangle_distance(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np
 
 def true_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, body: Sequence[SweptVolume]) -> float:
     """Minimum separation (m) between robot capsules (segments ``ra``-``rb``, radii ``rr``) and body
-    volumes with 1 (ball), 2 (capsule) or 3-4 coplanar (thorax triangle/quad) vertices; <= 0 is contact."""
-    best = math.inf
+    volumes with 1 (ball), 2 (capsule) or 3-4 coplanar (thorax triangle/quad) vertices; <= 0 is contact.
+
+    Exact. Parts are visited in the order of a cheap lower bound (the distance to a bounding sphere
+    of the part: centroid, farthest vertex + radius) and a part whose bound is not below the best
+    exact separation found so far is skipped: it cannot be the minimum, so the result is unchanged.
+    """
+    bounds = []
     for v in body:
         V = v.vertices
-        if V.shape[0] <= 2:
-            b0 = V[0]
-            b1 = V[-1]
-            d = segment_segment_distance(ra, rb, b0[None], b1[None])
-        else:
-            d = np.full(ra.shape[0], np.inf)
-            for k in range(1, V.shape[0] - 1):  # fan over the (convex, coplanar) polygon
-                d = np.minimum(d, segment_triangle_distance(ra, rb, V[0], V[k], V[k + 1]))
-            if V.shape[0] == 4:  # the quad's other diagonal (covers any vertex order)
-                d = np.minimum(d, segment_triangle_distance(ra, rb, V[1], V[2], V[3]))
-                d = np.minimum(d, segment_triangle_distance(ra, rb, V[0], V[1], V[3]))
-        best = min(best, float(np.min(d - rr - v.radius)))
+        c = V.mean(axis=0)
+        R = float(np.max(np.linalg.norm(V - c, axis=1))) + v.radius
+        lb = float(np.min(segments_points_distance(ra, rb, np.broadcast_to(c, ra.shape)) - rr)) - R
+        bounds.append((lb, v))
+    bounds.sort(key=lambda x: x[0])
+    best = math.inf
+    for lb, v in bounds:
+        if lb >= best:
+            break
+        best = min(best, _part_separation(ra, rb, rr, v))
     return best
+
+
+def _part_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, v: SweptVolume) -> float:
+    V = v.vertices
+    if V.shape[0] <= 2:
+        d = segment_segment_distance(ra, rb, V[0][None], V[-1][None])
+    else:  # every triangle of 3 of the (coplanar, <= 4) vertices: the same set as the fan + other diagonal
+        d = segments_triangles_distance(ra, rb, V)
+    return float(np.min(d - rr - v.radius))
+
+
+def segments_triangles_distance(p: np.ndarray, q: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Exact distances (m) between segments p-q ``(m, 3)`` and the union of the triangles spanned by
+    every 3 of the vertices ``V (k, 3)`` -> ``(m,)``: :func:`segment_triangle_distance` for all of
+    them in one vectorised pass (end points to triangles, segments to every vertex pair, interior crossings)."""
+    k = V.shape[0]
+    tri = np.array([(i, j, l) for i in range(k) for j in range(i + 1, k) for l in range(j + 1, k)])
+    A, B, C = V[tri[:, 0]], V[tri[:, 1]], V[tri[:, 2]]
+    m = p.shape[0]
+    d = point_triangle_distance(np.concatenate([p, q]), A, B, C).min(axis=1)
+    d = np.minimum(d[:m], d[m:])
+    pairs = np.array([(i, j) for i in range(k) for j in range(i + 1, k)])
+    e = segment_segment_distance(p[:, None], q[:, None], V[pairs[:, 0]][None], V[pairs[:, 1]][None])
+    d = np.minimum(d, e.min(axis=1))
+    n = np.cross(B - A, C - A)  # (T, 3)
+    nn = np.linalg.norm(n, axis=1)
+    ok = nn > 1e-12
+    if ok.any():
+        n, A, B, C = n[ok] / nn[ok, None], A[ok], B[ok], C[ok]
+        sp = np.einsum("mj,tj->mt", p, n) - np.einsum("tj,tj->t", A, n)
+        sq = np.einsum("mj,tj->mt", q, n) - np.einsum("tj,tj->t", A, n)
+        cross = (sp * sq) <= 0
+        denom = np.where(np.abs(sp - sq) > 1e-15, sp - sq, 1.0)
+        x = p[:, None] + (sp / denom)[..., None] * (q - p)[:, None]  # (m, T, 3)
+        v0, v1, v2 = B - A, C - A, x - A
+        d00, d01, d11 = (v0 * v0).sum(-1), (v0 * v1).sum(-1), (v1 * v1).sum(-1)
+        d20, d21 = (v2 * v0).sum(-1), (v2 * v1).sum(-1)
+        den = d00 * d11 - d01 * d01
+        bv = (d11 * d20 - d01 * d21) / den
+        bw = (d00 * d21 - d01 * d20) / den
+        inside = cross & (bv >= 0) & (bw >= 0) & (bv + bw <= 1)
+        d = np.where(inside.any(axis=1), 0.0, d)
+    return d
 
 
 def _closest_on_segments(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
