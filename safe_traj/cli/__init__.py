@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 from safe_traj.errors import SafeTrajError
 
@@ -53,8 +53,16 @@ def _unavailable(name: str, exc: Exception) -> int:
     return 1
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's one-line errors: ``safe-traj run: error: argument --controller: invalid
+    choice: 'bogus' (choose from qp, scaling, qp+shield)``, exit 2 (instead of the usage block)."""
+
+    def error(self, message: str) -> "NoReturn":  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="safe-traj", description=__doc__.strip().splitlines()[0])
+    parser = _Parser(prog="safe-traj", description=__doc__.strip().splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_) in COMMANDS.items():
         _add_lazy(sub, name, module, help_)

@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES
+from safe_traj.sim.scenario import ADVERSARIES, BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,9 +25,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override [predictor].name ('combined' = per-link tightest of every model)")
     parser.add_argument("--behaviour", metavar="NAME",
                         help=f"override every worker's behaviour: {', '.join(BEHAVIOURS)} "
-                             f"(scripted:{{{','.join(SCRIPTED_VARIANTS)}}})")
+                             f"(scripted:{{{','.join(SCRIPTED_VARIANTS)}}}, adversarial:{{{','.join(ADVERSARIES)}}}; "
+                             "plain 'adversarial' is adversarial:cautious)")
     parser.add_argument("--sensing", choices=SENSING_MODES, help="override [sensing].mode")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (sensor noise); a run is a pure function of config and seed")
+    parser.add_argument("--seed", type=int, default=0, help="random seed: the person's start, heading, timing, speeds and script parameters "
+                             "([human] jitter = true), the adversary's sampling and the sensor noise; "
+                             "a run is a pure function of config and seed")
     parser.add_argument("--duration", type=float, metavar="S", help="cap the simulated time (s)")
     parser.add_argument("--out", metavar="DIR", help="run folder (default ./runs/<timestamp>)")
     parser.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
@@ -58,6 +61,12 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"--duration must be > 0 s, got {args.duration}")
     sc = build_scenario(args)
     out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
+    if out.exists() and not out.is_dir():
+        raise ConfigurationError(f"--out {str(out)!r} is an existing file, not a run folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a parent is a file, no permission, ...
+        raise ConfigurationError(f"--out {str(out)!r}: cannot create the run folder ({exc.strerror or exc})") from exc
     from safe_traj.sim.loop import run_simulation
 
     observer = None
