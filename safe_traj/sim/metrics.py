@@ -40,16 +40,12 @@ import numpy as np
 
 from safe_traj.atomic_file import write_text_atomic
 
-from safe_traj.geometry.distance import (
-    segments_points_distance,
-    LinkShapes,
-    VolumeCollisionCache,
-    capsule_volume_distance,
-    point_triangle_distance,
-    segment_segment_distance,
-    segment_transform,
+from safe_traj.geometry.distance import LinkShapes, VolumeCollisionCache, capsule_volume_distance, segment_transform
+from safe_traj.geometry.exact import (  # noqa: F401 (segment_triangle_distance re-exported)
+    segment_triangle_distance, segments_flat_hull_distance, segments_points_distance,
 )
 from safe_traj.geometry.volume import SweptVolume
+from safe_traj.sim.records import TICK_COLUMNS  # noqa: F401 (the columns are TickRecord's fields)
 
 #: keys every metrics.json has (the issue's list); more keys may follow.
 METRICS_KEYS: tuple[str, ...] = (
@@ -61,20 +57,12 @@ METRICS_KEYS: tuple[str, ...] = (
     "untracked_human_ticks", "tick_ms", "occupancy_ms", "fusion_ms", "sensing", "partial",
 )
 
-#: fixed per-tick columns of ticks.csv (per-human columns h{i}_... follow).
-TICK_COLUMNS: tuple[str, ...] = (
-    "t", "path_time", "q0", "q1", "q2", "q3", "q4", "q5", "qd0", "qd1", "qd2", "qd3", "qd4", "qd5",
-    "tcp_x", "tcp_y", "tcp_z", "tcp_speed", "path_deviation", "stopped", "in_dwell", "done",
-    "min_volume_distance", "min_true_distance", "contact", "brake", "status", "qp_retried", "qp_failure",
-    "violation", "max_row_violation", "shield_override", "scale", "rows_after", "n_volumes", "n_tracks",
-    "out_of_bounds", "tick_ms", "occupancy_ms", "fusion_ms",
-)
-
-#: a robot joint speed below this (rad/s, every joint) counts as at rest (the former contacts criterion,
-#: kept as ``contacts_joint_moving``; the run ends once the path is done and every joint is below it).
+#: a robot joint speed below this (rad/s, every joint) counts as at rest (contacts_robot_moving).
 STOP_SPEED = 1e-3
 #: a contact is *robot-moving* when some robot link point in contact approaches the body faster than
-#: this (m/s, its velocity along the separation direction): :func:`robot_approach_speed`.
+#: this (m/s, its velocity along the separation direction, :func:`robot_approach_speed`); otherwise
+#: it is *at rest* (a person walking into a stopped or receding robot). ``contacts_joint_moving``
+#: keeps the former criterion (any joint above :data:`STOP_SPEED`).
 APPROACH_SPEED = 1e-3
 #: "stopped" for the time fractions: TCP slower than this (m/s) while the nominal timing law at the
 #: current path time is faster than it (a null velocity where the task wants motion; the slow
@@ -126,43 +114,13 @@ def read_metrics(run_dir: str | Path) -> dict[str, Any]:
 
 
 # ============================================================================ true safety
-def segment_triangle_distance(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Exact distances (m) between segments p-q ``(m, 3)`` and one triangle a, b, c ``(3,)`` -> ``(m,)``.
-
-    min of: the segment end points to the triangle, the segment to the three edges, and 0 when
-    the segment crosses the triangle's interior.
-    """
-    d = np.minimum(point_triangle_distance(p, a[None], b[None], c[None])[:, 0],
-                   point_triangle_distance(q, a[None], b[None], c[None])[:, 0])
-    for e0, e1 in ((a, b), (b, c), (c, a)):
-        d = np.minimum(d, segment_segment_distance(p, q, e0[None], e1[None]))
-    n = np.cross(b - a, c - a)
-    nn = float(np.linalg.norm(n))
-    if nn > 1e-12:
-        n = n / nn
-        sp, sq = (p - a) @ n, (q - a) @ n
-        cross = (sp * sq) <= 0
-        denom = np.where(np.abs(sp - sq) > 1e-15, sp - sq, 1.0)
-        x = p + (sp / denom)[:, None] * (q - p)
-        # barycentric inside test of the crossing point
-        v0, v1, v2 = b - a, c - a, x - a
-        d00, d01, d11 = v0 @ v0, v0 @ v1, v1 @ v1
-        d20, d21 = v2 @ v0, v2 @ v1
-        den = d00 * d11 - d01 * d01
-        bv = (d11 * d20 - d01 * d21) / den
-        bw = (d00 * d21 - d01 * d20) / den
-        inside = cross & (bv >= 0) & (bw >= 0) & (bv + bw <= 1)
-        d = np.where(inside, 0.0, d)
-    return d
-
-
 def true_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, body: Sequence[SweptVolume]) -> float:
     """Minimum separation (m) between robot capsules (segments ``ra``-``rb``, radii ``rr``) and body
     volumes with 1 (ball), 2 (capsule) or 3-4 coplanar (thorax triangle/quad) vertices; <= 0 is contact.
 
     Exact. Parts are visited in the order of a cheap lower bound (the distance to a bounding sphere
-    of the part: centroid, farthest vertex + radius) and a part whose bound is not below the best
-    exact separation found so far is skipped: it cannot be the minimum, so the result is unchanged.
+    of the part: centroid, farthest vertex + radius); a part whose bound is not below the best
+    separation found so far cannot be the minimum and is skipped (the result is unchanged).
     """
     bounds = []
     for v in body:
@@ -176,51 +134,8 @@ def true_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, body: Sequen
     for lb, v in bounds:
         if lb >= best:
             break
-        best = min(best, _part_separation(ra, rb, rr, v))
+        best = min(best, float(np.min(segments_flat_hull_distance(ra, rb, v.vertices) - rr - v.radius)))
     return best
-
-
-def _part_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, v: SweptVolume) -> float:
-    V = v.vertices
-    if V.shape[0] <= 2:
-        d = segment_segment_distance(ra, rb, V[0][None], V[-1][None])
-    else:  # every triangle of 3 of the (coplanar, <= 4) vertices: the same set as the fan + other diagonal
-        d = segments_triangles_distance(ra, rb, V)
-    return float(np.min(d - rr - v.radius))
-
-
-def segments_triangles_distance(p: np.ndarray, q: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """Exact distances (m) between segments p-q ``(m, 3)`` and the union of the triangles spanned by
-    every 3 of the vertices ``V (k, 3)`` -> ``(m,)``: :func:`segment_triangle_distance` for all of
-    them in one vectorised pass (end points to triangles, segments to every vertex pair, interior crossings)."""
-    k = V.shape[0]
-    tri = np.array([(i, j, l) for i in range(k) for j in range(i + 1, k) for l in range(j + 1, k)])
-    A, B, C = V[tri[:, 0]], V[tri[:, 1]], V[tri[:, 2]]
-    m = p.shape[0]
-    d = point_triangle_distance(np.concatenate([p, q]), A, B, C).min(axis=1)
-    d = np.minimum(d[:m], d[m:])
-    pairs = np.array([(i, j) for i in range(k) for j in range(i + 1, k)])
-    e = segment_segment_distance(p[:, None], q[:, None], V[pairs[:, 0]][None], V[pairs[:, 1]][None])
-    d = np.minimum(d, e.min(axis=1))
-    n = np.cross(B - A, C - A)  # (T, 3)
-    nn = np.linalg.norm(n, axis=1)
-    ok = nn > 1e-12
-    if ok.any():
-        n, A, B, C = n[ok] / nn[ok, None], A[ok], B[ok], C[ok]
-        sp = np.einsum("mj,tj->mt", p, n) - np.einsum("tj,tj->t", A, n)
-        sq = np.einsum("mj,tj->mt", q, n) - np.einsum("tj,tj->t", A, n)
-        cross = (sp * sq) <= 0
-        denom = np.where(np.abs(sp - sq) > 1e-15, sp - sq, 1.0)
-        x = p[:, None] + (sp / denom)[..., None] * (q - p)[:, None]  # (m, T, 3)
-        v0, v1, v2 = B - A, C - A, x - A
-        d00, d01, d11 = (v0 * v0).sum(-1), (v0 * v1).sum(-1), (v1 * v1).sum(-1)
-        d20, d21 = (v2 * v0).sum(-1), (v2 * v1).sum(-1)
-        den = d00 * d11 - d01 * d01
-        bv = (d11 * d20 - d01 * d21) / den
-        bw = (d00 * d21 - d01 * d20) / den
-        inside = cross & (bv >= 0) & (bw >= 0) & (bv + bw <= 1)
-        d = np.where(inside.any(axis=1), 0.0, d)
-    return d
 
 
 def _closest_on_segments(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -233,20 +148,20 @@ def _closest_on_segments(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndar
 
 def robot_approach_speed(ra: np.ndarray, rb: np.ndarray, va: np.ndarray, vb: np.ndarray, rr: np.ndarray,
                          body: Sequence[SweptVolume], samples: int = 21) -> tuple[float, float]:
-    """How fast the robot itself moves toward the body where they are closest or in contact.
+    """How fast the robot itself moves toward the body where they are in contact (or closest).
 
     Each capsule axis ``ra``-``rb`` (m) is sampled at ``samples`` points whose velocities are
-    interpolated from the end-point velocities ``va = J_a qdot``, ``vb = J_b qdot`` (m/s; exact for a
-    rigid link). For every sample and body part (axis segments of the part's vertices, Table 2
-    radius) the separation direction ``n`` points from the sample to the nearest body-axis point;
-    the approach speed is ``v . n``. Returns ``(approach, gap)``: the largest approach speed (m/s)
-    over the sample/part pairs in contact (surface gap <= 0), or over the closest pair when none of
-    the samples is (a contact between samples), and that pair's gap (m). Only the robot's velocity
-    enters: a person walking into a robot at rest gives 0 (an *at-rest* contact, which ISO/TS 15066
-    allows), a robot moving away from the body gives < 0.
+    interpolated from the end-point velocities ``va = J_a qdot``, ``vb = J_b qdot`` (m/s; exact for
+    a rigid link, the capsule end-point Jacobians). For every sample and body part (the segments
+    between the part's vertices, Table 2 radius) the separation direction ``n`` points from the
+    sample to the nearest point of the part's axes; the approach speed is ``v . n``. Returns
+    ``(approach, gap)``: the largest approach speed (m/s) over the sample/part pairs in contact
+    (surface gap <= 0), or that of the closest pair when no sample is in contact (a contact between
+    samples), and that pair's gap (m). Only the robot's velocity enters: a person walking into a
+    robot at rest gives 0 (an at-rest contact, which ISO/TS 15066 allows), a robot moving away < 0.
     """
     s = np.linspace(0.0, 1.0, samples)[:, None, None]
-    P = (ra[None] + s * (rb - ra)[None]).reshape(-1, 3)  # (samples * m, 3)
+    P = (ra[None] + s * (rb - ra)[None]).reshape(-1, 3)
     V = (va[None] + s * (vb - va)[None]).reshape(-1, 3)
     R = np.broadcast_to(rr[None], (samples, rr.size)).reshape(-1)
     best_in, best_gap, best_any = -math.inf, math.inf, -math.inf
@@ -258,13 +173,13 @@ def robot_approach_speed(ra: np.ndarray, rb: np.ndarray, va: np.ndarray, vb: np.
             idx = [(i, j) for i in range(W.shape[0]) for j in range(i + 1, W.shape[0])]
             a = np.array([W[i] for i, _ in idx])
             b = np.array([W[j] for _, j in idx])
-        C = _closest_on_segments(P, a, b)  # (n, k, 3)
+        C = _closest_on_segments(P, a, b)
         D = C - P[:, None, :]
         dist = np.linalg.norm(D, axis=-1)
         k = np.argmin(dist, axis=1)
-        n_ = np.arange(P.shape[0])
-        d = dist[n_, k]
-        n = D[n_, k] / np.maximum(d, 1e-12)[:, None]
+        rows = np.arange(P.shape[0])
+        d = dist[rows, k]
+        n = D[rows, k] / np.maximum(d, 1e-12)[:, None]
         appr = np.einsum("ij,ij->i", V, n)
         gap = d - R - vol.radius
         if np.any(gap <= 0):

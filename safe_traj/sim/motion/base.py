@@ -37,7 +37,9 @@ class MotionSource(Protocol):
 
 @runtime_checkable
 class JointMotionSource(MotionSource, Protocol):
-    """A motion source that also knows the model's joint state (p, p', p'') at t."""
+    """A motion source that also knows the model's joint state (p, p', p'') at t, for ``model``."""
+
+    model: HumanModel
 
     def state(self, t: float) -> JointState: ...
 
@@ -52,7 +54,6 @@ class ClosedLoopMotion(JointMotionSource, Protocol):
     ``tcp`` (m) the tool point.
     """
 
-    model: HumanModel
     out_of_bounds: bool
     out_of_bounds_ticks: int
 
