@@ -38,9 +38,15 @@ def test_a_run_is_a_pure_function_of_config_and_seed():
     assert _strip(a.metrics) == _strip(b.metrics)
     for k in ("q0", "q3", "tcp_x", "min_volume_distance"):
         assert np.array_equal(a.columns[k], b.columns[k], equal_nan=True)
-    # another seed: other sensor noise, so another occupancy (the truth is the same)
+    # another seed: other sensor noise, so another occupancy, and (issue 13) another person: the seed
+    # jitters the start, heading, timing and script ([human] jitter = true, the default)
     assert not np.array_equal(a.columns["min_volume_distance"], c.columns["min_volume_distance"], equal_nan=True)
-    assert np.array_equal(a.columns["h0_r_wrist_x"], c.columns["h0_r_wrist_x"])
+    assert not np.array_equal(a.columns["h0_r_wrist_x"], c.columns["h0_r_wrist_x"])
+    # without the jitter the truth is the same for every seed
+    fixed = replace(sc, humans=tuple(replace(h, jitter=False) for h in sc.humans))
+    x = S.run_simulation(fixed, 7, max_duration_s=0.2)
+    y = S.run_simulation(fixed, 8, max_duration_s=0.2)
+    assert np.array_equal(x.columns["h0_r_wrist_x"], y.columns["h0_r_wrist_x"])
 
 
 def test_two_workers_are_tracked_and_avoided():
