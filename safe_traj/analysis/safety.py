@@ -45,7 +45,7 @@ from safe_traj.sim.scenario import (
 #: per-controller keys of summary.json
 SUMMARY_KEYS: tuple[str, ...] = (
     "episodes", "failed_episodes", "contacts_robot_moving", "episodes_with_robot_moving_contact",
-    "contacts_robot_at_rest", "contacts_joint_moving", "violations", "brake_ticks", "unverified_stops",
+    "contacts_robot_at_rest", "contacts_joint_moving", "violations", "brake_ticks", "unverified_stops", "stop_overrides",
     "human_out_of_bounds_ticks", "min_true_distance_moving_m", "pieces_placed_mean", "pieces_total",
     "cycle_time_mean_s", "completed_fraction", "stopped_within_0p5m_adversarial", "stopped_within_0p5m_scripted",
 )
@@ -227,7 +227,7 @@ def make_episodes(scenario_toml: str, source: str, cfg: SafetyConfig, episodes: 
 _EPISODE_METRICS = ("pieces_placed", "pieces_total", "completed", "cycle_time_s", "stopped_fraction",
                     "stopped_within_0p5m_fraction", "min_true_distance_m", "min_true_distance_moving_m", "contacts",
                     "contacts_robot_moving", "contacts_robot_at_rest", "contacts_joint_moving", "violations",
-                    "brake_ticks", "unverified_stops", "shield_overrides", "human_out_of_bounds_ticks",
+                    "brake_ticks", "unverified_stops", "stop_overrides", "shield_overrides", "human_out_of_bounds_ticks",
                     "first_robot_moving_contact", "simulated_s", "partial")
 
 
@@ -321,7 +321,7 @@ def summarise(records: Any) -> dict[str, Any]:
         "contacts_robot_at_rest": total("contacts_robot_at_rest"),
         "contacts_joint_moving": total("contacts_joint_moving"),
         "violations": total("violations"), "brake_ticks": total("brake_ticks"),
-        "unverified_stops": total("unverified_stops"),
+        "unverified_stops": total("unverified_stops"), "stop_overrides": total("stop_overrides"),
         "human_out_of_bounds_ticks": total("human_out_of_bounds_ticks"),
         "min_true_distance_moving_m": min(mins) if mins else None,
         "pieces_placed_mean": _mean([r.get("pieces_placed") for r in scripted]),

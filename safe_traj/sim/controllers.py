@@ -22,7 +22,7 @@ import numpy as np
 from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.robot.constraints.safety import SafetyParameters
-from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController, StepResult
+from safe_traj.robot.controller import ControllerParameters, QPController, SafeTrajectoryController, StepResult
 from safe_traj.robot.controller.scaling import ScalingController, ScalingParameters
 from safe_traj.robot.controller.shield import ShieldedController, ShieldParameters
 from safe_traj.robot.model import RobotModel
@@ -74,9 +74,23 @@ def _qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopCo
 
     def step(q, v, occupancy, valid_for, tcp, dt):
         ref = clock.reference(dt, tcp)
-        return ControlOutput(qp.step(q, v, occupancy.volumes, ref), clock.rate, False)
+        res = qp.step(q, v, occupancy, ref)  # the time slices: the verified stop is checked per slice
+        return ControlOutput(res, clock.rate, False)
 
     return LoopController("qp", step, lambda: clock.t)
+
+
+def _unverified_qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopController:
+    """The bare QP of eq. (66) (:class:`QPController`, no stop verification): for comparison only."""
+    c = scenario.controller
+    qp = QPController(model, ControllerParameters(dt=scenario.run.dt, safety=_safety(scenario)))
+    clock = ProgressClock(path, lag_free=c.lag_free_m, lag_stop=c.lag_stop_m)
+
+    def step(q, v, occupancy, valid_for, tcp, dt):
+        ref = clock.reference(dt, tcp)
+        return ControlOutput(qp.step(q, v, occupancy.volumes, ref), clock.rate, False)
+
+    return LoopController("qp-unverified", step, lambda: clock.t)
 
 
 def _shielded_qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopController:
@@ -107,6 +121,7 @@ def _scaling(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> L
 #: ``[controller].name`` -> factory ``(model, path, scenario) -> LoopController``.
 CONTROLLERS: dict[str, Callable[[RobotModel, PickAndPlacePath, Scenario], LoopController]] = {
     "qp": _qp,
+    "qp-unverified": _unverified_qp,
     "scaling": _scaling,
     "qp+shield": _shielded_qp,
 }

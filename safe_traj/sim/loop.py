@@ -96,6 +96,8 @@ class RunCounters:
     qp_retries: int = 0
     qp_failures: int = 0
     shield_overrides: int = 0
+    unverified_stops: int = 0
+    stop_overrides: int = 0
     human_out_of_bounds_ticks: int = 0
     untracked_human_ticks: int = 0
 
@@ -199,6 +201,8 @@ class ClosedLoop:
         n.qp_retries += dg.retried
         n.qp_failures += qp_failure
         n.shield_overrides += out.override
+        n.unverified_stops += str(dg.status) == "stop_unverified"  # verified-stop controllers (issue 8)
+        n.stop_overrides += bool(getattr(dg, "override", False))  # a proposal rejected, the verified stop continued
         viol = self.checker.max_violation(data.r_a, data.r_b, data.J_a, data.J_b, res.qdot_next, occupancy.volumes)
         violation = (viol > self.checker.tol) and not dg.brake
         n.violations += violation

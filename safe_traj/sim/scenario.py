@@ -45,7 +45,7 @@ import numpy as np
 from safe_traj.errors import ConfigurationError
 from safe_traj.sim.path import PickAndPlacePath
 
-CONTROLLERS: tuple[str, ...] = ("qp", "scaling", "qp+shield")
+CONTROLLERS: tuple[str, ...] = ("qp", "qp-unverified", "scaling", "qp+shield")
 #: predictor names accepted by ``[predictor].name`` / ``--predictor``; ``combined`` is the
 #: per-link tightest-of-models combination of every available model.
 PREDICTORS: tuple[str, ...] = ("ragaglia", "ragaglia_pos", "acc", "vel", "pos", "cartesian", "iso", "js", "combined")

@@ -85,7 +85,7 @@ def test_bad_choice_is_one_line_with_the_choices(capsys, argv: list[str], names:
 
 def test_safety_config_errors_name_the_key(tmp_path: Path, capsys) -> None:
     bad = tmp_path / "bad.toml"
-    bad.write_text(SAFETY.read_text().replace('controllers = ["qp+shield"', 'controllers = ["nope"'))
+    bad.write_text(SAFETY.read_text().replace('controllers = ["qp"', 'controllers = ["nope"'))
     if "nope" not in bad.read_text():
         pytest.skip("safety.toml lists other controllers")
     err = _one_line_error(capsys, ["campaign", str(bad), "--out", str(tmp_path / "o")])
