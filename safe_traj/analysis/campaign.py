@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
+from safe_traj.sim.scenario import ADVERSARIES, BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
 
 #: columns of results.csv (scalar metrics of each run)
 RESULT_COLUMNS = ("controller", "behaviour", "predictor", "seed", "pieces_placed", "pieces_total", "completed",
@@ -119,7 +119,8 @@ def load_campaign(path: str | Path) -> tuple[str, dict[str, Any]]:
             raise ConfigurationError(f"{str(p)!r}: [campaign].{key} must be a non-empty list of names")
         for x in v:
             ok = x in allowed if allowed is not None else (
-                x.partition(":")[0] in BEHAVIOURS and (not x.partition(":")[2] or x.partition(":")[2] in SCRIPTED_VARIANTS))
+                x.partition(":")[0] in BEHAVIOURS and (not x.partition(":")[2] or x.partition(":")[2] in (
+                    SCRIPTED_VARIANTS if x.partition(":")[0] == "scripted" else ADVERSARIES)))
             if not ok:
                 raise ConfigurationError(f"{str(p)!r}: [campaign].{key}: unknown name {x!r}")
         out[key] = v

@@ -267,22 +267,30 @@ def run_safety_campaign(episodes: Sequence[Episode], workers: int, out_dir: Path
             el = time.perf_counter() - t0
             print(f"safe-traj campaign: {n}/{len(episodes)} runs, {el:.0f} s", flush=True)
 
-    if workers <= 1:
-        for e in episodes:
-            recs.append(run_episode(e))
-            tick(len(recs))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            futs = [ex.submit(run_episode, e) for e in episodes]
-            for f in as_completed(futs):
-                recs.append(f.result())
-                tick(len(recs))
-    wall = time.perf_counter() - t0
-    recs.sort(key=lambda r: (r["episode"], r["controller"]))
     from safe_traj.atomic_file import write_text_atomic
     from safe_traj.sim.metrics import _jsonable
 
+    partial = out_dir / "episodes.partial.jsonl"  # every finished run, as it finishes (an interrupted campaign keeps them)
+    with partial.open("w") as log:
+        def done(r: dict[str, Any]) -> None:
+            recs.append(r)
+            log.write(json.dumps(_jsonable(r)) + "\n")
+            log.flush()
+            tick(len(recs))
+
+        if workers <= 1:
+            for e in episodes:
+                done(run_episode(e))
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as ex:
+                futs = [ex.submit(run_episode, e) for e in episodes]
+                for f in as_completed(futs):
+                    done(f.result())
+    wall = time.perf_counter() - t0
+    recs.sort(key=lambda r: (r["episode"], r["controller"]))
+
     write_text_atomic(out_dir / "episodes.jsonl", "".join(json.dumps(_jsonable(r)) + "\n" for r in recs))
+    partial.unlink(missing_ok=True)
     controllers = list(dict.fromkeys(e.controller for e in episodes))
     summary = {"wall_s": wall, "workers": workers, "runs": len(recs),
                "episodes_per_controller": len(episodes) // max(len(controllers), 1),
