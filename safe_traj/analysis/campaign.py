@@ -30,7 +30,8 @@ from safe_traj.sim.scenario import ADVERSARIES, BEHAVIOURS, CONTROLLERS, PREDICT
 #: columns of results.csv (scalar metrics of each run)
 RESULT_COLUMNS = ("controller", "behaviour", "predictor", "seed", "pieces_placed", "pieces_total", "completed",
                   "cycle_time_s", "stopped_fraction", "stopped_within_0p5m_fraction", "path_deviation_max_m",
-                  "path_deviation_mean_m", "min_true_distance_m", "contacts", "violations", "brake_ticks",
+                  "path_deviation_mean_m", "min_true_distance_m", "contacts_robot_moving", "contacts_robot_at_rest", "contacts",
+                  "violations", "brake_ticks", "unverified_stops",
                   "qp_failures", "shield_overrides", "human_out_of_bounds_ticks", "tick_ms_median", "tick_ms_p99",
                   "partial", "error", "run_dir")
 
@@ -226,8 +227,8 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
     for (b, p), rs in sorted(groups.items()):
         buf.write(f"## behaviour `{b}`, predictor `{p}`\n\n")
         buf.write("| controller | runs | pieces placed | cycle time [s] | stopped [%] | stopped near [%] | max deviation [m] "
-                  "| min true distance [m] | contacts | violations | shield overrides | tick p99 [ms] | errors |\n")
-        buf.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+                  "| min true distance [m] | robot-moving contacts | at-rest contacts | violations | shield overrides | tick p99 [ms] | errors |\n")
+        buf.write("|---|" + "---|" * 13 + "\n")
         by_c: dict[str, list[dict[str, Any]]] = {}
         for r in rs:
             by_c.setdefault(r["controller"], []).append(r)
@@ -242,7 +243,8 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
             mins = [r.get("min_true_distance_m") for r in ok if isinstance(r.get("min_true_distance_m"), (int, float))]
             buf.write(f"| {c} | {len(rr)} | {f('pieces_placed')} | {f('cycle_time_s')} | {f('stopped_fraction', 100, '.1f')} "
                       f"| {f('stopped_within_0p5m_fraction', 100, '.1f')} | {f('path_deviation_max_m', 1, '.3f')} "
-                      f"| {min(mins) if mins else float('nan'):.3f} | {sum(int(r.get('contacts') or 0) for r in ok)} "
+                      f"| {min(mins) if mins else float('nan'):.3f} | {sum(int(r.get('contacts_robot_moving') or 0) for r in ok)} "
+                      f"| {sum(int(r.get('contacts_robot_at_rest') or 0) for r in ok)} "
                       f"| {sum(int(r.get('violations') or 0) for r in ok)} | {f('shield_overrides', 1, '.0f')} "
                       f"| {f('tick_ms_p99')} | {len(rr) - len(ok)} |\n")
         buf.write("\n")

@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"safe-traj campaign: {len(specs)} runs on {args.workers} workers -> {out}")
     rows = run_campaign(specs, args.workers, out, progress=not args.no_progress)
     print((out / "summary.md").read_text())
-    bad = [r for r in rows if r.get("error") or (r.get("contacts") or 0) > 0 or (r.get("violations") or 0) > 0]
+    bad = [r for r in rows if r.get("error") or (r.get("contacts_robot_moving") or 0) > 0 or (r.get("violations") or 0) > 0]
     return 1 if bad else 0
 
 

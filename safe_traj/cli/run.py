@@ -3,7 +3,8 @@
 With no arguments: the embedded default scenario (the IRB 140 cell of Ragaglia et al. section 6,
 one scripted worker, depth sensors + Kalman fusion, the QP of eq. 66 with the Ragaglia
 occupancy), one cycle, written to ``./runs/<timestamp>/``. Exit code 0 when the run had no
-contact and no constraint violation, 1 otherwise, 2 on bad input.
+contact with a moving robot (a person walking into a robot at rest is allowed, ISO/TS 15066) and
+no constraint violation, 1 otherwise, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"safe-traj run: plots skipped ({exc})", file=sys.stderr)
     for line in summary_lines(m):
         print("  " + line)
-    return 0 if (m["contacts"] == 0 and m["violations"] == 0) else 1
+    return 0 if (m["contacts_robot_moving"] == 0 and m["violations"] == 0) else 1
 
 
 def _f(x: object, fmt: str) -> str:
@@ -114,7 +115,9 @@ def summary_lines(m: dict) -> list[str]:
         f"{pct(m['stopped_within_0p5m_fraction'])} while the occupancy is within 0.5 m",
         f"path deviation         max {_f(m['path_deviation_max_m'], '.3f')} m, mean {_f(m['path_deviation_mean_m'], '.4f')} m",
         f"true min distance      {_f(m['min_true_distance_m'], '.3f')} m (robot capsules to the true body)"
-        f"   contacts {m['contacts']}   violations {m['violations']}",
+        f"   violations {m['violations']}",
+        f"contacts               robot moving {m['contacts_robot_moving']}   robot at rest {m['contacts_robot_at_rest']} ticks"
+        f"   (true min distance while moving {_f(m.get('min_true_distance_moving_m'), '.3f')} m)",
         f"brakes / QP failures   {m['brake_ticks']} / {m['qp_failures']}   QP retries {m['qp_retries']}"
         f"   shield overrides {m['shield_overrides']}",
         f"human out of bounds    {m['human_out_of_bounds_ticks']} ticks   untracked {m['untracked_human_ticks']} ticks",

@@ -42,7 +42,8 @@ from safe_traj.atomic_file import write_text_atomic
 
 from safe_traj.geometry.distance import LinkShapes, VolumeCollisionCache, capsule_volume_distance, segment_transform
 from safe_traj.geometry.exact import (  # noqa: F401 (segment_triangle_distance re-exported)
-    segment_triangle_distance, segments_flat_hull_distance, segments_points_distance,
+    point_triangle_distance, points_segments_distance, segment_triangle_distance, segments_flat_hull_distance,
+    segments_points_distance,
 )
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.sim.records import TICK_COLUMNS  # noqa: F401 (the columns are TickRecord's fields)
@@ -138,49 +139,42 @@ def true_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, body: Sequen
     return best
 
 
-def _closest_on_segments(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """For points ``P (n, 3)`` and segments ``a, b (k, 3)``: closest points ``(n, k, 3)``."""
-    ab = b - a
-    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
-    t = np.clip(np.einsum("nkj,kj->nk", P[:, None, :] - a[None], ab) / L2, 0.0, 1.0)
-    return a[None] + t[..., None] * ab[None]
+def _part_distance(P: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """Distance (m) from points ``P (n, 3)`` to the flat hull of a body part's vertices ``W (k, 3)``
+    (a point, a segment, or the triangles of every 3 coplanar vertices), radius not included."""
+    if W.shape[0] <= 2:
+        return points_segments_distance(P, W[0], W[-1])
+    k = W.shape[0]
+    tri = np.array([(i, j, l) for i in range(k) for j in range(i + 1, k) for l in range(j + 1, k)])
+    return point_triangle_distance(P, W[tri[:, 0]], W[tri[:, 1]], W[tri[:, 2]]).min(axis=1)
 
 
 def robot_approach_speed(ra: np.ndarray, rb: np.ndarray, va: np.ndarray, vb: np.ndarray, rr: np.ndarray,
-                         body: Sequence[SweptVolume], samples: int = 21) -> tuple[float, float]:
+                         body: Sequence[SweptVolume], samples: int = 21, h: float = 1e-6) -> tuple[float, float]:
     """How fast the robot itself moves toward the body where they are in contact (or closest).
 
     Each capsule axis ``ra``-``rb`` (m) is sampled at ``samples`` points whose velocities are
     interpolated from the end-point velocities ``va = J_a qdot``, ``vb = J_b qdot`` (m/s; exact for
-    a rigid link, the capsule end-point Jacobians). For every sample and body part (the segments
-    between the part's vertices, Table 2 radius) the separation direction ``n`` points from the
-    sample to the nearest point of the part's axes; the approach speed is ``v . n``. Returns
-    ``(approach, gap)``: the largest approach speed (m/s) over the sample/part pairs in contact
-    (surface gap <= 0), or that of the closest pair when no sample is in contact (a contact between
-    samples), and that pair's gap (m). Only the robot's velocity enters: a person walking into a
-    robot at rest gives 0 (an at-rest contact, which ISO/TS 15066 allows), a robot moving away < 0.
+    a rigid link: the capsule end-point Jacobians). For every sample and body part the separation
+    direction is the gradient ``n`` of the distance to the part (central differences, step ``h``;
+    the unit vector from the part's nearest point to the sample) and the approach speed is
+    ``-v . n``. Returns ``(approach, gap)``: the largest approach speed (m/s) over the sample/part
+    pairs in contact (surface gap <= 0), or that of the closest pair when no sample is in contact
+    (a contact between samples), and that pair's gap (m). Only the robot's velocity enters: a person
+    walking into a robot at rest gives 0 (an at-rest contact, which ISO/TS 15066 allows), a robot
+    moving away from the body gives < 0.
     """
     s = np.linspace(0.0, 1.0, samples)[:, None, None]
     P = (ra[None] + s * (rb - ra)[None]).reshape(-1, 3)
     V = (va[None] + s * (vb - va)[None]).reshape(-1, 3)
     R = np.broadcast_to(rr[None], (samples, rr.size)).reshape(-1)
+    E = np.eye(3) * h
     best_in, best_gap, best_any = -math.inf, math.inf, -math.inf
     for vol in body:
         W = vol.vertices
-        if W.shape[0] == 1:
-            a, b = W, W
-        else:
-            idx = [(i, j) for i in range(W.shape[0]) for j in range(i + 1, W.shape[0])]
-            a = np.array([W[i] for i, _ in idx])
-            b = np.array([W[j] for _, j in idx])
-        C = _closest_on_segments(P, a, b)
-        D = C - P[:, None, :]
-        dist = np.linalg.norm(D, axis=-1)
-        k = np.argmin(dist, axis=1)
-        rows = np.arange(P.shape[0])
-        d = dist[rows, k]
-        n = D[rows, k] / np.maximum(d, 1e-12)[:, None]
-        appr = np.einsum("ij,ij->i", V, n)
+        d = _part_distance(P, W)
+        grad = np.stack([(_part_distance(P + E[i], W) - _part_distance(P - E[i], W)) / (2 * h) for i in range(3)], axis=1)
+        appr = -np.einsum("ij,ij->i", V, grad)
         gap = d - R - vol.radius
         if np.any(gap <= 0):
             best_in = max(best_in, float(appr[gap <= 0].max()))
