@@ -40,7 +40,7 @@ def test_every_scenario_controller_is_registered_and_unknown_names_are_refused()
     sc = near_worker()
     from safe_traj.robot.model import RobotModel
 
-    with pytest.raises(ConfigurationError, match="unknown controller 'bogus'; valid: qp, scaling, qp\\+shield"):
+    with pytest.raises(ConfigurationError, match="unknown controller .bogus.; valid: qp, qp-unverified, scaling, qp\\+shield"):
         make_controller("bogus", RobotModel.irb140(), sc.task_path(), sc)
 
 
