@@ -13,6 +13,7 @@ import datetime as _dt
 from pathlib import Path
 
 from safe_traj.errors import ConfigurationError
+from safe_traj.validation import check_integer
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,10 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.seeds < 1:
-        raise ConfigurationError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.workers < 1:
-        raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    check_integer("", "--seeds", args.seeds, minimum=1)
+    check_integer("", "--workers", args.workers, minimum=1)
     out = Path(args.out) if args.out else Path("campaigns") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
         raise ConfigurationError(f"--out {str(out)!r} is an existing file, not a folder")

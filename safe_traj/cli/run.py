@@ -16,6 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from safe_traj.errors import ConfigurationError
+from safe_traj.validation import check_integer, check_positive
 from safe_traj.sim.scenario import ADVERSARIES, BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES
 
 
@@ -56,10 +57,9 @@ def run(args: argparse.Namespace) -> int:
 
         print(DEFAULT_SCENARIO_TOML, end="")
         return 0
-    if args.seed < 0:
-        raise ConfigurationError(f"--seed must be >= 0, got {args.seed}")
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigurationError(f"--duration must be > 0 s, got {args.duration}")
+    check_integer("", "--seed", args.seed, minimum=0)
+    if args.duration is not None:
+        check_positive("", "--duration", args.duration, allow_inf=True, unit="s")
     sc = build_scenario(args)
     out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
     if out.exists() and not out.is_dir():
@@ -91,12 +91,9 @@ def run(args: argparse.Namespace) -> int:
                          progress=sys.stderr.isatty())
     m = res.metrics
     if not args.no_plots:
-        try:
-            from safe_traj.analysis.plots import plot_run
+        from safe_traj.analysis.plots import plot_run
 
-            plot_run(out)
-        except ImportError as exc:  # pragma: no cover - plots are optional
-            print(f"safe-traj run: plots skipped ({exc})", file=sys.stderr)
+        plot_run(out)
     for line in summary_lines(m):
         print("  " + line)
     return 0 if (m["contacts_robot_moving"] == 0 and m["violations"] == 0) else 1
