@@ -111,6 +111,8 @@ def test_issue8_counterexample_plain_qp_penetrates_verified_does_not(irb140):
     # the second volume appeared touching the moving gripper: no stop can be proved clear of it,
     # so the stop in force continues and is counted as unverified (honest, not silent)
     assert ctrl.unverified_stops > 0 and st_v[1] == Status.STOP_UNVERIFIED
+    # ... while the stop in force keeps the proof it got at tick 0 (against the static obstacle)
+    assert ctrl.unproved_stops == 0
 
 
 def test_counterexample_with_an_admissible_second_volume_stays_verified(irb140):
@@ -118,7 +120,7 @@ def test_counterexample_with_an_admissible_second_volume_stays_verified(irb140):
     ctrl = SafeTrajectoryController(irb140)
     worst, statuses, at_rest = _counterexample_run(irb140, ctrl, gap=0.6)
     assert worst > 0.0
-    assert ctrl.unverified_stops == 0
+    assert ctrl.unverified_stops == 0 and ctrl.unproved_stops == 0
     assert "stop_unverified" not in statuses
 
 
@@ -238,6 +240,7 @@ def closed_loop(model, seed: int, ticks: int = 120, factory=SafeTrajectoryContro
         centres = centres + DT * vel
         q, v = res.q_next, res.qdot_next
     stats["unverified"] = ctrl.unverified_stops
+    stats["unproved"] = getattr(ctrl, "unproved_stops", 0)
     return stats
 
 
@@ -246,6 +249,7 @@ def closed_loop(model, seed: int, ticks: int = 120, factory=SafeTrajectoryContro
 def test_robot_at_rest_before_any_contact(irb140, seed):
     s = closed_loop(irb140, seed, ticks=100)
     assert s["moving_contacts"] == 0, s
+    assert s["unproved"] == 0, s  # the induction's invariant: every executed stop has a proof
 
 
 @pytest.mark.slow
@@ -254,6 +258,7 @@ def test_robot_at_rest_before_any_contact(irb140, seed):
 def test_robot_at_rest_before_any_contact_long(irb140, seed):
     s = closed_loop(irb140, seed, ticks=150)
     assert s["moving_contacts"] == 0, s
+    assert s["unproved"] == 0, s
 
 
 def test_closed_loop_exercises_infeasible_ticks_and_overrides(irb140):
@@ -320,6 +325,7 @@ def test_stop_longer_than_the_horizon_is_not_verified(irb140):
     ctrl = SafeTrajectoryController(irb140)
     res = ctrl.step(q, v, TimedOccupancy.single((), 0.02), _reference(irb140, data := irb140.create_data(), q, v))
     assert res.diagnostics.override and not res.diagnostics.stop_verified
+    assert ctrl.unproved_stops == 1  # moving with no stop in force and none verifiable: counted
 
 
 def test_verification_is_conservative_against_a_dense_independent_check(irb140):
@@ -412,3 +418,55 @@ def test_braking_time_contradicting_the_acceleration_limits_is_rejected(irb140):
     with pytest.raises(ConfigurationError, match=r"0\.05"):
         SafeTrajectoryController(irb140, bad)
     QPController(irb140, replace(bad, safety=SafetyParameters(braking_time=0.5)))  # longer is only conservative
+
+
+def test_chunk_inflation_covers_the_path_between_chunk_ends(irb140):
+    """The robot's path bulges out of the hull of its chunk-end capsules: a point obstacle placed
+    on the true link at mid-chunk, just outside conv(chunk ends) + radius, must fail verification
+    (without the ε = τ²/8 max‖p̈‖ inflation it would pass)."""
+    from safe_traj.geometry.distance import point_hull_distance
+    from safe_traj.robot.controller import VerificationParameters
+
+    rng = np.random.default_rng(11)
+    lim = irb140.limits
+    data = irb140.create_data()
+    ver = StopVerifier(irb140, DT, VerificationParameters(chunk_ticks=16))
+    hits = 0
+    for _ in range(200):
+        q = rng.uniform(0.5 * lim.position_min, 0.5 * lim.position_max)
+        v = rng.choice([-1, 1], 6) * rng.uniform(0.7, 1.0, 6) * lim.velocity_max
+        plan = eq67_stop(q, v, lim.accel_max, DT)
+        if plan.ticks < 16:
+            continue
+        a0, b0 = (x.copy() for x in irb140.capsule_endpoints(data, plan.Q[0]))
+        a1, b1 = (x.copy() for x in irb140.capsule_endpoints(data, plan.Q[16]))
+        am, bm = (x.copy() for x in irb140.capsule_endpoints(data, plan.Q[8]))
+        l = 5
+        hull = np.vstack([a0[l], b0[l], a1[l], b1[l]])
+        dev = float(point_hull_distance(bm[l][None], hull)[0])  # tip at mid-chunk, outside the chord hull
+        if dev < 1e-3:
+            continue
+        # outward direction: from the tip's nearest hull point (dense sampling of the hull) to the tip
+        lam = rng.dirichlet(np.ones(4), size=4000)
+        pts = lam @ hull
+        n = bm[l] - pts[np.argmin(np.linalg.norm(pts - bm[l], axis=1))]
+        n /= np.linalg.norm(n)
+        obstacle = bm[l] + n * (irb140.capsule_radii[l] - 0.2 * dev)  # inside the true capsule at mid-chunk
+        assert _clearance_to_balls(irb140, data, plan.Q[8], obstacle, 0.0) < 0.0  # real contact
+        occ = TimedOccupancy.single([SweptVolume.ball(obstacle, 0.0)])
+        assert not ver.verify(q, v, None, plan, occ).verified
+        hits += 1
+        if hits >= 5:
+            break
+    assert hits >= 3, hits
+
+
+def test_a_stop_crossing_a_joint_limit_is_not_verified(irb140):
+    lim = irb140.limits
+    q = lim.position_max - 0.05
+    v = np.zeros(6)
+    v[0] = 0.9 * lim.velocity_max[0]  # joint 1 runs into its limit while braking
+    v[3] = 0.3 * lim.velocity_max[3]
+    ver = StopVerifier(irb140, DT)
+    r = ver.verify(q, v, None, eq67_stop(q, v, lim.accel_max, DT), TimedOccupancy.single(()))
+    assert not r.verified and "limit" in r.reason
