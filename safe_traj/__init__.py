@@ -37,9 +37,9 @@ _EXPORTS: dict[str, str] = {
     "RobotModel": "safe_traj.robot.model",
     "RobotData": "safe_traj.robot.model",
     "solve_ik": "safe_traj.robot.inverse_kinematics",
-    "SafeTrajectoryController": "safe_traj.robot.controller.controller",
-    "ControllerParameters": "safe_traj.robot.controller.controller",
-    "StepResult": "safe_traj.robot.controller.controller",
+    "SafeTrajectoryController": "safe_traj.robot.controller",
+    "ControllerParameters": "safe_traj.robot.controller",
+    "StepResult": "safe_traj.robot.controller",
     "SafetyParameters": "safe_traj.robot.constraints.safety",
     "TaskReference": "safe_traj.robot.controller.reference",
     "SweptVolume": "safe_traj.geometry.volume",
@@ -96,7 +96,7 @@ if TYPE_CHECKING:  # static type checkers see the eager imports
     from safe_traj.human.occupancy.ragaglia import RagagliaParams, RagagliaPredictor
     from safe_traj.human.state import HumanEstimate
     from safe_traj.robot.constraints.safety import SafetyParameters
-    from safe_traj.robot.controller.controller import ControllerParameters, SafeTrajectoryController, StepResult
+    from safe_traj.robot.controller import ControllerParameters, SafeTrajectoryController, StepResult
     from safe_traj.robot.controller.reference import TaskReference
     from safe_traj.robot.inverse_kinematics import solve_ik
     from safe_traj.robot.model import RobotData, RobotModel
