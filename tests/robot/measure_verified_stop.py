@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from safe_traj.experiment.demo import initial_configuration
-from safe_traj.experiment.path import ProgressClock, irb140_demo_path
+from safe_traj.demo import initial_configuration
+from safe_traj.sim.path import ProgressClock, irb140_demo_path
 from safe_traj.geometry.distance import segment_point_distance
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.geometry.volume import SweptVolume

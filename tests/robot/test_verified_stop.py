@@ -383,7 +383,7 @@ def test_stop_manoeuvres_respect_limits_stop_together_and_are_memoryless(irb140,
 
 
 def test_robot_at_rest_stays_at_rest_and_every_controller_has_one_interface(irb140):
-    from safe_traj.experiment.path import irb140_demo_path
+    from safe_traj.sim.path import irb140_demo_path
 
     q = np.array([0.0, 0.3, 0.0, 0.0, 1.2, 0.0])
     data = irb140.create_data()
