@@ -28,12 +28,13 @@ from safe_traj.atomic_file import write_text_atomic
 from safe_traj.errors import ConfigurationError, SafeTrajError
 from safe_traj.sim.loop import run_simulation
 from safe_traj.sim.metrics import write_csv_atomic
-from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
+from safe_traj.sim.scenario import ADVERSARIES, BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
 
 #: columns of results.csv (scalar metrics of each run)
 RESULT_COLUMNS = ("controller", "behaviour", "predictor", "seed", "pieces_placed", "pieces_total", "completed",
                   "cycle_time_s", "stopped_fraction", "stopped_within_0p5m_fraction", "path_deviation_max_m",
-                  "path_deviation_mean_m", "min_true_distance_m", "contacts", "violations", "brake_ticks",
+                  "path_deviation_mean_m", "min_true_distance_m", "contacts_robot_moving", "contacts_robot_at_rest", "contacts",
+                  "violations", "brake_ticks", "unverified_stops",
                   "qp_failures", "shield_overrides", "human_out_of_bounds_ticks", "tick_ms_median", "tick_ms_p99",
                   "partial", "error", "run_dir")
 
@@ -120,7 +121,8 @@ def load_campaign(path: str | Path) -> tuple[str, dict[str, Any]]:
             raise ConfigurationError(f"{str(p)!r}: [campaign].{key} must be a non-empty list of names")
         for x in v:
             ok = x in allowed if allowed is not None else (
-                x.partition(":")[0] in BEHAVIOURS and (not x.partition(":")[2] or x.partition(":")[2] in SCRIPTED_VARIANTS))
+                x.partition(":")[0] in BEHAVIOURS and (not x.partition(":")[2] or x.partition(":")[2] in (
+                    SCRIPTED_VARIANTS if x.partition(":")[0] == "scripted" else ADVERSARIES)))
             if not ok:
                 raise ConfigurationError(f"{str(p)!r}: [campaign].{key}: unknown name {x!r}")
         out[key] = v
@@ -220,8 +222,8 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
     for (b, p), rs in sorted(groups.items()):
         buf.write(f"## behaviour `{b}`, predictor `{p}`\n\n")
         buf.write("| controller | runs | pieces placed | cycle time [s] | stopped [%] | stopped near [%] | max deviation [m] "
-                  "| min true distance [m] | contacts | violations | shield overrides | tick p99 [ms] | errors |\n")
-        buf.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+                  "| min true distance [m] | robot-moving contacts | at-rest contacts | violations | shield overrides | tick p99 [ms] | errors |\n")
+        buf.write("|---|" + "---|" * 13 + "\n")
         by_c: dict[str, list[dict[str, Any]]] = {}
         for r in rs:
             by_c.setdefault(r["controller"], []).append(r)
@@ -236,7 +238,8 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
             mins = [r.get("min_true_distance_m") for r in ok if isinstance(r.get("min_true_distance_m"), (int, float))]
             buf.write(f"| {c} | {len(rr)} | {f('pieces_placed')} | {f('cycle_time_s')} | {f('stopped_fraction', 100, '.1f')} "
                       f"| {f('stopped_within_0p5m_fraction', 100, '.1f')} | {f('path_deviation_max_m', 1, '.3f')} "
-                      f"| {min(mins) if mins else float('nan'):.3f} | {sum(int(r.get('contacts') or 0) for r in ok)} "
+                      f"| {min(mins) if mins else float('nan'):.3f} | {sum(int(r.get('contacts_robot_moving') or 0) for r in ok)} "
+                      f"| {sum(int(r.get('contacts_robot_at_rest') or 0) for r in ok)} "
                       f"| {sum(int(r.get('violations') or 0) for r in ok)} | {f('shield_overrides', 1, '.0f')} "
                       f"| {f('tick_ms_p99')} | {len(rr) - len(ok)} |\n")
         buf.write("\n")

@@ -3,7 +3,8 @@
 With no arguments: the embedded default scenario (the IRB 140 cell of Ragaglia et al. section 6,
 one scripted worker, depth sensors + Kalman fusion, the QP of eq. 66 with the Ragaglia
 occupancy), one cycle, written to ``./runs/<timestamp>/``. Exit code 0 when the run had no
-contact and no constraint violation, 1 otherwise, 2 on bad input.
+contact with a moving robot (a person walking into a robot at rest is allowed, ISO/TS 15066) and
+no constraint violation, 1 otherwise, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from safe_traj.errors import ConfigurationError
 from safe_traj.validation import check_integer, check_positive
 from safe_traj.robot.presets import ROBOT_NAMES
-from safe_traj.sim.scenario import BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES, RobotConfig
+from safe_traj.sim.scenario import ADVERSARIES, BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, SENSING_MODES, RobotConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,10 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override [predictor].name ('combined' = per-link tightest of every model)")
     parser.add_argument("--behaviour", metavar="NAME",
                         help=f"override every worker's behaviour: {', '.join(BEHAVIOURS)} "
-                             f"(scripted:{{{','.join(SCRIPTED_VARIANTS)}}})")
+                             f"(scripted:{{{','.join(SCRIPTED_VARIANTS)}}}, adversarial:{{{','.join(ADVERSARIES)}}}; "
+                             "plain 'adversarial' is adversarial:cautious)")
     parser.add_argument("--sensing", choices=SENSING_MODES, help="override [sensing].mode")
     parser.add_argument("--robot", choices=ROBOT_NAMES, help="override [robot] with a preset (ur5, panda: example-robot-data)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (sensor noise); a run is a pure function of config and seed")
+    parser.add_argument("--seed", type=int, default=0, help="random seed: the person's start, heading, timing, speeds and script parameters "
+                             "([human] jitter = true), the adversary's sampling and the sensor noise; "
+                             "a run is a pure function of config and seed")
     parser.add_argument("--duration", type=float, metavar="S", help="cap the simulated time (s)")
     parser.add_argument("--out", metavar="DIR", help="run folder (default ./runs/<timestamp>)")
     parser.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
@@ -61,6 +66,12 @@ def run(args: argparse.Namespace) -> int:
         check_positive("", "--duration", args.duration, allow_inf=True, unit="s")
     sc = build_scenario(args)
     out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
+    if out.exists() and not out.is_dir():
+        raise ConfigurationError(f"--out {str(out)!r} is an existing file, not a run folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a parent is a file, no permission, ...
+        raise ConfigurationError(f"--out {str(out)!r}: cannot create the run folder ({exc.strerror or exc})") from exc
     from safe_traj.sim.loop import run_simulation
 
     observer = None
@@ -89,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         plot_run(out)
     for line in summary_lines(m):
         print("  " + line)
-    return 0 if (m["contacts"] == 0 and m["violations"] == 0) else 1
+    return 0 if (m["contacts_robot_moving"] == 0 and m["violations"] == 0) else 1
 
 
 def _f(x: object, fmt: str) -> str:
@@ -105,7 +116,9 @@ def summary_lines(m: dict) -> list[str]:
         f"{pct(m['stopped_within_0p5m_fraction'])} while the occupancy is within 0.5 m",
         f"path deviation         max {_f(m['path_deviation_max_m'], '.3f')} m, mean {_f(m['path_deviation_mean_m'], '.4f')} m",
         f"true min distance      {_f(m['min_true_distance_m'], '.3f')} m (robot capsules to the true body)"
-        f"   contacts {m['contacts']}   violations {m['violations']}",
+        f"   violations {m['violations']}",
+        f"contacts               robot moving {m['contacts_robot_moving']}   robot at rest {m['contacts_robot_at_rest']} ticks"
+        f"   (true min distance while moving {_f(m.get('min_true_distance_moving_m'), '.3f')} m)",
         f"brakes / QP failures   {m['brake_ticks']} / {m['qp_failures']}   QP retries {m['qp_retries']}"
         f"   shield overrides {m['shield_overrides']}",
         f"human out of bounds    {m['human_out_of_bounds_ticks']} ticks   untracked {m['untracked_human_ticks']} ticks",

@@ -149,12 +149,36 @@ def segments_flat_hull_distance(p: np.ndarray, q: np.ndarray, vertices: np.ndarr
     V = vertices
     if V.shape[0] <= 2:
         return segment_segment_distance(p, q, V[0][None], V[-1][None])
-    d = np.full(p.shape[0], np.inf)
-    for k in range(1, V.shape[0] - 1):  # fan over the (convex, coplanar) polygon
-        d = np.minimum(d, segment_triangle_distance(p, q, V[0], V[k], V[k + 1]))
-    if V.shape[0] == 4:  # the quad's other diagonal (covers any vertex order)
-        d = np.minimum(d, segment_triangle_distance(p, q, V[1], V[2], V[3]))
-        d = np.minimum(d, segment_triangle_distance(p, q, V[0], V[1], V[3]))
+    # every triangle of 3 of the k <= 4 vertices (= both diagonals' fans) in one vectorised pass:
+    # end points to the triangles, the segments to every vertex pair, interior crossings
+    k = V.shape[0]
+    tri = np.array([(i, j, l) for i in range(k) for j in range(i + 1, k) for l in range(j + 1, k)])
+    A, B, C = V[tri[:, 0]], V[tri[:, 1]], V[tri[:, 2]]
+    m = p.shape[0]
+    d = point_triangle_distance(np.concatenate([p, q]), A, B, C).min(axis=1)
+    d = np.minimum(d[:m], d[m:])
+    pairs = np.array([(i, j) for i in range(k) for j in range(i + 1, k)])
+    e = segment_segment_distance(p[:, None], q[:, None], V[pairs[:, 0]][None], V[pairs[:, 1]][None])
+    d = np.minimum(d, e.min(axis=1))
+    n = np.cross(B - A, C - A)
+    nn = np.linalg.norm(n, axis=1)
+    ok = nn > 1e-12
+    if ok.any():
+        n, A, B, C = n[ok] / nn[ok, None], A[ok], B[ok], C[ok]
+        off = np.einsum("tj,tj->t", A, n)
+        sp = p @ n.T - off
+        sq = q @ n.T - off
+        cross = (sp * sq) <= 0
+        denom = np.where(np.abs(sp - sq) > 1e-15, sp - sq, 1.0)
+        x = p[:, None] + (sp / denom)[..., None] * (q - p)[:, None]  # crossing points (m, T, 3)
+        v0, v1, v2 = B - A, C - A, x - A
+        d00, d01, d11 = (v0 * v0).sum(-1), (v0 * v1).sum(-1), (v1 * v1).sum(-1)
+        d20, d21 = (v2 * v0).sum(-1), (v2 * v1).sum(-1)
+        den = d00 * d11 - d01 * d01
+        bv = (d11 * d20 - d01 * d21) / den
+        bw = (d00 * d21 - d01 * d20) / den
+        inside = cross & (bv >= 0) & (bw >= 0) & (bv + bw <= 1)
+        d = np.where(inside.any(axis=1), 0.0, d)
     return d
 
 

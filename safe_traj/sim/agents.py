@@ -15,7 +15,8 @@ from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import (
     BODY_PARTS, N_DOF, PART_POINTS, TABLE2_RADII, HumanDimensions, HumanModel, inverse_kinematics,
 )
-from safe_traj.sim.motion.adversarial import AdversarialMotion
+from safe_traj.sim.motion.adversaries import make_adversary
+from safe_traj.sim.motion.bounded import AdversaryParams
 from safe_traj.sim.motion.base import ClosedLoopMotion, JointMotionSource, JointState, MotionSource
 from safe_traj.sim.motion.keyframe import scripted_motion
 from safe_traj.sim.motion.replay import replay_motion
@@ -28,11 +29,23 @@ def body_volumes(points: np.ndarray, human_id: int = 0) -> list[SweptVolume]:
             for p in BODY_PARTS]
 
 
-#: ``[[human]].behaviour`` -> the motion source it builds: ``(config, limits, where) -> MotionSource``.
+def adversary_motion(cfg: HumanConfig, limits: HumanLimits, dt: float, rng: np.random.Generator) -> MotionSource:
+    """``behaviour = "adversarial"``: the adversary ``cfg.adversary`` (:mod:`safe_traj.sim.motion.adversaries`)."""
+    extra: dict[str, float] = {}
+    if cfg.adversary == "cautious":
+        extra["standoff_m"] = cfg.standoff_m
+    elif cfg.adversary == "hider":
+        extra["trigger_m"] = cfg.trigger_m
+    params = AdversaryParams(start=cfg.start, heading=math.radians(cfg.heading_deg), speed=cfg.speed_mps,
+                             t_start=cfg.t_start_s, stature=cfg.stature_m)
+    return make_adversary(cfg.adversary, params, limits, dt, rng, **extra)
+
+
+#: ``[[human]].behaviour`` -> the motion source it builds: ``(config, limits, where, dt, rng) -> MotionSource``.
 BEHAVIOUR_MOTIONS = {
-    "scripted": lambda cfg, limits, where: scripted_motion(cfg, limits, where),
-    "adversarial": lambda cfg, limits, where: AdversarialMotion(cfg, limits),
-    "replay": lambda cfg, limits, where: replay_motion(cfg, where),
+    "scripted": lambda cfg, limits, where, dt, rng: scripted_motion(cfg, limits, where),
+    "adversarial": lambda cfg, limits, where, dt, rng: adversary_motion(cfg, limits, dt, rng),
+    "replay": lambda cfg, limits, where, dt, rng: replay_motion(cfg, where),
 }
 
 
@@ -52,7 +65,8 @@ class HumanSnapshot(NamedTuple):
 class HumanAgent:
     """One person's ground truth: points at t, the joint state when the source has one."""
 
-    def __init__(self, cfg: HumanConfig, index: int, limits: HumanLimits) -> None:
+    def __init__(self, cfg: HumanConfig, index: int, limits: HumanLimits, dt: float = 0.004,
+                 rng: np.random.Generator | None = None) -> None:
         self.cfg = cfg
         self.index = index
         self.limits = limits
@@ -60,7 +74,7 @@ class HumanAgent:
         make = BEHAVIOUR_MOTIONS.get(cfg.behaviour)
         if make is None:
             raise ConfigurationError(f"{where}.behaviour: {cfg.behaviour!r} has no motion")
-        self.motion: MotionSource = make(cfg, limits, where)
+        self.motion: MotionSource = make(cfg, limits, where, dt, rng if rng is not None else np.random.default_rng(index))
         self._model = self.motion.model if isinstance(self.motion, JointMotionSource) else \
             HumanModel(HumanDimensions.from_stature(cfg.stature_m))
         self._last = None
@@ -100,18 +114,18 @@ class HumanAgent:
                 nan = np.full(N_DOF, np.nan)
                 return HumanSnapshot(pts, None, self.model(), nan, nan.copy()), False
             return HumanSnapshot(pts, r, self.model(), r[0], r[1]), self.out_of_bounds(r[0], r[1], r[2])
-        oob = bool(isinstance(self.motion, ClosedLoopMotion) and self.motion.out_of_bounds)
+        # a closed-loop source's own report, and the independent check of its state
+        oob = bool(isinstance(self.motion, ClosedLoopMotion) and (self.motion.out_of_bounds or self.out_of_bounds(*js)))
         return HumanSnapshot(pts, (js[0], js[1], js[2], None), self.model(), js[0], js[1]), oob
 
-    def react(self, t: float, dt: float, seg_a: np.ndarray, seg_b: np.ndarray, gap: float) -> None:
+    def react(self, t: float, dt: float, seg_a: np.ndarray, seg_b: np.ndarray, gap: float,
+              radii: np.ndarray | None = None, tcp: np.ndarray | None = None) -> None:
         """After the robot moved: a closed-loop source takes its next step seeing the robot's link
-        axes ``seg_a``-``seg_b`` and the true gap ``gap`` (m); it is frozen (counted out of
-        bounds if it was moving) once closer than half its standoff."""
+        axes ``seg_a``-``seg_b`` (radii ``radii``, tool point ``tcp``) and the true gap ``gap`` (m).
+        (The cautious adversary brakes below half its standoff itself; nobody is frozen.)"""
         m = self.motion
         if isinstance(m, ClosedLoopMotion):
-            if gap < 0.5 * self.cfg.standoff_m:
-                m.freeze()
-            m.advance(t, dt, seg_a, seg_b, gap)
+            m.advance(t, dt, seg_a, seg_b, gap, radii, tcp)
 
     def replay_joint_state(self, t: float, pts: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, HumanDimensions] | None:
         """IK of the recorded points and finite-difference rates (replay only); None for a

@@ -35,7 +35,8 @@ worker and does not finish the cycle in the default scenario (0 of 2 pieces, 0 c
 fusion knobs are exposed in ``[sensing]``.
 
 A run is a pure function of ``(scenario, seed)``: every random draw comes from generators
-seeded from ``seed`` (sensors, truth noise), nothing reads the clock except the tick timers,
+seeded from ``seed`` (sensors, truth noise, the people's jitter of start, heading, timing, speeds
+and script, the adversaries' sampling), nothing reads the clock except the tick timers,
 which are measurements, not inputs. Metrics and files: :mod:`safe_traj.sim.metrics`.
 """
 
@@ -90,11 +91,15 @@ class RunCounters:
 
     contacts: int = 0
     contacts_robot_moving: int = 0
+    contacts_robot_at_rest: int = 0
+    contacts_joint_moving: int = 0
     violations: int = 0
     brake_ticks: int = 0
     qp_retries: int = 0
     qp_failures: int = 0
     shield_overrides: int = 0
+    unverified_stops: int = 0
+    stop_overrides: int = 0
     human_out_of_bounds_ticks: int = 0
     untracked_human_ticks: int = 0
 
@@ -114,7 +119,14 @@ class ClosedLoop:
         self.path = path = sc.task_path()
         limits = HumanLimits.ragaglia2018(backward_speed=pred.backward_speed)
         predictors = make_predictors(pred.name, limits)
-        self.agents = [HumanAgent(h, i, limits) for i, h in enumerate(sc.humans)]
+        # every random draw from the seed: SeedSequence(seed) children 0 sensors, 1 truth noise (Sensing),
+        # 2 the people's jitter (HumanConfig.jittered), 3 the adversaries' sampling
+        _, _, seq_people, seq_adv = np.random.SeedSequence(seed).spawn(4)
+        self.people = [h.jittered(np.random.default_rng(c)) for h, c in zip(sc.humans, seq_people.spawn(len(sc.humans)))]
+        self.agents = [HumanAgent(h, i, limits, dt, np.random.default_rng(c))
+                       for (i, h), c in zip(enumerate(self.people), seq_adv.spawn(len(self.people)))]
+        self.min_true_moving = math.inf
+        self.first_moving_contact: dict[str, Any] | None = None
         self.v = np.zeros(model.nq)
         self.controller = make_controller(ctrl.name, model, path, sc)
         self.sensing = Sensing(sc, self.agents, limits, np.random.SeedSequence(seed), dt)
@@ -156,9 +168,21 @@ class ClosedLoop:
                 for i, p in enumerate(truth_pts)]
         true_d = min([math.inf, *gaps])
         moving = bool(np.max(np.abs(self.v)) > M.STOP_SPEED)
+        if moving:
+            self.min_true_moving = min(self.min_true_moving, true_d)
         contact = true_d <= 0.0
         n.contacts += contact
-        n.contacts_robot_moving += contact and moving
+        n.contacts_joint_moving += contact and moving
+        if contact:  # robot-moving: some link point in contact approaches the body (metrics.robot_approach_speed)
+            va, vb = data.J_a @ self.v, data.J_b @ self.v
+            appr = max(M.robot_approach_speed(data.r_a, data.r_b, va, vb, self.model.capsule_radii, body_volumes(p, i))[0]
+                       for i, (p, g) in enumerate(zip(truth_pts, gaps)) if g <= 0.0)
+            robot_moving = appr > M.APPROACH_SPEED
+            n.contacts_robot_moving += robot_moving
+            n.contacts_robot_at_rest += not robot_moving
+            if robot_moving and self.first_moving_contact is None:
+                self.first_moving_contact = {"t": t, "approach_speed_mps": appr, "true_distance_m": true_d,
+                                             "q": self.q.tolist(), "qdot": self.v.tolist()}
         snaps, oobs = zip(*(a.snapshot(t, p, dt) for a, p in zip(agents, truth_pts))) if agents else ((), ())
         oob = any(oobs)
         n.human_out_of_bounds_ticks += oob
@@ -187,6 +211,8 @@ class ClosedLoop:
         n.qp_retries += dg.retried
         n.qp_failures += qp_failure
         n.shield_overrides += out.override
+        n.unverified_stops += str(dg.status) == "stop_unverified"  # verified-stop controllers (issue 8)
+        n.stop_overrides += bool(getattr(dg, "override", False))  # a proposal rejected, the verified stop continued
         viol = self.checker.max_violation(data.r_a, data.r_b, data.J_a, data.J_b, res.qdot_next, occupancy.volumes)
         violation = (viol > self.checker.tol) and not dg.brake
         n.violations += violation
@@ -205,7 +231,7 @@ class ClosedLoop:
         # ---- 6. robot: ideal tracking of eqs. (68)-(69); then a closed-loop human reacts
         self.q, self.v = res.q_next, res.qdot_next
         for a, gap in zip(agents, gaps):
-            a.react(t, dt, data.r_a, data.r_b, gap)
+            a.react(t, dt, data.r_a, data.r_b, gap, self.model.capsule_radii, data.tcp_position)
         self.model.forward(data, self.q, self.v)
         if task.done and self.done_at is None:
             self.done_at = t
@@ -238,6 +264,9 @@ class ClosedLoop:
                    "completed": bool(self.done_at is not None and self.task.all_placed),
                    "cycle_time_s": self.done_at,
                    **summary, **asdict(self.counters),
+                   "min_true_distance_moving_m": self.min_true_moving if math.isfinite(self.min_true_moving) else None,
+                   "first_robot_moving_contact": self.first_moving_contact,
+                   "humans": [asdict(h) for h in self.people],
                    "tick_ms": M.percentile_summary(self.tick_ms),
                    "occupancy_ms": M.percentile_summary(self.occ_ms),
                    "fusion_ms": M.percentile_summary(self.fus_ms),

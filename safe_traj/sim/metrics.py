@@ -41,7 +41,10 @@ import numpy as np
 from safe_traj.atomic_file import write_text_atomic
 
 from safe_traj.geometry.distance import LinkShapes, VolumeCollisionCache, capsule_volume_distance, segment_transform
-from safe_traj.geometry.exact import segment_triangle_distance, segments_flat_hull_distance  # noqa: F401 (re-exported)
+from safe_traj.geometry.exact import (  # noqa: F401 (segment_triangle_distance re-exported)
+    point_triangle_distance, points_segments_distance, segment_triangle_distance, segments_flat_hull_distance,
+    segments_points_distance,
+)
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.sim.records import TICK_COLUMNS  # noqa: F401 (the columns are TickRecord's fields)
 
@@ -50,12 +53,18 @@ METRICS_KEYS: tuple[str, ...] = (
     "controller", "predictor", "behaviour", "seed", "pieces_total", "pieces_placed", "completed", "cycle_time_s",
     "simulated_s", "ticks", "stopped_fraction", "stopped_within_0p5m_fraction", "path_deviation_max_m",
     "path_deviation_mean_m", "min_true_distance_m", "min_volume_distance_m", "contacts", "contacts_robot_moving",
+    "contacts_robot_at_rest", "contacts_joint_moving", "min_true_distance_moving_m",
     "violations", "brake_ticks", "qp_retries", "qp_failures", "shield_overrides", "human_out_of_bounds_ticks",
     "untracked_human_ticks", "tick_ms", "occupancy_ms", "fusion_ms", "sensing", "partial",
 )
 
 #: a robot joint speed below this (rad/s, every joint) counts as at rest (contacts_robot_moving).
 STOP_SPEED = 1e-3
+#: a contact is *robot-moving* when some robot link point in contact approaches the body faster than
+#: this (m/s, its velocity along the separation direction, :func:`robot_approach_speed`); otherwise
+#: it is *at rest* (a person walking into a stopped or receding robot). ``contacts_joint_moving``
+#: keeps the former criterion (any joint above :data:`STOP_SPEED`).
+APPROACH_SPEED = 1e-3
 #: "stopped" for the time fractions: TCP slower than this (m/s) while the nominal timing law at the
 #: current path time is faster than it (a null velocity where the task wants motion; the slow
 #: starts and ends of the quintic segments do not count; a robot crawling at < 1 cm/s does no work).
@@ -108,12 +117,71 @@ def read_metrics(run_dir: str | Path) -> dict[str, Any]:
 # ============================================================================ true safety
 def true_separation(ra: np.ndarray, rb: np.ndarray, rr: np.ndarray, body: Sequence[SweptVolume]) -> float:
     """Minimum separation (m) between robot capsules (segments ``ra``-``rb``, radii ``rr``) and body
-    volumes with 1 (ball), 2 (capsule) or 3-4 coplanar (thorax triangle/quad) vertices; <= 0 is contact."""
-    best = math.inf
+    volumes with 1 (ball), 2 (capsule) or 3-4 coplanar (thorax triangle/quad) vertices; <= 0 is contact.
+
+    Exact. Parts are visited in the order of a cheap lower bound (the distance to a bounding sphere
+    of the part: centroid, farthest vertex + radius); a part whose bound is not below the best
+    separation found so far cannot be the minimum and is skipped (the result is unchanged).
+    """
+    bounds = []
     for v in body:
-        d = segments_flat_hull_distance(ra, rb, v.vertices)
-        best = min(best, float(np.min(d - rr - v.radius)))
+        V = v.vertices
+        c = V.mean(axis=0)
+        R = float(np.max(np.linalg.norm(V - c, axis=1))) + v.radius
+        lb = float(np.min(segments_points_distance(ra, rb, np.broadcast_to(c, ra.shape)) - rr)) - R
+        bounds.append((lb, v))
+    bounds.sort(key=lambda x: x[0])
+    best = math.inf
+    for lb, v in bounds:
+        if lb >= best:
+            break
+        best = min(best, float(np.min(segments_flat_hull_distance(ra, rb, v.vertices) - rr - v.radius)))
     return best
+
+
+def _part_distance(P: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """Distance (m) from points ``P (n, 3)`` to the flat hull of a body part's vertices ``W (k, 3)``
+    (a point, a segment, or the triangles of every 3 coplanar vertices), radius not included."""
+    if W.shape[0] <= 2:
+        return points_segments_distance(P, W[0], W[-1])
+    k = W.shape[0]
+    tri = np.array([(i, j, l) for i in range(k) for j in range(i + 1, k) for l in range(j + 1, k)])
+    return point_triangle_distance(P, W[tri[:, 0]], W[tri[:, 1]], W[tri[:, 2]]).min(axis=1)
+
+
+def robot_approach_speed(ra: np.ndarray, rb: np.ndarray, va: np.ndarray, vb: np.ndarray, rr: np.ndarray,
+                         body: Sequence[SweptVolume], samples: int = 21, h: float = 1e-6) -> tuple[float, float]:
+    """How fast the robot itself moves toward the body where they are in contact (or closest).
+
+    Each capsule axis ``ra``-``rb`` (m) is sampled at ``samples`` points whose velocities are
+    interpolated from the end-point velocities ``va = J_a qdot``, ``vb = J_b qdot`` (m/s; exact for
+    a rigid link: the capsule end-point Jacobians). For every sample and body part the separation
+    direction is the gradient ``n`` of the distance to the part (central differences, step ``h``;
+    the unit vector from the part's nearest point to the sample) and the approach speed is
+    ``-v . n``. Returns ``(approach, gap)``: the largest approach speed (m/s) over the sample/part
+    pairs in contact (surface gap <= 0), or that of the closest pair when no sample is in contact
+    (a contact between samples), and that pair's gap (m). Only the robot's velocity enters: a person
+    walking into a robot at rest gives 0 (an at-rest contact, which ISO/TS 15066 allows), a robot
+    moving away from the body gives < 0.
+    """
+    s = np.linspace(0.0, 1.0, samples)[:, None, None]
+    P = (ra[None] + s * (rb - ra)[None]).reshape(-1, 3)
+    V = (va[None] + s * (vb - va)[None]).reshape(-1, 3)
+    R = np.broadcast_to(rr[None], (samples, rr.size)).reshape(-1)
+    E = np.eye(3) * h
+    best_in, best_gap, best_any = -math.inf, math.inf, -math.inf
+    for vol in body:
+        W = vol.vertices
+        d = _part_distance(P, W)
+        grad = np.stack([(_part_distance(P + E[i], W) - _part_distance(P - E[i], W)) / (2 * h) for i in range(3)], axis=1)
+        appr = -np.einsum("ij,ij->i", V, grad)
+        gap = d - R - vol.radius
+        if np.any(gap <= 0):
+            best_in = max(best_in, float(appr[gap <= 0].max()))
+        j = int(np.argmin(gap))
+        if gap[j] < best_gap:
+            best_gap, best_any = float(gap[j]), float(appr[j])
+    return (best_in if math.isfinite(best_in) else best_any), best_gap
 
 
 # ============================================================================ independent row check
