@@ -68,7 +68,7 @@ from typing import Any
 
 import numpy as np
 
-from safe_traj.errors import ConfigurationError
+from safe_traj.errors import ConfigurationError, ModelError
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.robot.controller.base import Controller, Occupancy, Status, StepResult, TickDiagnostics, as_timed
 from safe_traj.robot.controller.controller import ControllerParameters, QPController
@@ -290,14 +290,22 @@ class SafeTrajectoryController(VerifiedStop):
     def __init__(self, model: RobotModel, params: ControllerParameters | None = None,
                  stop_params: VerifiedStopParameters | None = None, backend: str = "compiled") -> None:
         # the QP tick: compiled (safe_traj._core, the default) or the numpy reference oracle
-        if backend == "compiled" and model.urdf_path is not None:
+        if backend not in ("compiled", "reference"):
+            raise ConfigurationError(f"SafeTrajectoryController backend must be 'compiled' or 'reference', got {backend!r}")
+        inner: Controller | None = None
+        #: why the reference tick runs although the compiled one was asked for ("" if it does not)
+        self.backend_note = ""
+        if backend == "compiled":
             from safe_traj.robot.controller.compiled import CompiledController
 
-            inner: Controller = CompiledController(model, params)
-        elif backend in ("compiled", "reference"):  # a model built in memory has no URDF for the core
+            try:
+                inner = CompiledController(model, params)
+            except ModelError as exc:
+                # the core loads the robot from its URDF file; a model edited in memory (a TCP frame
+                # added, joints locked) cannot be rebuilt there: the numpy tick, identical by test
+                self.backend_note = str(exc)
+        if inner is None:
             inner = QPController(model, params)
-        else:
-            raise ConfigurationError(f"SafeTrajectoryController backend must be 'compiled' or 'reference', got {backend!r}")
         self.backend = "reference" if isinstance(inner, QPController) else "compiled"
         super().__init__(inner, stop_params)
 
