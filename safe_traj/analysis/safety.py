@@ -45,8 +45,8 @@ from safe_traj.sim.scenario import (
 #: per-controller keys of summary.json
 SUMMARY_KEYS: tuple[str, ...] = (
     "episodes", "failed_episodes", "contacts_robot_moving", "episodes_with_robot_moving_contact",
-    "contacts_robot_at_rest", "contacts_joint_moving", "violations", "brake_ticks", "unverified_stops", "stop_overrides",
-    "human_out_of_bounds_ticks", "min_true_distance_moving_m", "pieces_placed_mean", "pieces_total",
+    "contacts_robot_at_rest", "contacts_joint_moving", "violations", "brake_ticks", "unverified_stops", "unproved_stops",
+    "stop_overrides", "human_out_of_bounds_ticks", "min_true_distance_moving_m", "pieces_placed_mean", "pieces_total",
     "cycle_time_mean_s", "completed_fraction", "stopped_within_0p5m_adversarial", "stopped_within_0p5m_scripted",
 )
 _RANGE_KEYS = ("distance_m", "bearing_deg", "heading_offset_deg", "speed_mps", "t_start_s", "stature_m",
@@ -227,7 +227,8 @@ def make_episodes(scenario_toml: str, source: str, cfg: SafetyConfig, episodes: 
 _EPISODE_METRICS = ("pieces_placed", "pieces_total", "completed", "cycle_time_s", "stopped_fraction",
                     "stopped_within_0p5m_fraction", "min_true_distance_m", "min_true_distance_moving_m", "contacts",
                     "contacts_robot_moving", "contacts_robot_at_rest", "contacts_joint_moving", "violations",
-                    "brake_ticks", "unverified_stops", "stop_overrides", "shield_overrides", "human_out_of_bounds_ticks",
+                    "brake_ticks", "unverified_stops", "unproved_stops", "stop_overrides", "shield_overrides",
+                    "human_out_of_bounds_ticks",
                     "first_robot_moving_contact", "simulated_s", "partial")
 
 
@@ -329,7 +330,8 @@ def summarise(records: Any) -> dict[str, Any]:
         "contacts_robot_at_rest": total("contacts_robot_at_rest"),
         "contacts_joint_moving": total("contacts_joint_moving"),
         "violations": total("violations"), "brake_ticks": total("brake_ticks"),
-        "unverified_stops": total("unverified_stops"), "stop_overrides": total("stop_overrides"),
+        "unverified_stops": total("unverified_stops"), "unproved_stops": total("unproved_stops"),
+        "stop_overrides": total("stop_overrides"),
         "human_out_of_bounds_ticks": total("human_out_of_bounds_ticks"),
         "min_true_distance_moving_m": min(mins) if mins else None,
         "pieces_placed_mean": _mean([r.get("pieces_placed") for r in scripted]),
@@ -362,13 +364,13 @@ def summary_markdown(summary: dict[str, Any]) -> str:
             "(ISO/TS 15066 allows it). Productivity on the scripted episodes; *stopped near* = fraction of time "
             "stopped while the occupancy is within 0.5 m.\n\n")
     b.write("| controller | episodes | robot-moving contacts | at-rest contacts | violations | brake ticks "
-            "| unverified stops | out-of-bounds ticks | worst true distance moving [m] | pieces | cycle time [s] "
+            "| unproved / unverified stops | out-of-bounds ticks | worst true distance moving [m] | pieces | cycle time [s] "
             "| stopped near, adversaries [%] | stopped near, scripted [%] | failed |\n")
     b.write("|---|" + "---|" * 13 + "\n")
     for c, s in summary["controllers"].items():
         b.write(f"| {c} | {s['episodes']} | {_f(s['contacts_robot_moving'], 'd')} ({s['episodes_with_robot_moving_contact']} ep.) "
                 f"| {_f(s['contacts_robot_at_rest'], 'd')} | {_f(s['violations'], 'd')} | {_f(s['brake_ticks'], 'd')} "
-                f"| {_f(s['unverified_stops'], 'd')} | {_f(s['human_out_of_bounds_ticks'], 'd')} "
+                f"| {_f(s.get('unproved_stops'), 'd')} / {_f(s['unverified_stops'], 'd')} | {_f(s['human_out_of_bounds_ticks'], 'd')} "
                 f"| {_f(s['min_true_distance_moving_m'], '.3f')} "
                 f"| {_f(s['pieces_placed_mean'], '.2f')} / {_f(s['pieces_total'], '.0f')} | {_f(s['cycle_time_mean_s'], '.2f')} "
                 f"| {_f(s['stopped_within_0p5m_adversarial'], '.1f', 100)} | {_f(s['stopped_within_0p5m_scripted'], '.1f', 100)} "

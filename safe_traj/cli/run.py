@@ -120,7 +120,7 @@ def summary_lines(m: dict) -> list[str]:
         f"contacts               robot moving {m['contacts_robot_moving']}   robot at rest {m['contacts_robot_at_rest']} ticks"
         f"   (true min distance while moving {_f(m.get('min_true_distance_moving_m'), '.3f')} m)",
         f"brakes / QP failures   {m['brake_ticks']} / {m['qp_failures']}   QP retries {m['qp_retries']}"
-        f"   shield overrides {m['shield_overrides']}",
+        f"   stop overrides {m.get('stop_overrides', 0)}   unproved stops {m.get('unproved_stops', 0)}",
         f"human out of bounds    {m['human_out_of_bounds_ticks']} ticks   untracked {m['untracked_human_ticks']} ticks",
         f"controller tick        median {_f(m['tick_ms']['median'], '.2f')} ms, p99 {_f(m['tick_ms']['p99'], '.2f')} ms"
         f"   occupancy p99 {_f(m['occupancy_ms']['p99'], '.1f')} ms",

@@ -99,6 +99,7 @@ class RunCounters:
     qp_failures: int = 0
     shield_overrides: int = 0
     unverified_stops: int = 0
+    unproved_stops: int = 0
     stop_overrides: int = 0
     human_out_of_bounds_ticks: int = 0
     untracked_human_ticks: int = 0
@@ -213,6 +214,9 @@ class ClosedLoop:
         n.shield_overrides += out.override
         n.unverified_stops += str(dg.status) == "stop_unverified"  # verified-stop controllers (issue 8)
         n.stop_overrides += bool(getattr(dg, "override", False))  # a proposal rejected, the verified stop continued
+        # the induction invariant of the verified stop: a moving robot always executes a stop that was
+        # verified against some occupancy still valid for it (0 under the assumptions)
+        n.unproved_stops += bool(getattr(dg, "stop_kind", "") not in ("", "rest") and not getattr(dg, "stop_proved", True))
         viol = self.checker.max_violation(data.r_a, data.r_b, data.J_a, data.J_b, res.qdot_next, occupancy.volumes)
         violation = (viol > self.checker.tol) and not dg.brake
         n.violations += violation

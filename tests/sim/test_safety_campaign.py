@@ -118,5 +118,6 @@ def test_reduced_safety_campaign_default_controller_never_hits_while_moving(tmp_
     assert s["contacts_robot_moving"] == 0, s["first_robot_moving_contacts"]
     assert s["violations"] == 0
     assert s["human_out_of_bounds_ticks"] == 0
+    assert s["unproved_stops"] == 0  # every moving tick executed a stop verified against a valid occupancy
     assert s["contacts_robot_at_rest"] > 0 or min(r["min_true_distance_m"] for r in recs) < 0.15
     json.dumps(s)  # the summary is JSON
