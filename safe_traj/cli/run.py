@@ -26,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", choices=CONTROLLERS, help="override [controller].name")
     parser.add_argument("--predictor", choices=PREDICTORS,
                         help="override [predictor].name ('combined' = per-link tightest of every model)")
+    parser.add_argument("--preset", metavar="FILE",
+                        help="override [predictor].preset: a preset TOML written by `safe-traj fit` (or pereira2017, "
+                             "iso13855) parameterising every predictor and the human limits")
     parser.add_argument("--behaviour", metavar="NAME",
                         help=f"override every worker's behaviour: {', '.join(BEHAVIOURS)} "
                              f"(scripted:{{{','.join(SCRIPTED_VARIANTS)}}}, adversarial:{{{','.join(ADVERSARIES)}}}; "
@@ -52,6 +55,15 @@ def build_scenario(args: argparse.Namespace):
         sc = replace(sc, sensing=replace(sc.sensing, mode=args.sensing))
     if getattr(args, "robot", None):
         sc = replace(sc, robot=RobotConfig(name=args.robot))
+    preset = getattr(args, "preset", None)
+    if preset is not None:
+        if preset not in ("pereira2017", "iso13855"):
+            preset = str(Path(preset).resolve())
+        sc = replace(sc, predictor=replace(sc.predictor, preset=preset))
+    if sc.predictor.preset is not None:  # a missing or bad preset: one line naming the file, before any output
+        from safe_traj.sim.occupancy import load_predictor_preset
+
+        load_predictor_preset(sc.predictor.preset)
     return sc
 
 
@@ -81,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
         observer = LiveViewer(sc)
         print(f"safe-traj run: meshcat at {observer.url}", file=sys.stderr)
     print(f"safe-traj run: {sc.controller.name} / {sc.predictor.name} / {sc.behaviour_label()} / "
-          f"sensing {sc.sensing.mode} / seed {args.seed} -> {out}")
+          f"sensing {sc.sensing.mode} / seed {args.seed}"
+          + (f" / preset {sc.predictor.preset}" if sc.predictor.preset else "") + f" -> {out}")
     import signal
 
     def _term(_sig, _frame):  # a terminated run still writes its files, marked partial

@@ -52,7 +52,6 @@ import numpy as np
 
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.human.fusion.quality import BoundRatioLog, bound_ratios
-from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import POINTS
 from safe_traj.human.occupancy.base import occupancy_horizon
 from safe_traj.human.state import HumanEstimate
@@ -62,7 +61,8 @@ from safe_traj.robot.presets import load_robot
 from safe_traj.sim import metrics as M
 from safe_traj.sim.agents import HumanAgent, body_volumes
 from safe_traj.sim.controllers import ControlOutput, make_controller
-from safe_traj.sim.occupancy import DEFAULT_OCCUPANCY_SLICES, OccupancyStage, make_predictors
+from safe_traj.sim.occupancy import (DEFAULT_OCCUPANCY_SLICES, OccupancyStage, human_limits, load_predictor_preset,
+                                     make_predictors)
 from safe_traj.sim.output import tick_columns, volume_json, write_run, write_start
 from safe_traj.sim.reach import fit_task_to_robot
 from safe_traj.sim.records import TICK_COLUMNS, TickRecord, extra_joint_columns, human_columns, split_joints
@@ -117,8 +117,9 @@ class ClosedLoop:
         sc = self.scenario
         self.model = model = robot.model
         self.path = path = sc.task_path()
-        limits = HumanLimits.ragaglia2018(backward_speed=pred.backward_speed)
-        predictors = make_predictors(pred.name, limits)
+        self.preset = preset = load_predictor_preset(pred.preset)  # None: every model's defaults
+        limits = human_limits(preset, pred.backward_speed)  # predictors, adversaries, out-of-bounds check
+        predictors = make_predictors(pred.name, limits, preset)
         # every random draw from the seed: SeedSequence(seed) children 0 sensors, 1 truth noise (Sensing),
         # 2 the people's jitter (HumanConfig.jittered), 3 the adversaries' sampling
         _, _, seq_people, seq_adv = np.random.SeedSequence(seed).spawn(4)
@@ -141,7 +142,8 @@ class ClosedLoop:
         self.checker = M.RowChecker(model.capsule_radii, lengths, model.moving_capsules, safety.braking_time,
                                     safety.safety_margin)
         self.task = PickPlaceTracker(sc, path)
-        self.base_meta = {"controller": ctrl.name, "predictor": pred.name, "behaviour": sc.behaviour_label(),
+        self.base_meta = {"controller": ctrl.name, "predictor": pred.name,
+                          "predictor_preset": preset.name if preset is not None else None, "behaviour": sc.behaviour_label(),
                           "seed": seed, "pieces_total": self.task.pieces_total, "sensing": sc.sensing.mode,
                           "scenario_source": sc.source, "n_humans": len(self.agents), "dt": dt,
                           "braking_time_s": ctrl.braking_time, "prediction_horizon_s": self.horizon,

@@ -16,6 +16,7 @@ predictions the occupancy is aged by the elapsed time.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -37,22 +38,69 @@ from safe_traj.validation import check_integer
 DEFAULT_OCCUPANCY_SLICES = 4
 
 
-def make_predictors(name: str, limits: HumanLimits) -> list[Any]:
+def load_predictor_preset(name: str | None) -> Any:
+    """``[predictor].preset`` / ``run --preset``: None -> None (every model's defaults), else
+    :func:`safe_traj.analysis.fit.load_preset` (a missing or bad file raises ConfigurationError
+    naming it)."""
+    if name is None:
+        return None
+    from safe_traj.analysis.fit import load_preset  # the preset format lives with its writer, `safe-traj fit`
+
+    return load_preset(name)
+
+
+def human_limits(preset: Any = None, backward_speed: float = 0.0) -> HumanLimits:
+    """The human limits of a run: Ragaglia et al. Table 1 with ``backward_speed`` (m/s of backward
+    walking, :meth:`HumanLimits.ragaglia2018`), or, when ``preset`` (a
+    :class:`safe_traj.analysis.fit.Preset`) has ``[ragaglia.<dof>]`` tables, its fitted
+    velocity/acceleration bounds (positions and the shoulder coupling stay Table 1's).
+
+    Conservative: with a preset the backward speed the scenario allows is kept
+    (``x.vel_min = min(fitted, -backward_speed)``), so the bounds only widen. The same limits
+    bound the Ragaglia predictors, the adversaries and the out-of-bounds check (one model of the
+    person per run).
+    """
+    table1 = HumanLimits.ragaglia2018(backward_speed=backward_speed)
+    rag = getattr(preset, "ragaglia", None)
+    if rag is None:
+        return table1
+    lim = rag.limits
+    x = replace(lim.x, vel_min=min(lim.x.vel_min, table1.x.vel_min))
+    return lim.replace(x=x)
+
+
+def make_predictors(name: str, limits: HumanLimits, preset: Any = None) -> list[Any]:
     """Occupancy predictors for ``[predictor].name`` (ConfigurationError for an unknown name).
 
     ``combined`` = the Ragaglia, Cartesian and joint-space models combined per body part
     (:class:`~safe_traj.human.occupancy.combination.CombinedPredictor`): their volumes share the
     groups ``h{id}/{part}`` so the controller uses the tightest model per robot link.
+
+    ``preset`` (a :class:`safe_traj.analysis.fit.Preset` from ``load_preset``, e.g. written by
+    ``safe-traj fit``; None = every model's defaults) parameterises every model:
+    ``preset.cartesian`` -> acc, vel, pos, cartesian (Pereira & Althoff eqs. 1-7) and iso's
+    body geometry and measurement errors (iso keeps the ISO 13855 approach speed by definition);
+    ``preset.ragaglia`` -> ragaglia / ragaglia_pos (its radii and options; the joint bounds are
+    ``limits``, pass :func:`human_limits` of the same preset); ``preset.joint_space`` -> js.
+    A preset's bounds are fitted to recorded tasks: they are sound only for motion like it.
     """
+    cart = getattr(preset, "cartesian", None)
+    rag = getattr(preset, "ragaglia", None)
+    js = getattr(preset, "joint_space", None)
+
+    def ragaglia(velocity_only: bool) -> RagagliaPredictor:
+        base = rag if rag is not None else RagagliaParams()
+        return RagagliaPredictor(replace(base, limits=limits, velocity_only=velocity_only))
+
     factories: dict[str, Callable[[], Any]] = {
-        "ragaglia": lambda: RagagliaPredictor(RagagliaParams(limits=limits, velocity_only=False)),
-        "ragaglia_pos": lambda: RagagliaPredictor(RagagliaParams(limits=limits, velocity_only=True)),
-        "acc": lambda: CartesianPredictor(models=("acc",), name="acc"),
-        "vel": lambda: CartesianPredictor(models=("vel",), name="vel"),
-        "pos": lambda: CartesianPredictor(models=("pos",), name="pos"),
-        "cartesian": lambda: CartesianPredictor(models=("acc", "vel", "pos"), name="cartesian"),
-        "iso": Iso13855Predictor,
-        "js": JointSpacePredictor,
+        "ragaglia": lambda: ragaglia(False),
+        "ragaglia_pos": lambda: ragaglia(True),
+        "acc": lambda: CartesianPredictor(cart, models=("acc",), name="acc"),
+        "vel": lambda: CartesianPredictor(cart, models=("vel",), name="vel"),
+        "pos": lambda: CartesianPredictor(cart, models=("pos",), name="pos"),
+        "cartesian": lambda: CartesianPredictor(cart, models=("acc", "vel", "pos"), name="cartesian"),
+        "iso": lambda: Iso13855Predictor(params=cart),
+        "js": lambda: JointSpacePredictor(js),
     }
     if name == "combined":
         return [CombinedPredictor([factories[n]() for n in ("ragaglia", "cartesian", "js")])]

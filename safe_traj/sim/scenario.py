@@ -17,8 +17,10 @@ size = [sx, sy, sz]}`` (m), ``pieces`` = list of ``[x, y, z]`` grasp points (m).
 (m/s²), ``dwell`` (s), ``reach_tolerance`` (m). ``[controller]`` ``name`` (qp | scaling | qp+shield),
 ``braking_time`` (T_s, s), ``safety_margin`` (m), ``shield_chunk_ticks``. ``[predictor]`` ``name``
 (:data:`PREDICTORS`), ``period_s`` (prediction rate), ``backward_speed`` (m/s allowed backward
-walking in the Table 1 limits). ``[sensing]`` ``mode`` (``fusion``: simulated depth sensors + Kalman
-fusion; ``truth``: the documented fallback, ground truth + bounded noise), ``sensors`` (count),
+walking in the Table 1 limits), ``preset`` (a TOML written by ``safe-traj fit``, relative to the
+scenario file, or ``pereira2017`` / ``iso13855``: every predictor's parameters and the human limits).
+``[sensing]`` ``mode`` (``fusion``: simulated depth sensors + Kalman fusion; ``truth``: the documented
+fallback, ground truth + bounded noise), ``sensors`` (count),
 ``rate_hz``, ``latency_s``, ``noise_m``, ``dropout_prob``, ``outlier_prob``, ``truth_position_error_m``,
 ``truth_velocity_error_mps``. ``[[human]]`` (zero or more): ``behaviour`` (:data:`BEHAVIOURS`),
 ``variant`` (scripted: :data:`SCRIPTED_VARIANTS`), ``start`` ``[x, y]`` (m), ``heading_deg``,
@@ -269,6 +271,9 @@ class PredictorConfig:
     name: str = "ragaglia"
     period_s: float = 0.02
     backward_speed: float = 0.0
+    #: ``safe-traj fit`` preset TOML (or ``pereira2017`` / ``iso13855``) parameterising every
+    #: predictor and the human limits (:func:`safe_traj.sim.occupancy.make_predictors`); None = defaults
+    preset: str | None = None
 
 
 @dataclass(frozen=True)
@@ -523,7 +528,10 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     t = root.table("predictor")
     pred = PredictorConfig(name=t.choice("name", "ragaglia", PREDICTORS),
                            period_s=t.number("period_s", 0.02, 0.0, 0.5, lo_open=True, unit="s"),
-                           backward_speed=t.number("backward_speed", 0.0, 0.0, 2.0, unit="m/s"))
+                           backward_speed=t.number("backward_speed", 0.0, 0.0, 2.0, unit="m/s"),
+                           preset=t.string("preset", None))
+    if pred.preset is not None and not pred.preset.strip():
+        raise ConfigurationError(f"{source}: [predictor].preset: must be a file name, got {pred.preset!r}")
     t.done()
 
     t = root.table("sensing")
@@ -607,8 +615,8 @@ def default_scenario() -> Scenario:
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
-    """Read a scenario TOML file (``None``: the embedded default). Relative replay paths are
-    resolved against the file's folder."""
+    """Read a scenario TOML file (``None``: the embedded default). Relative replay, robot and
+    preset paths are resolved against the file's folder."""
     if path is None:
         return default_scenario()
     p = Path(path)
@@ -624,4 +632,11 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     rb = sc.robot
     rb = replace(rb, **{k: str((p.parent / getattr(rb, k)).resolve()) for k in ("urdf", "links")
                         if getattr(rb, k) and not Path(getattr(rb, k)).is_absolute()})
-    return replace(sc, humans=humans, robot=rb)
+    pred = sc.predictor
+    if pred.preset and pred.preset not in _NAMED_PRESETS and not Path(pred.preset).is_absolute():
+        pred = replace(pred, preset=str((p.parent / pred.preset).resolve()))
+    return replace(sc, humans=humans, robot=rb, predictor=pred)
+
+
+#: presets named by ``[predictor].preset`` that are not files (:func:`safe_traj.analysis.fit.load_preset`)
+_NAMED_PRESETS = ("pereira2017", "iso13855")
