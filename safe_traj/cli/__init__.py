@@ -34,6 +34,7 @@ BENCH_TARGETS: dict[str, tuple[str, str]] = {
     "tick": ("safe_traj.bench.tick", "controller tick time (kinematics, distances, constraints, QP)"),
     "occupancy": ("safe_traj.bench.occupancy", "per-frame time of each occupancy predictor"),
     "fusion": ("safe_traj.bench.fusion", "Kalman fusion update time per tick"),
+    "cycle": ("safe_traj.bench.cycle", "whole closed-loop cycle per tick (estimate + occupancy + controller), truth and fusion sensing"),
 }
 
 

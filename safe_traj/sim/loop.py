@@ -157,6 +157,10 @@ class ClosedLoop:
         self.tick_ms: list[float] = []
         self.occ_ms: list[float] = []
         self.fus_ms: list[float] = []
+        #: per-stage thread CPU time (ms, ``time.thread_time``) beside the wall times above (bench cycle)
+        self.fus_cpu_ms: list[float] = []
+        self.occ_cpu_ms: list[float] = []
+        self.tick_cpu_ms: list[float] = []
         self.last_est: dict[int, HumanEstimate] = {}
         self.ratio_log = BoundRatioLog()  # issue 12: estimate error vs its stated bound, per body point
         self.done_at: float | None = None
@@ -189,7 +193,7 @@ class ClosedLoop:
         oob = any(oobs)
         n.human_out_of_bounds_ticks += oob
         # ---- 2. sensing + estimation
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         ests = self.sensing.step(t, agents, snaps, data, self.model.capsule_radii)
         for e in ests:
             self.last_est[e.human_id] = e
@@ -197,15 +201,18 @@ class ClosedLoop:
                 js_e, hm_e = snaps[e.human_id].joint, snaps[e.human_id].model
                 tv = hm_e.point_kinematics(js_e[0], js_e[1], js_e[2])[1] if js_e[3] is None else None
                 self.ratio_log.add(*bound_ratios(e, truth_pts[e.human_id], tv))
+        self.fus_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.fus_ms.append((time.perf_counter() - t0) * 1e3)
         n.untracked_human_ticks += len(ests) < len(agents)
         # ---- 3. occupancy at the prediction rate (aged in between)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         occupancy, valid_for = self.occupancy.step(t, list(self.last_est.values()))
+        self.occ_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.occ_ms.append((time.perf_counter() - t0) * 1e3)
         # ---- 4. controller, and an independent check of the executed command at this state
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         out = self.controller.step(self.q, self.v, occupancy, valid_for, data.tcp_position, dt)
+        self.tick_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.tick_ms.append((time.perf_counter() - t0) * 1e3)
         res, dg = out.result, out.result.diagnostics
         qp_failure = dg.status in QP_FAILURE_STATUSES
