@@ -110,3 +110,15 @@ def test_bad_or_missing_preset_is_one_line_exit_2(tmp_path, capsys, content):
     assert "bad.toml" in capsys.readouterr().err
     with pytest.raises(ConfigurationError, match="bad.toml"):
         ClosedLoop(load_scenario(cfg), 0)
+
+
+def test_campaign_runs_load_the_scenario_preset(preset_file, tmp_path):
+    path, _ = preset_file
+    cfg = tmp_path / "camp.toml"
+    cfg.write_text(f'[predictor]\npreset = {json.dumps(str(path))}\n\n[campaign]\ncontrollers = ["qp"]\n'
+                   'behaviours = ["scripted"]\npredictors = ["js"]\nduration_s = 0.3\n')
+    out = tmp_path / "camp"
+    assert main(["campaign", str(cfg), "--seeds", "1", "--workers", "1", "--out", str(out), "--no-progress"]) in (0, 1)
+    (metrics,) = list(out.rglob("metrics.json"))
+    m = json.loads(metrics.read_text())
+    assert m["predictor_preset"] == str(path) and m["predictor"] == "js" and not m["partial"]
