@@ -52,7 +52,6 @@ import numpy as np
 
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.human.fusion.quality import BoundRatioLog, bound_ratios
-from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import POINTS
 from safe_traj.human.occupancy.base import occupancy_horizon
 from safe_traj.human.state import HumanEstimate
@@ -62,7 +61,8 @@ from safe_traj.robot.presets import load_robot
 from safe_traj.sim import metrics as M
 from safe_traj.sim.agents import HumanAgent, body_volumes
 from safe_traj.sim.controllers import ControlOutput, make_controller
-from safe_traj.sim.occupancy import DEFAULT_OCCUPANCY_SLICES, OccupancyStage, make_predictors
+from safe_traj.sim.occupancy import (DEFAULT_OCCUPANCY_SLICES, OccupancyStage, human_limits, load_predictor_preset,
+                                     make_predictors)
 from safe_traj.sim.output import tick_columns, volume_json, write_run, write_start
 from safe_traj.sim.reach import fit_task_to_robot
 from safe_traj.sim.records import TICK_COLUMNS, TickRecord, extra_joint_columns, human_columns, split_joints
@@ -118,8 +118,9 @@ class ClosedLoop:
         sc = self.scenario
         self.model = model = robot.model
         self.path = path = sc.task_path()
-        limits = HumanLimits.ragaglia2018(backward_speed=pred.backward_speed)
-        predictors = make_predictors(pred.name, limits)
+        self.preset = preset = load_predictor_preset(pred.preset)  # None: every model's defaults
+        limits = human_limits(preset, pred.backward_speed)  # predictors, adversaries, out-of-bounds check
+        predictors = make_predictors(pred.name, limits, preset)
         # every random draw from the seed: SeedSequence(seed) children 0 sensors, 1 truth noise (Sensing),
         # 2 the people's jitter (HumanConfig.jittered), 3 the adversaries' sampling
         _, _, seq_people, seq_adv = np.random.SeedSequence(seed).spawn(4)
@@ -142,7 +143,8 @@ class ClosedLoop:
         self.checker = M.RowChecker(model.capsule_radii, lengths, model.moving_capsules, safety.braking_time,
                                     safety.safety_margin)
         self.task = PickPlaceTracker(sc, path)
-        self.base_meta = {"controller": ctrl.name, "predictor": pred.name, "behaviour": sc.behaviour_label(),
+        self.base_meta = {"controller": ctrl.name, "predictor": pred.name,
+                          "predictor_preset": preset.name if preset is not None else None, "behaviour": sc.behaviour_label(),
                           "seed": seed, "pieces_total": self.task.pieces_total, "sensing": sc.sensing.mode,
                           "scenario_source": sc.source, "n_humans": len(self.agents), "dt": dt,
                           "braking_time_s": ctrl.braking_time, "prediction_horizon_s": self.horizon,
@@ -156,6 +158,10 @@ class ClosedLoop:
         self.tick_ms: list[float] = []
         self.occ_ms: list[float] = []
         self.fus_ms: list[float] = []
+        #: per-stage thread CPU time (ms, ``time.thread_time``) beside the wall times above (bench cycle)
+        self.fus_cpu_ms: list[float] = []
+        self.occ_cpu_ms: list[float] = []
+        self.tick_cpu_ms: list[float] = []
         self.last_est: dict[int, HumanEstimate] = {}
         self.ratio_log = BoundRatioLog()  # issue 12: estimate error vs its stated bound, per body point
         self.done_at: float | None = None
@@ -188,7 +194,7 @@ class ClosedLoop:
         oob = any(oobs)
         n.human_out_of_bounds_ticks += oob
         # ---- 2. sensing + estimation
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         ests = self.sensing.step(t, agents, snaps, data, self.model.capsule_radii)
         for e in ests:
             self.last_est[e.human_id] = e
@@ -196,15 +202,18 @@ class ClosedLoop:
                 js_e, hm_e = snaps[e.human_id].joint, snaps[e.human_id].model
                 tv = hm_e.point_kinematics(js_e[0], js_e[1], js_e[2])[1] if js_e[3] is None else None
                 self.ratio_log.add(*bound_ratios(e, truth_pts[e.human_id], tv))
+        self.fus_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.fus_ms.append((time.perf_counter() - t0) * 1e3)
         n.untracked_human_ticks += len(ests) < len(agents)
         # ---- 3. occupancy at the prediction rate (aged in between)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         occupancy, valid_for = self.occupancy.step(t, list(self.last_est.values()))
+        self.occ_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.occ_ms.append((time.perf_counter() - t0) * 1e3)
         # ---- 4. controller, and an independent check of the executed command at this state
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         out = self.controller.step(self.q, self.v, occupancy, valid_for, data.tcp_position, dt)
+        self.tick_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.tick_ms.append((time.perf_counter() - t0) * 1e3)
         res, dg = out.result, out.result.diagnostics
         qp_failure = dg.status in QP_FAILURE_STATUSES
