@@ -40,11 +40,11 @@ DEFAULT_OCCUPANCY_SLICES = 4
 
 def load_predictor_preset(name: str | None) -> Any:
     """``[predictor].preset`` / ``run --preset``: None -> None (every model's defaults), else
-    :func:`safe_traj.analysis.fit.load_preset` (a missing or bad file raises ConfigurationError
+    :func:`safe_traj.human.occupancy.preset.load_preset` (a missing or bad file raises ConfigurationError
     naming it)."""
     if name is None:
         return None
-    from safe_traj.analysis.fit import load_preset  # the preset format lives with its writer, `safe-traj fit`
+    from safe_traj.human.occupancy.preset import load_preset  # one format for the loop, campaigns and analysis
 
     return load_preset(name)
 
@@ -52,7 +52,7 @@ def load_predictor_preset(name: str | None) -> Any:
 def human_limits(preset: Any = None, backward_speed: float = 0.0) -> HumanLimits:
     """The human limits of a run: Ragaglia et al. Table 1 with ``backward_speed`` (m/s of backward
     walking, :meth:`HumanLimits.ragaglia2018`), or, when ``preset`` (a
-    :class:`safe_traj.analysis.fit.Preset`) has ``[ragaglia.<dof>]`` tables, its fitted
+    :class:`safe_traj.human.occupancy.preset.Preset`) has ``[ragaglia.<dof>]`` tables, its fitted
     velocity/acceleration bounds (positions and the shoulder coupling stay Table 1's).
 
     Conservative: with a preset the backward speed the scenario allows is kept
@@ -76,7 +76,7 @@ def make_predictors(name: str, limits: HumanLimits, preset: Any = None) -> list[
     (:class:`~safe_traj.human.occupancy.combination.CombinedPredictor`): their volumes share the
     groups ``h{id}/{part}`` so the controller uses the tightest model per robot link.
 
-    ``preset`` (a :class:`safe_traj.analysis.fit.Preset` from ``load_preset``, e.g. written by
+    ``preset`` (a :class:`safe_traj.human.occupancy.preset.Preset` from ``load_preset``, e.g. written by
     ``safe-traj fit``; None = every model's defaults) parameterises every model:
     ``preset.cartesian`` -> acc, vel, pos, cartesian (Pereira & Althoff eqs. 1-7) and iso's
     body geometry and measurement errors (iso keeps the ISO 13855 approach speed by definition);

@@ -638,5 +638,5 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     return replace(sc, humans=humans, robot=rb, predictor=pred)
 
 
-#: presets named by ``[predictor].preset`` that are not files (:func:`safe_traj.analysis.fit.load_preset`)
+#: presets named by ``[predictor].preset`` that are not files (:func:`safe_traj.human.occupancy.preset.load_preset`)
 _NAMED_PRESETS = ("pereira2017", "iso13855")
