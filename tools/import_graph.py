@@ -21,21 +21,20 @@ ROOT = Path(sys.argv[sys.argv.index("--root") + 1]).resolve() if "--root" in sys
 # Layer rank of a module, by longest matching prefix (higher = further up).
 LAYERS = {
     "safe_traj.errors": 0, "safe_traj.atomic_file": 0, "safe_traj.validation": 0,
+    "safe_traj._core": 0.5,  # the compiled kernels (C++), below every Python layer
     "safe_traj.geometry": 1,
     # human: model/limits/state/recordings, then estimation, reachability, occupancy
     "safe_traj.human": 2.0, "safe_traj.human.fusion": 2.1, "safe_traj.human.reachability": 2.2,
     "safe_traj.human.occupancy": 2.3,
+    "safe_traj.human.kinematics_compiled": 2.0, "safe_traj.human.kalman_compiled": 2.1,
     # robot: model and IK, then constraints, then controllers
     "safe_traj.robot": 3.0, "safe_traj.robot.constraints": 3.1, "safe_traj.robot.controller": 3.2,
     # the closed loop: task path and configuration, motion, sensors, metrics, the loop's stages
     "safe_traj.sim": 4.4, "safe_traj.sim.path": 4.0, "safe_traj.sim.scenario": 4.0, "safe_traj.sim.records": 4.0,
     "safe_traj.sim.motion": 4.1, "safe_traj.sim.sensors": 4.2, "safe_traj.sim.agents": 4.2,
     "safe_traj.sim.metrics": 4.3, "safe_traj.sim.loop": 4.5,
-    "safe_traj.experiment": 4.4, "safe_traj.experiment.path": 4.0, "safe_traj.experiment.scenario": 4.0,
-    "safe_traj.experiment.motion": 4.1, "safe_traj.experiment.sensors": 4.2, "safe_traj.experiment.metrics": 4.3,
-    "safe_traj.analysis": 5, "safe_traj.experiment.conformance": 5, "safe_traj.experiment.fit": 5,
-    "safe_traj.experiment.plots": 5, "safe_traj.experiment.campaign": 5,
-    "safe_traj.viewer": 6, "safe_traj.demo": 6, "safe_traj.experiment.viewer": 6, "safe_traj.experiment.demo": 6,
+    "safe_traj.analysis": 5,
+    "safe_traj.viewer": 6, "safe_traj.demo": 6,
     "safe_traj.bench": 7, "safe_traj.cli": 7,
     "safe_traj": 8,  # the root package re-exports the public API
 }
@@ -127,8 +126,9 @@ def sccs(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def main(argv: list[str]) -> int:
     files = sorted(ROOT.rglob("*.py"))
-    modules = {module_name(p) for p in files}
+    modules = {module_name(p) for p in files} | {"safe_traj._core"}  # the extension module has no .py
     graph = {module_name(p): imports(p, modules) for p in files}
+    graph.setdefault("safe_traj._core", set())
     # a package's __init__ importing its own submodules is not an edge "up"; a
     # submodule importing its parent package only for a name is resolved above
     up = [(a, b) for a, bs in graph.items() for b in bs if rank(b) > rank(a)]
