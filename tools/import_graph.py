@@ -18,8 +18,14 @@ from pathlib import Path
 
 ROOT = Path(sys.argv[sys.argv.index("--root") + 1]).resolve() if "--root" in sys.argv else Path(__file__).resolve().parents[1] / "safe_traj"
 
+#: compiled extension modules of the package (no .py file; C++ that imports no Python module of
+#: the package): nodes at the bottom layer, so ``from safe_traj import _core`` is an edge to
+#: ``safe_traj._core``, not to the root package (which would close a false cycle through it)
+EXTENSIONS = {"safe_traj._core"}
+
 # Layer rank of a module, by longest matching prefix (higher = further up).
 LAYERS = {
+    "safe_traj._core": 0,
     "safe_traj.errors": 0, "safe_traj.atomic_file": 0, "safe_traj.validation": 0,
     "safe_traj.geometry": 1,
     # human: model/limits/state/recordings, then estimation, reachability, occupancy
@@ -127,8 +133,9 @@ def sccs(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def main(argv: list[str]) -> int:
     files = sorted(ROOT.rglob("*.py"))
-    modules = {module_name(p) for p in files}
+    modules = {module_name(p) for p in files} | EXTENSIONS
     graph = {module_name(p): imports(p, modules) for p in files}
+    graph.update({m: set() for m in EXTENSIONS})
     # a package's __init__ importing its own submodules is not an edge "up"; a
     # submodule importing its parent package only for a name is resolved above
     up = [(a, b) for a, bs in graph.items() for b in bs if rank(b) > rank(a)]

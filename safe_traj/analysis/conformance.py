@@ -30,7 +30,8 @@ origin: ``hip_height`` must be > 0) and ``error`` (the predictor raised).
 Three containment checks, per frame (contained when all its points at all check times are):
 
 - **own set (strict, the main result)**: every skeleton point inside the volume of EACH body
-  part whose skeleton it belongs to (``PART_POINTS`` and the thorax's hip, neck and shoulders),
+  part whose skeleton it belongs to (``CARTESIAN_PART_POINT_NAMES`` and the thorax's hip, neck and
+  shoulders),
   shrunk by that part's body thickness. A sound part volume is its skeleton's reachable set
   inflated by the thickness, so shrunk it must contain the part's skeleton points themselves;
   a point is not credited for lying in some other part's volume. (For the Cartesian ``hand``
@@ -80,7 +81,7 @@ from safe_traj.geometry.exact import points_segments_distance as _seg_dist
 from safe_traj.human.estimation_offline import KalmanParameters, PointTrack, filter_recording
 from safe_traj.human.model import N_DOF, N_POINTS, POINTS, HumanDimensions, HumanModel, inverse_kinematics
 from safe_traj.human.occupancy.cartesian import (
-    PART_POINTS, PARTS, THORAX_POINTS, CartesianParameters, CartesianPredictor,
+    CARTESIAN_PART_POINT_NAMES, PARTS, THORAX_POINTS, CartesianParameters, CartesianPredictor,
 )
 from safe_traj.human.occupancy.iso13855 import Iso13855Predictor
 from safe_traj.human.occupancy.measure import hoeffding_half_width, points_in_volume
@@ -90,6 +91,7 @@ from safe_traj.human.state import HumanEstimate
 __all__ = [
     "PAPER_INTERVALS_MS", "T_S", "ConformanceConfig", "ConformanceResult", "run_conformance",
     "write_outputs", "available_models", "check_times", "OWNERS", "EXCLUSION_REASONS",
+    "make_expensive_predictor", "median_dimensions", "truncate_report",
 ]
 
 #: Pereira & Althoff Tables I/II prediction intervals, ms
@@ -101,7 +103,8 @@ EXPENSIVE = ("ragaglia", "ragaglia_pos", "js")
 ARM_PARTS = tuple(p for p in PARTS if p not in ("head", "thorax"))
 #: skeleton point -> the body parts whose skeleton contains it (the own-set check)
 OWNERS: dict[str, tuple[str, ...]] = {
-    q: tuple(p for p in PARTS if q in PART_POINTS[p] or (p == "thorax" and q in THORAX_POINTS)) for q in POINTS
+    q: tuple(p for p in PARTS if q in CARTESIAN_PART_POINT_NAMES[p] or (p == "thorax" and q in THORAX_POINTS))
+    for q in POINTS
 }
 #: why a frame was not checked, in the order they are tested
 EXCLUSION_REASONS = ("untracked", "glitch", "warm-up", "later untracked", "later glitch", "restart", "end",
@@ -157,7 +160,9 @@ def available_models() -> dict[str, str | None]:
     return out
 
 
-def _make_expensive(name: str, cfg: "ConformanceConfig | None" = None) -> Any:
+def make_expensive_predictor(name: str, cfg: "ConformanceConfig | None" = None) -> Any:
+    """The joint-space predictor named ``name`` in :data:`EXPENSIVE` (``ragaglia``, ``ragaglia_pos``:
+    Ragaglia et al.; ``js``: Pereira & Althoff), with ``cfg``'s parameters when given."""
     if name in ("ragaglia", "ragaglia_pos"):
         from safe_traj.human.occupancy.ragaglia import RagagliaPredictor, ragaglia_predictor
 
@@ -578,7 +583,9 @@ def joint_estimate(track: PointTrack, k: int, model: HumanModel, human_id: int =
         velocity_error_bound=track.sigma * track.velocity_std[k] + vres)
 
 
-def _median_dimensions(track: PointTrack, usable: np.ndarray) -> HumanDimensions:
+def median_dimensions(track: PointTrack, usable: np.ndarray) -> HumanDimensions:
+    """The person's segment lengths: the median of the IK's lengths over up to ~200 of the
+    ``usable`` frames (frames the IK rejects are skipped; the default adult when none is left)."""
     idx = np.flatnonzero(usable)
     if idx.size == 0:
         return HumanDimensions.default()
@@ -661,7 +668,7 @@ class RecordingResult:
 
 def _truncated(rec: Recording, n: int) -> Recording:
     return Recording(rec.times[:n], rec.points[:n], rec.valid[:n], rec.frame_rate, rec.source,
-                     _truncate_report(rec, n))
+                     truncate_report(rec, n))
 
 
 def check_recording(rec: Recording, cfg: ConformanceConfig, index: int = 0,
@@ -683,8 +690,8 @@ def check_recording(rec: Recording, cfg: ConformanceConfig, index: int = 0,
         cart.append("still")
     preds = {m: _make_cartesian(m, cfg) for m in cart}
     exp = [m for m in models if m in EXPENSIVE]
-    exp_preds = {m: _make_expensive(m, cfg) for m in exp}
-    jmodel = HumanModel(_median_dimensions(track, usable)) if exp else None
+    exp_preds = {m: make_expensive_predictor(m, cfg) for m in exp}
+    jmodel = HumanModel(median_dimensions(track, usable)) if exp else None
     est_cache: dict[int, HumanEstimate | str] = {}
     # position of each frame among the usable frames: strides are over usable frames
     upos = np.cumsum(usable) - 1
@@ -788,7 +795,8 @@ def check_recording(rec: Recording, cfg: ConformanceConfig, index: int = 0,
                            time.perf_counter() - t0)
 
 
-def _truncate_report(rec: Recording, n: int):
+def truncate_report(rec: Recording, n: int):
+    """``rec``'s glitch report restricted to its first ``n`` frames."""
     from safe_traj.human.recordings.recording import GlitchReport
 
     r = rec.report

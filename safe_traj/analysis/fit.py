@@ -107,12 +107,12 @@ def fit_recordings(paths: Sequence[str | Path], cfg: FitConfig | None = None) ->
     for f in files:
         rec = read_recording(f, bvh_scale=cfg.bvh_scale)
         if cfg.max_frames is not None:
-            from safe_traj.analysis.conformance import _truncate_report
+            from safe_traj.analysis.conformance import truncate_report
             from safe_traj.human.recordings import Recording
 
             n = cfg.max_frames
             rec = Recording(rec.times[:n], rec.points[:n], rec.valid[:n], rec.frame_rate, rec.source,
-                            _truncate_report(rec, n))
+                            truncate_report(rec, n))
         tr = filter_recording(rec, cfg.kalman)
         for i in range(N_POINTS):
             u = tr.usable[:, i]
@@ -183,11 +183,11 @@ def _body_frame(pd: np.ndarray, theta: float) -> np.ndarray:
 def _joint_rates(tr: Any, stride: int) -> tuple[np.ndarray, np.ndarray]:
     """Joint velocities at usable frames (every ``stride``-th) and accelerations from finite
     differences of consecutive usable frames' velocities."""
-    from safe_traj.analysis.conformance import _median_dimensions
+    from safe_traj.analysis.conformance import median_dimensions
     from safe_traj.human.model import inverse_kinematics
 
     usable = tr.frame_usable()
-    model = HumanModel(_median_dimensions(tr, usable))
+    model = HumanModel(median_dimensions(tr, usable))
     idx = np.flatnonzero(usable)
     vs, as_ = [], []
     dt = float(tr.times[1] - tr.times[0]) if len(tr.times) > 1 else 1.0

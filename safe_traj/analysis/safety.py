@@ -268,13 +268,13 @@ def run_safety_campaign(episodes: Sequence[Episode], workers: int, out_dir: Path
             print(f"safe-traj campaign: {n}/{len(episodes)} runs, {el:.0f} s", flush=True)
 
     from safe_traj.atomic_file import write_text_atomic
-    from safe_traj.sim.metrics import _jsonable
+    from safe_traj.sim.metrics import jsonable
 
     partial = out_dir / "episodes.partial.jsonl"  # every finished run, as it finishes (an interrupted campaign keeps them)
     with partial.open("w") as log:
         def done(r: dict[str, Any]) -> None:
             recs.append(r)
-            log.write(json.dumps(_jsonable(r)) + "\n")
+            log.write(json.dumps(jsonable(r)) + "\n")
             log.flush()
             tick(len(recs))
 
@@ -289,7 +289,7 @@ def run_safety_campaign(episodes: Sequence[Episode], workers: int, out_dir: Path
     wall = time.perf_counter() - t0
     recs.sort(key=lambda r: (r["episode"], r["controller"]))
 
-    write_text_atomic(out_dir / "episodes.jsonl", "".join(json.dumps(_jsonable(r)) + "\n" for r in recs))
+    write_text_atomic(out_dir / "episodes.jsonl", "".join(json.dumps(jsonable(r)) + "\n" for r in recs))
     partial.unlink(missing_ok=True)
     controllers = list(dict.fromkeys(e.controller for e in episodes))
     summary = {"wall_s": wall, "workers": workers, "runs": len(recs),
@@ -297,7 +297,7 @@ def run_safety_campaign(episodes: Sequence[Episode], workers: int, out_dir: Path
                "controllers": {c: summarise(r for r in recs if r["controller"] == c) for c in controllers},
                "by_behaviour": {c: {b: summarise(r for r in recs if r["controller"] == c and r["behaviour"] == b)
                                     for b in sorted({r["behaviour"] for r in recs})} for c in controllers}}
-    write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
+    write_text_atomic(out_dir / "summary.json", json.dumps(jsonable(summary), indent=2) + "\n")
     write_text_atomic(out_dir / "summary.md", summary_markdown(summary))
     return summary
 

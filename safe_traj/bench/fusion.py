@@ -16,7 +16,7 @@ simulation runs before the timed loop (frames are pre-generated), so only estima
 
 Backends, timed in the same run on the same pre-generated frames: the top-level keys report the
 default (``"compiled"`` when ``safe_traj._core`` is built: the Kalman predict/update of
-:mod:`safe_traj.human.kalman_compiled` and the compiled human kinematics everywhere the tracker
+:mod:`safe_traj.human.fusion.kalman_compiled` and the compiled human kinematics everywhere the tracker
 builds a ``HumanModel``), the numpy reference under ``reference`` (same keys). Every ``X_us`` is
 wall time (``perf_counter_ns``) with a twin ``X_cpu_us`` in thread CPU time
 (``CLOCK_THREAD_CPUTIME_ID``), both per sample (timer cost included, ``timer_overhead_us``).
@@ -71,7 +71,7 @@ def _strict(obj):
 
 def _run_backend(args: argparse.Namespace, backend: str, frames_per_tick: list, warm: int) -> dict:
     """Time the filter on one backend over the pre-generated frames (wall and thread CPU)."""
-    from safe_traj.human import kalman_compiled
+    from safe_traj.human.fusion import kalman_compiled
     from safe_traj.human.fusion import kalman
     from safe_traj.human.fusion.bounds import make_estimate
     from safe_traj.human.fusion.kalman import FusionModel, FusionParams

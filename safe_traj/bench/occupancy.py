@@ -179,7 +179,9 @@ def _strict(obj: Any) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from safe_traj.errors import ConfigurationError
-    from safe_traj.analysis.conformance import _make_expensive, _median_dimensions, available_models, joint_estimate
+    from safe_traj.analysis.conformance import (
+        available_models, joint_estimate, make_expensive_predictor, median_dimensions,
+    )
     from safe_traj.human.estimation_offline import filter_recording
     from safe_traj.human.model import HumanModel
     from safe_traj.human.occupancy.cartesian import BACKENDS, default_backend
@@ -219,14 +221,14 @@ def run(args: argparse.Namespace) -> int:
             res[b] = per_backend[b]
     # joint-space predictors (their own defaults)
     avail = available_models()
-    model = HumanModel(_median_dimensions(track, track.frame_usable()))
+    model = HumanModel(median_dimensions(track, track.frame_usable()))
     jframes = frames[: args.expensive_frames]
     jests = [joint_estimate(track, int(k), model) for k in jframes]
     for name, key in (("ragaglia", "ragaglia_single_ms"), ("js", "js_single_ms")):
         if avail.get(name) is not None:
             res[key] = {"unavailable": avail[name]}
             continue
-        pred = _make_expensive(name)
+        pred = make_expensive_predictor(name)
         _put(res, key, _time_calls(lambda e, p=pred: p.predict(e, t_a, t_b), jests, repeat_first=5), 1e3)
         vv = [pred.predict(e, t_a, t_b) for e in jests[:20]]
         res[f"{name}_volumes"] = len(vv[0])

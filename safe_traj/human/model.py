@@ -121,10 +121,12 @@ class PointIndex(IntEnum):
     L_WRIST = 8
 
 
-#: Body parts (Ragaglia et al. Alg. 2 limbs HD, THX, URA, LRA, ULA, LLA) -> skeleton points
-#: spanning them, and Table 2 radii (m).
+#: Body parts (Ragaglia et al. Alg. 2 limbs HD, THX, URA, LRA, ULA, LLA) -> indices (into
+#: :class:`PointIndex`) of the skeleton points spanning them, and Table 2 radii (m).  (The
+#: Cartesian predictor's 8 parts, with hands, are named point pairs:
+#: :data:`safe_traj.human.occupancy.cartesian.CARTESIAN_PART_POINT_NAMES`.)
 BODY_PARTS: tuple[str, ...] = ("head", "thorax", "r_upper_arm", "r_forearm", "l_upper_arm", "l_forearm")
-PART_POINTS: dict[str, tuple[int, ...]] = {
+BODY_PART_POINT_INDICES: dict[str, tuple[int, ...]] = {
     "head": (PointIndex.NECK, PointIndex.HEAD),
     "thorax": (PointIndex.HIP, PointIndex.NECK, PointIndex.R_SHOULDER, PointIndex.L_SHOULDER),
     "r_upper_arm": (PointIndex.R_SHOULDER, PointIndex.R_ELBOW),
@@ -473,7 +475,7 @@ class HumanModel:
         """
         pts = self.points(np.asarray(p, dtype=np.float64).reshape(N_DOF))
         return [
-            SweptVolume(pts[list(PART_POINTS[part])], TABLE2_RADII[part], part=part, model="body",
+            SweptVolume(pts[list(BODY_PART_POINT_INDICES[part])], TABLE2_RADII[part], part=part, model="body",
                         group=f"h{human_id}/{part}")
             for part in BODY_PARTS
         ]

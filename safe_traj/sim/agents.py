@@ -13,7 +13,7 @@ from safe_traj.errors import ConfigurationError, InputError
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import (
-    BODY_PARTS, N_DOF, PART_POINTS, TABLE2_RADII, HumanDimensions, HumanModel, inverse_kinematics,
+    BODY_PART_POINT_INDICES, BODY_PARTS, N_DOF, TABLE2_RADII, HumanDimensions, HumanModel, inverse_kinematics,
 )
 from safe_traj.sim.motion.adversaries import make_adversary
 from safe_traj.sim.motion.bounded import AdversaryParams
@@ -24,8 +24,9 @@ from safe_traj.sim.scenario import HumanConfig
 
 
 def body_volumes(points: np.ndarray, human_id: int = 0) -> list[SweptVolume]:
-    """The true body from skeleton points: Table 2 radii on the parts of ``PART_POINTS``."""
-    return [SweptVolume(points[list(PART_POINTS[p])], TABLE2_RADII[p], part=p, model="body", group=None)
+    """The true body from skeleton points: Table 2 radii on the parts of ``BODY_PART_POINT_INDICES``."""
+    return [SweptVolume(points[list(BODY_PART_POINT_INDICES[p])], TABLE2_RADII[p], part=p, model="body",
+                        group=None)
             for p in BODY_PARTS]
 
 

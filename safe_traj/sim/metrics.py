@@ -13,8 +13,8 @@ A run folder holds (all written atomically: temp file + ``os.replace``):
 **True safety** is measured against the ground-truth body, not against any prediction: the
 minimum distance between the robot's link capsules and the human's body capsules with the
 Ragaglia et al. Table 2 radii (head 0.12 m, thorax 0.15 m, arms 0.07 m; the parts of
-:data:`safe_traj.human.model.PART_POINTS` built from the true skeleton points), computed with
-exact segment-segment / segment-triangle geometry (:func:`true_separation`). A contact is a tick
+:data:`safe_traj.human.model.BODY_PART_POINT_INDICES` built from the true skeleton points), computed
+with exact segment-segment / segment-triangle geometry (:func:`true_separation`). A contact is a tick
 with true separation <= 0.
 
 **Violations** are re-derived independently of the controller's pre-processing and QP
@@ -78,13 +78,15 @@ def _atomic_write_text(path: Path, text: str) -> None:
     write_text_atomic(path, text)
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
+    """``x`` with numpy arrays/scalars as lists/numbers, dict keys as strings and non-finite
+    floats as None (JSON has no NaN/inf), for ``json.dumps``."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, (np.floating, float)):
         v = float(x)
         return v if math.isfinite(v) else None
@@ -97,7 +99,7 @@ def _jsonable(x: Any) -> Any:
 
 def write_json_atomic(path: str | Path, obj: Any) -> None:
     """Write ``obj`` as JSON (non-finite floats become null) via a temp file and ``os.replace``."""
-    _atomic_write_text(Path(path), json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n")
+    _atomic_write_text(Path(path), json.dumps(jsonable(obj), indent=2, sort_keys=False) + "\n")
 
 
 def write_csv_atomic(path: str | Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:

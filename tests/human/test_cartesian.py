@@ -13,8 +13,8 @@ from safe_traj.geometry.distance import point_hull_distance
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.model import POINTS
 from safe_traj.human.occupancy.cartesian import (
-    PART_POINTS, PARTS, THORAX_POINTS, AccelerationModel, CartesianParameters, CartesianPredictor,
-    PointLimits, PositionModel, VelocityModel,
+    CARTESIAN_PART_POINT_NAMES, PARTS, THORAX_POINTS, AccelerationModel, CartesianParameters,
+    CartesianPredictor, PointLimits, PositionModel, VelocityModel,
 )
 from safe_traj.human.occupancy.iso13855 import Iso13855Predictor
 from tests.human.occupancy_helpers import (
@@ -39,7 +39,7 @@ def _thickness(params: CartesianParameters, part: str) -> float:
 
 
 def _body_part(points: np.ndarray, part: str) -> np.ndarray:
-    names = THORAX_POINTS if part == "thorax" else PART_POINTS[part]
+    names = THORAX_POINTS if part == "thorax" else CARTESIAN_PART_POINT_NAMES[part]
     return points[[IDX[n] for n in names]]
 
 
@@ -261,7 +261,7 @@ def test_part_volumes_of_longer_horizons_contain_the_shorter_reachable_hulls(see
             ball_set = small["acc" if vol.model == "acc" else "vel"]
             if vol.model == "pos" and vol.part not in ("head", "thorax"):
                 continue  # covered exactly by the test above
-            names = THORAX_POINTS if vol.part == "thorax" else PART_POINTS[vol.part]
+            names = THORAX_POINTS if vol.part == "thorax" else CARTESIAN_PART_POINT_NAMES[vol.part]
             idx = [IDX[n] for n in names]
             c, r = ball_set[0][idx], ball_set[1][idx]
             d = point_hull_distance(c, vol.vertices)

@@ -12,7 +12,8 @@ from safe_traj.geometry.distance import point_hull_distance, segment_point_dista
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.model import POINTS
 from safe_traj.human.occupancy.cartesian import (
-    PART_POINTS, PARTS, THORAX_POINTS, CartesianParameters, CartesianPredictor, PointLimits,
+    CARTESIAN_PART_POINT_NAMES, PARTS, THORAX_POINTS, CartesianParameters, CartesianPredictor,
+    PointLimits,
 )
 from safe_traj.human.occupancy.combination import (
     CombinedPredictor, alternatives, segment_volume_distance, tightest_distances,
@@ -68,7 +69,7 @@ def test_true_body_is_farther_than_every_models_distance(seed):
     best = tightest_distances(vols, links, 0.05)
     assert set(best) == {f"h0/{p}" for p in PARTS}
     for part in PARTS:
-        names = THORAX_POINTS if part == "thorax" else PART_POINTS[part]
+        names = THORAX_POINTS if part == "thorax" else CARTESIAN_PART_POINT_NAMES[part]
         body = true[[IDX[n] for n in names]]
         thick = {"head": params.head_radius, "thorax": params.thorax_radius}.get(
             part, params.hand_radius if part.endswith("hand") else params.arm_radius)

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from safe_traj.cli import main
-from safe_traj.human import kalman_compiled
+from safe_traj.human.fusion import kalman_compiled
 
 
 @pytest.mark.skipif(not kalman_compiled.AVAILABLE, reason="safe_traj._core is not built")

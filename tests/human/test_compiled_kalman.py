@@ -1,4 +1,4 @@
-"""The compiled fusion filter step (src/human/kalman.hpp via safe_traj.human.kalman_compiled)
+"""The compiled fusion filter step (src/human/kalman.hpp via safe_traj.human.fusion.kalman_compiled)
 against the numpy reference (safe_traj.human.fusion.kalman.predict / update): identical
 measurement counts and states / covariances within 1e-12 over long random sequences of held
 frames (stale, out-of-age, invalid channels, large angle innovations), nominal and off-nominal
@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from safe_traj.errors import InputError
-from safe_traj.human import kalman_compiled
+from safe_traj.human.fusion import kalman_compiled
 from safe_traj.human.fusion import kalman
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import N_DOF, HumanModel

@@ -17,7 +17,7 @@ from human_sim_helpers import random_state, simulate
 from safe_traj.errors import InputError
 from safe_traj.geometry.distance import point_hull_distance
 from safe_traj.human.limits import HumanLimits
-from safe_traj.human.model import BODY_PARTS, PART_POINTS, TABLE2_RADII, HumanModel, THETA, X, Y
+from safe_traj.human.model import BODY_PARTS, BODY_PART_POINT_INDICES, TABLE2_RADII, HumanModel, THETA, X, Y
 from safe_traj.human.occupancy import OccupancyPredictor
 from safe_traj.human.occupancy.ragaglia import LIMB_CHAINS, RagagliaParams, RagagliaPredictor
 from safe_traj.human.state import HumanEstimate
@@ -38,7 +38,7 @@ def check_contains(vols, P: np.ndarray, tol: float = 1e-6) -> None:
     by_part = {v.part: v for v in vols}
     pts = MODEL.points(P)  # (n, 9, 3)
     for part in BODY_PARTS:
-        idx = list(PART_POINTS[part])
+        idx = list(BODY_PART_POINT_INDICES[part])
         seg = pts[:, idx]  # vertices of the body part's core; samples along the segments are convex combos
         w = np.linspace(0, 1, 5)
         samples = [seg.reshape(-1, 3)]
@@ -85,7 +85,7 @@ def test_contains_every_corner_of_the_joint_box(seed: int, t_b: float) -> None:
         u = np.vstack([corners, rng.uniform(0, 1, size=(32, k))])
         P = np.tile(p0, (len(u), 1))
         P[:, chain] = lo[chain] + u * (hi[chain] - lo[chain])
-        pts = MODEL.points(P)[:, list(PART_POINTS[part])].reshape(-1, 3)
+        pts = MODEL.points(P)[:, list(BODY_PART_POINT_INDICES[part])].reshape(-1, 3)
         allpts = (pts[:, None, :] + base[None, :, :]).reshape(-1, 3)
         assert core_distance(vols[part], allpts, part).max() <= 1e-6
 
@@ -125,7 +125,7 @@ def test_absolute_interval() -> None:
     vols = {v.part: v for v in pred.predict(est, t_a, t_b)}
     for t in np.linspace(t_a, t_b, 9):
         p = p0 + pd0 * t
-        wr = MODEL.points(p)[list(PART_POINTS["r_forearm"])]
+        wr = MODEL.points(p)[list(BODY_PART_POINT_INDICES["r_forearm"])]
         assert core_distance(vols["r_forearm"], wr, "r_forearm").max() <= 1e-9
     # the start configuration is not reachable in [0.3, 0.35]: the volume excludes its wrist
     wr0 = MODEL.points(p0)[5]

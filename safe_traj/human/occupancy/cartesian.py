@@ -116,8 +116,9 @@ PARTS: tuple[str, ...] = (
     "head", "thorax", "r_upper_arm", "r_forearm", "r_hand", "l_upper_arm", "l_forearm", "l_hand",
 )
 N_PARTS = len(PARTS)
-#: (proximal point, distal point) of each part
-PART_POINTS: dict[str, tuple[str, str]] = {
+#: part -> (proximal point name, distal point name) in :data:`POINTS` (a hand is a ball: both the
+#: wrist).  The 6 body capsules' point indices are :data:`safe_traj.human.model.BODY_PART_POINT_INDICES`.
+CARTESIAN_PART_POINT_NAMES: dict[str, tuple[str, str]] = {
     "head": ("neck", "head"),
     "thorax": ("hip", "neck"),
     "r_upper_arm": ("r_shoulder", "r_elbow"),
@@ -127,9 +128,9 @@ PART_POINTS: dict[str, tuple[str, str]] = {
     "l_forearm": ("l_elbow", "l_wrist"),
     "l_hand": ("l_wrist", "l_wrist"),
 }
-_PROX = np.array([_P[PART_POINTS[p][0]] for p in PARTS])
-_DIST = np.array([_P[PART_POINTS[p][1]] for p in PARTS])
-_IS_BALL = [PART_POINTS[p][0] == PART_POINTS[p][1] for p in PARTS]
+_PROX = np.array([_P[CARTESIAN_PART_POINT_NAMES[p][0]] for p in PARTS])
+_DIST = np.array([_P[CARTESIAN_PART_POINT_NAMES[p][1]] for p in PARTS])
+_IS_BALL = [CARTESIAN_PART_POINT_NAMES[p][0] == CARTESIAN_PART_POINT_NAMES[p][1] for p in PARTS]
 #: the thorax is conv(hip, neck, shoulders) ⊕ B(thorax_radius), as the human model's body
 THORAX_POINTS: tuple[str, ...] = ("hip", "neck", "r_shoulder", "l_shoulder")
 _IU0, _IU1 = np.triu_indices(len(THORAX_POINTS), k=1)

@@ -72,7 +72,8 @@ from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import (
-    BODY_PARTS, L1, L2, L3, L4, PART_POINTS, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel, PointIndex,
+    BODY_PART_POINT_INDICES, BODY_PARTS, L1, L2, L3, L4, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel,
+    PointIndex,
 )
 from safe_traj.human.occupancy.base import check_interval, group_name
 from safe_traj.geometry.sweep import (
@@ -299,7 +300,7 @@ class RagagliaPredictor:
             hs = 0.0
             if len(V) > prm.output_hull_threshold:
                 V, hs = hull_vertices(V, jitter=True)
-            idx = list(PART_POINTS[part])
+            idx = list(BODY_PART_POINT_INDICES[part])
             r = prm.radius(part) + slack[k] + hs + float(err[idx].max())
             if not prm.velocity_only:  # ref. [26] uses no velocity: every rate within the limits is swept
                 r += float(verr[idx].max()) * t_b

@@ -24,7 +24,9 @@ from safe_traj.human.limits import HumanLimits, shoulder_interval_bounds
 from safe_traj.human.model import L1, L2, L3, R1, R2, R3
 
 
-def _check_times(t_a: float, t_b: float) -> tuple[float, float]:
+def check_time_interval(t_a: float, t_b: float) -> tuple[float, float]:
+    """``(t_a, t_b)`` as floats (s, absolute prediction times); :class:`InputError` unless
+    ``0 <= t_a <= t_b`` and both finite.  Shared by the joint and walking reachable sets."""
     a, b = float(t_a), float(t_b)
     if not (np.isfinite(a) and np.isfinite(b)) or a < 0.0 or b < a:
         raise InputError(f"need 0 <= t_a <= t_b (absolute times, s), got [{t_a!r}, {t_b!r}]")
@@ -109,7 +111,7 @@ def acceleration_bounded_intervals(
     Conservative if: every DOF's acceleration and velocity stay within its own bounds
     (independently), positions within limits, and ``q0, v0`` are exact.
     """
-    t_a, t_b = _check_times(t_a, t_b)
+    t_a, t_b = check_time_interval(t_a, t_b)
     q0 = np.asarray(q0, dtype=np.float64)
     v0 = np.asarray(v0, dtype=np.float64)
     a = limits.arrays()
@@ -129,7 +131,7 @@ def velocity_bounded_intervals(q0: np.ndarray, limits: HumanLimits, t_a: float, 
     ``vel_min <= 0 <= vel_max`` is not assumed. Conservative if every DOF's speed stays in its
     bounds. Clipped like :func:`acceleration_bounded_intervals`.
     """
-    t_a, t_b = _check_times(t_a, t_b)
+    t_a, t_b = check_time_interval(t_a, t_b)
     q0 = np.asarray(q0, dtype=np.float64)
     a = limits.arrays()
     lo = q0 + np.minimum(a["vel_min"] * t_a, a["vel_min"] * t_b)
@@ -166,7 +168,7 @@ def pereira_intervals(
     True -- larger, never smaller. Conservative if each joint independently respects its
     position, velocity and acceleration bounds and the true initial state lies in ``Q0 x Qdot0``.
     """
-    t_a, t_b = _check_times(t_a, t_b)
+    t_a, t_b = check_time_interval(t_a, t_b)
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
     dq = np.broadcast_to(np.asarray(q_uncertainty, float), q0.shape)
     dv = np.broadcast_to(np.asarray(v_uncertainty, float), q0.shape)

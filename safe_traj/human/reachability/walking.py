@@ -34,7 +34,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from safe_traj.human.limits import HumanLimits
 from safe_traj.geometry.sweep import DEFAULT_MAX_ARC, hull_vertices, sweep_rot
-from safe_traj.human.reachability.joint import _check_times, extreme_position
+from safe_traj.human.reachability.joint import check_time_interval, extreme_position
 
 _EZ = np.array([0.0, 0.0, 1.0])
 _ZERO3 = np.zeros(3)
@@ -94,7 +94,7 @@ def base_displacement_polygon(
     bounds and the heading interval ``theta0 + [w_min, w_max] t_b`` (no velocity estimate used).
     ``hull=False`` returns the generating points without the 2-D hull (same convex hull).
     """
-    t_a, t_b = _check_times(t_a, t_b)
+    t_a, t_b = check_time_interval(t_a, t_b)
     if t_b == 0.0:
         return np.zeros((1, 3))
     bx, by, bt = limits.x, limits.y, limits.theta

@@ -49,7 +49,7 @@ from safe_traj.errors import ConfigurationError
 from safe_traj.human.limits import A1_MAX, A1_MIN, A4_MAX, A4_MIN, HumanLimits, alpha2_range, alpha3_range
 from safe_traj.sim.motion.keyframe import neutral_pose
 from safe_traj.human.model import (
-    L1, L4, N_DOF, PART_POINTS, R1, R4, RHO, TABLE2_RADII, THETA, X, Y, HumanDimensions, HumanModel, PointIndex,
+    L1, L4, N_DOF, R1, R4, RHO, TABLE2_RADII, THETA, X, Y, HumanDimensions, HumanModel, PointIndex,
 )
 
 #: limits are shrunk by this much (rad, m/s, ...) in the acceptance checks (rounding of the closed forms)
