@@ -260,7 +260,8 @@ class RobotModel:
             raise ModelError(f"URDF not found: {str(path)!r}")
         try:
             pm = pin.buildModelFromUrdf(str(path))
-        except Exception as exc:  # pinocchio raises ValueError/RuntimeError with its own text
+        except (ValueError, RuntimeError) as exc:  # pinocchio: ValueError on a malformed URDF,
+            # RuntimeError (std::runtime_error) from its other checks
             raise ModelError(f"URDF {str(path)!r} does not load: {exc}") from exc
         return cls(pm, capsules, tcp_frame, accel_max=accel_max, braking_time=braking_time,
                    name=pm.name, urdf_path=path, package_dirs=[str(p) for p in package_dirs])
@@ -293,7 +294,7 @@ class RobotModel:
 
     @classmethod
     def irb140(cls) -> "RobotModel":
-        """The ABB IRB 140 of Ragaglia et al.'s case study (``robots/abb_irb140``)."""
+        """The ABB IRB 140 of Ragaglia et al.'s case study (``safe_traj/robots/abb_irb140``)."""
         return cls.from_files(ROBOTS_DIR / "abb_irb140" / "links.toml")
 
     # ------------------------------------------------------------------ per-tick API

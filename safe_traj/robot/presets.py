@@ -88,7 +88,7 @@ PRESETS: dict[str, RobotPreset] = {
         name="ur5", urdf=("ur_description", "urdf", "ur5_robot.urdf"), tcp_frame="tcp",
         seed=(-0.7, -1.9, 1.9, -1.57, -1.57, 0.0),
         add_tcp=("tcp", "tool0", (0.0, 0.0, 0.14)),
-        # parallel gripper + grasped piece, as the IRB 140's (robots/abb_irb140/links.toml)
+        # parallel gripper + grasped piece, as the IRB 140's (safe_traj/robots/abb_irb140/links.toml)
         extra_capsules=(LinkCapsule("gripper", CapsuleEndpoint("tool0"), CapsuleEndpoint("tcp", (0.0, 0.0, 0.03)), 0.07),),
         note="UR5 (example-robot-data ur5_robot.urdf); UR publishes no per-joint acceleration: eq. (70)",
     ),
@@ -141,7 +141,7 @@ def load_robot(name: str | None = "irb140", *, urdf: str | Path | None = None, l
         q0 = _default_seed(model)
     elif name in (None, "irb140"):
         model = RobotModel.irb140()
-        desc = "ABB IRB 140 (robots/abb_irb140)"
+        desc = "ABB IRB 140 (safe_traj/robots/abb_irb140)"
         q0 = np.array([-0.6, 0.3, 0.0, 0.0, 1.2, 0.0])
     elif name in PRESETS:
         model = _preset_model(name, braking_time)

@@ -192,3 +192,26 @@ def test_tracker_boundary_behaviour():
     assert np.all(np.isfinite(est.points))
     with pytest.raises(InputError, match="backwards"):
         tracker.step(0.9)
+
+
+def test_ik_errors_are_counted_but_bugs_propagate(monkeypatch):
+    """A skeleton the IK cannot invert (its InputError/ConfigurationError) is an ``ik_failures``
+    count; any other exception out of the IK is a bug and reaches the caller (no broad catch)."""
+    from safe_traj.human.fusion import tracker as tracker_module
+
+    hm = HumanModel()
+    conf = np.full(9, 0.9)
+    pts = hm.points(reach_and_turn().state(0.0)[0])
+    degenerate = pts.copy()
+    degenerate[PointIndex.NECK] = degenerate[PointIndex.HIP]  # hip = neck: the IK's InputError
+    tr = make_tracker(1)
+    tr.push(SkeletonFrame(0, 0.0, degenerate, conf))
+    assert tr.diagnostics.ik_failures == 1
+    assert not tr.tracks[0].data.initialised
+
+    def broken_ik(model, points):
+        raise ZeroDivisionError("a bug inside the IK")
+
+    monkeypatch.setattr(tracker_module, "run_ik", broken_ik)
+    with pytest.raises(ZeroDivisionError, match="a bug"):
+        make_tracker(1).push(SkeletonFrame(0, 0.0, pts, conf))

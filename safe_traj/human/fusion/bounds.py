@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from safe_traj.errors import ConfigurationError, InputError
 from safe_traj.human.fusion.kalman import N_DOF, FusionModel, TrackData, deterministic_bounds, make_dimensions
 from safe_traj.human.model import HumanModel
 from safe_traj.human.state import HumanEstimate
@@ -291,7 +292,8 @@ class ModelCache:
             try:
                 self.model = HumanModel(make_dimensions(lengths))
                 self.vector = lengths.copy()
-            except Exception:  # invalid lengths: keep the last good model (conservative: no crash)
+            except (ConfigurationError, InputError):  # HumanDimensions rejects the lengths (<= 0, > 3 m):
+                # keep the last good model (conservative: no crash)
                 pass
         return self.model
 

@@ -46,20 +46,21 @@ from functools import lru_cache
 import numpy as np
 from scipy.stats import chi2
 
-from safe_traj.human.model import N_DOF, N_POINTS, HumanModel
+from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.human.model import N_DOF, N_POINTS, HumanModel, inverse_kinematics
 
-try:  # the contract allows a module-level function or a method
-    from safe_traj.human.model import inverse_kinematics as _module_ik
-except ImportError:  # pragma: no cover - depends on the human-model implementation
-    _module_ik = None
+#: what :func:`run_ik` raises on a skeleton it cannot invert: InputError for degenerate points
+#: (coincident shoulders, hip = neck, a zero-length segment, non-finite values),
+#: ConfigurationError when the fitted segment lengths are not a valid HumanDimensions (<= 0 or
+#: > 3 m).  Callers catch exactly these; anything else is a bug and propagates.
+IK_ERRORS: tuple[type[Exception], ...] = (InputError, ConfigurationError)
 
 
 def run_ik(model: HumanModel, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form IK of the human model: (p (12,), lengths (6,)). May raise on degenerate input."""
-    if _module_ik is not None:
-        p, dims = _module_ik(points)
-    else:  # pragma: no cover
-        p, dims = model.inverse_kinematics(points)
+    """Closed-form IK of the human model (:func:`safe_traj.human.model.inverse_kinematics`):
+    ``(p (12,), lengths (6,))``.  Raises one of :data:`IK_ERRORS` on a skeleton it cannot invert.
+    ``model`` is not read: the IK fits the segment lengths from the points themselves."""
+    p, dims = inverse_kinematics(points)
     return np.asarray(p, dtype=float), np.asarray(dims.as_vector(), dtype=float)
 
 

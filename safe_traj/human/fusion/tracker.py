@@ -57,6 +57,7 @@ import numpy as np
 from safe_traj.errors import ConfigurationError, InputError
 from safe_traj.human.fusion.bounds import ModelCache, make_estimate, squared_jacobian
 from safe_traj.human.fusion.gating import (
+    IK_ERRORS,
     gate_points,
     isotropic_gate_variance,
     point_mahalanobis,
@@ -227,7 +228,7 @@ class HumanTracker:
                 return
             try:
                 q, lengths = run_ik(model.human_model, frame.points)
-            except Exception:
+            except IK_ERRORS:  # degenerate or out-of-range skeleton: counted, the frame is skipped
                 dg.ik_failures += 1
                 return
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(lengths))):
@@ -299,7 +300,7 @@ class HumanTracker:
                 q, lengths = run_ik(hm, pts)
                 z[:N_DOF] = q
                 z[N_DOF:] = lengths
-            except Exception:
+            except IK_ERRORS:
                 dg.ik_failures += 1
                 valid[:] = False
             finite = np.isfinite(z)
@@ -323,7 +324,7 @@ class HumanTracker:
             try:
                 q_raw, l_raw = run_ik(hm, raw)
                 fk_raw = np.asarray(HumanModel(make_dimensions(l_raw)).points(q_raw)) if locked_pts.any() else None
-            except Exception:
+            except IK_ERRORS:
                 return
             z_raw = np.concatenate([q_raw, l_raw])
             locked &= np.isfinite(z_raw)
@@ -352,7 +353,7 @@ class HumanTracker:
         try:
             q_raw, l_raw = run_ik(track.models.model, raw)
             fk_raw = np.asarray(HumanModel(make_dimensions(l_raw)).points(q_raw))
-        except Exception:
+        except IK_ERRORS:
             return False
         z_raw = np.concatenate([q_raw, l_raw])
         if not (np.all(np.isfinite(z_raw)) and np.all(np.isfinite(fk_raw))):
@@ -380,7 +381,7 @@ class HumanTracker:
         try:
             q, lengths = run_ik(track.models.model, frame.points)
             fk = np.asarray(HumanModel(make_dimensions(lengths)).points(q))
-        except Exception:
+        except IK_ERRORS:
             return
         r = frame.points - fk
         if np.all(np.isfinite(r)):

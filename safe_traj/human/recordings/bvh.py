@@ -178,7 +178,10 @@ def read_bvh(path: str | Path, joints: dict[str, str | tuple[str, ...]] | None =
     try:
         container = bvhio.readAsBvh(str(path))
         root = bvhio.readAsHierarchy(str(path))
-    except Exception as exc:  # bvhio raises assorted exceptions on malformed files
+    # bvhio's parser raises SyntaxError on a malformed file, OSError/UnicodeDecodeError when it cannot
+    # read it, and ValueError/IndexError/KeyError/TypeError from its token and channel handling; only
+    # its two calls are inside this try, so a bug of ours still propagates
+    except (SyntaxError, OSError, ValueError, IndexError, KeyError, TypeError) as exc:
         raise ConfigurationError(f"{path.name}: not a readable BVH file ({exc})") from None
     by_name = {j.Name: j for j, _, _ in root.layout()}
     wanted = joints or BVH_JOINTS

@@ -184,6 +184,9 @@ class QPController:
         diag = TickDiagnostics()
         try:
             result = self._step(q, qdot, union_volumes(occupancy), reference, diag)
+        # The tick boundary of QPController: the one place a failure inside its tick (a bug
+        # included) becomes the brake of eq. (67) with the reason, instead of an exception in the
+        # 4 ms loop.  Everything below catches the package's own exceptions by name.
         except Exception as exc:  # noqa: BLE001 - the tick must never raise
             result = self._brake(q, qdot, diag, BRAKE_EXCEPTION, f"{type(exc).__name__}: {exc}")
         diag.total_ms = (time.perf_counter() - t0) * 1e3

@@ -134,6 +134,8 @@ class ScalingController:
         diag = TickDiagnostics()
         try:
             res = self._step(np.asarray(q, float), np.asarray(qdot, float), union_volumes(occupancy), diag)
+        # The tick boundary of ScalingController (its Controller.step, the same role as
+        # QPController.step): a failure inside the tick becomes the brake with the reason.
         except Exception as exc:  # noqa: BLE001 - a tick never raises
             res = self._brake(np.asarray(q, float), np.asarray(qdot, float), diag, BRAKE_EXCEPTION, f"{type(exc).__name__}: {exc}")
         diag.total_ms = (time.perf_counter() - t0) * 1e3

@@ -153,6 +153,8 @@ class VerifiedStop:
         tv = time.perf_counter()
         try:
             out = self._decide(q, qdot, occupancy, res, diag)
+        # The tick boundary of the verification (the inner controller's step has its own and
+        # never raises): a failure while verifying continues the stop already in force.
         except Exception as exc:  # noqa: BLE001 - the tick must never raise: continue the stop in force
             out = self._continue_unchecked(q, qdot, res, diag, f"verification error {type(exc).__name__}: {exc}")
         diag.stages_ms["verify"] = (time.perf_counter() - tv) * 1e3

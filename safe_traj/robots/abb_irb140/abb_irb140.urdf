@@ -15,7 +15,7 @@
     200, 200, 260, 360, 360, 450 deg/s = 3.4907, 3.4907, 4.5379, 6.2832, 6.2832, 7.8540 rad/s.
   - Acceleration limits: NOT published by ABB. We choose u_max,i = qdot_max,i / T_s with the
     worst-case braking time T_s = 0.377 s of Ragaglia et al. eq. (70), so that braking from full
-    speed at the acceleration limit takes exactly T_s (see robots/abb_irb140/README.md). They live
+    speed at the acceleration limit takes exactly T_s (see safe_traj/robots/abb_irb140/README.md). They live
     in links.toml ([limits] acceleration), not in the URDF (URDF has no acceleration field).
   Conventions: at q = 0 the upper arm is vertical and the forearm points along +x; all axes follow
   the issue's layout (J1 z, J2 y, J3 y, J4 x, J5 y, J6 x). tool0 has z out of the flange (ROS-I

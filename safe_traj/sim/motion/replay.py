@@ -15,13 +15,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from safe_traj.errors import ConfigurationError, InputError
 from safe_traj.human.model import N_POINTS
-from safe_traj.human.recordings import read_bvh, read_recording, read_vicon_csv
+from safe_traj.human.recordings import Recording, read_bvh, read_recording, read_vicon_csv
 from safe_traj.sim.scenario import HumanConfig
 
 
@@ -75,21 +74,18 @@ class ReplayMotion:
         return (1 - w) * self.samples[k] + w * self.samples[k + 1] + self.offset
 
 
-def replay_from_recording(recording: Any, offset: np.ndarray | None = None) -> ReplayMotion:
-    """Hook for ``safe_traj.human.recordings``: adapt a ``Recording`` (or any object with attributes
-    ``times`` or ``t`` (T,) s and ``points`` (T, 9, 3) m in ``POINTS`` order) or a ``(times, points)``
+def replay_from_recording(recording: Recording | tuple[np.ndarray, np.ndarray],
+                          offset: np.ndarray | None = None) -> ReplayMotion:
+    """Hook for ``safe_traj.human.recordings``: adapt a :class:`~safe_traj.human.recordings.Recording`
+    (its ``times`` (T,) s and ``points`` (T, 9, 3) m in ``POINTS`` order) or a ``(times, points)``
     tuple. The raw points are replayed (glitches kept: they are what a fusion filter must reject)."""
-    if isinstance(recording, tuple) and len(recording) == 2:
+    if isinstance(recording, Recording):
+        times, pts = recording.times, recording.points
+    elif isinstance(recording, tuple) and len(recording) == 2:
         times, pts = recording
     else:
-        times = getattr(recording, "times", None)
-        if times is None:
-            times = getattr(recording, "t", None)
-        pts = getattr(recording, "points", None)
-        if times is None or pts is None:
-            raise InputError("replay_from_recording needs an object with times/t and points, or a (times, points) tuple")
-        if callable(pts):
-            raise InputError("replay_from_recording: recording.points must be an array (T, 9, 3)")
+        raise InputError("replay_from_recording needs a Recording or a (times, points) tuple, got "
+                         f"{type(recording).__name__}")
     return ReplayMotion(np.asarray(times), np.asarray(pts), np.zeros(3) if offset is None else np.asarray(offset))
 
 
