@@ -20,6 +20,7 @@ from safe_traj.sim.motion.bounded import AdversaryParams
 from safe_traj.sim.motion.base import ClosedLoopMotion, JointMotionSource, JointState, MotionSource
 from safe_traj.sim.motion.keyframe import scripted_motion
 from safe_traj.sim.motion.replay import replay_motion
+from safe_traj.sim.motion.throw import throw_motion
 from safe_traj.sim.scenario import HumanConfig
 
 
@@ -46,6 +47,8 @@ BEHAVIOUR_MOTIONS = {
     "scripted": lambda cfg, limits, where, dt, rng: scripted_motion(cfg, limits, where),
     "adversarial": lambda cfg, limits, where, dt, rng: adversary_motion(cfg, limits, dt, rng),
     "replay": lambda cfg, limits, where, dt, rng: replay_motion(cfg, where),
+    # issue 14: a reach toward the robot at 3x the Table 1 joint rates (leaves the bounds on purpose)
+    "throw": lambda cfg, limits, where, dt, rng: throw_motion(cfg, limits, where),
 }
 
 

@@ -62,7 +62,7 @@ from safe_traj.robot.presets import load_robot
 from safe_traj.sim import metrics as M
 from safe_traj.sim.agents import HumanAgent, body_volumes
 from safe_traj.sim.controllers import ControlOutput, make_controller
-from safe_traj.sim.occupancy import DEFAULT_OCCUPANCY_SLICES, OccupancyStage, make_predictors
+from safe_traj.sim.occupancy import DEFAULT_OCCUPANCY_SLICES, OccupancyStage, OobFallback, make_oob_monitor, make_predictors
 from safe_traj.sim.output import tick_columns, volume_json, write_run, write_start
 from safe_traj.sim.reach import fit_task_to_robot
 from safe_traj.sim.records import TICK_COLUMNS, TickRecord, extra_joint_columns, human_columns, split_joints
@@ -102,12 +102,16 @@ class RunCounters:
     stop_overrides: int = 0
     human_out_of_bounds_ticks: int = 0
     untracked_human_ticks: int = 0
+    oob_detections: int = 0
+    oob_fallback_ticks: int = 0
+    oob_uncontained_ticks: int = 0
 
 
 class ClosedLoop:
     """One run's stages and state; :meth:`tick` is one 4 ms cycle (module docstring)."""
 
-    def __init__(self, scenario: Scenario, seed: int, occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES) -> None:
+    def __init__(self, scenario: Scenario, seed: int, occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES,
+                 oob_fallback: OobFallback | None = None) -> None:
         self.dt = dt = scenario.run.dt
         ctrl, pred = scenario.controller, scenario.predictor
         rb = scenario.robot  # [robot]: preset / URDF / links file; the task fitted to its reach
@@ -131,7 +135,10 @@ class ClosedLoop:
         self.controller = make_controller(ctrl.name, model, path, sc)
         self.sensing = Sensing(sc, self.agents, limits, np.random.SeedSequence(seed), dt)
         self.horizon = occupancy_horizon(ctrl.braking_time, pred.period_s, dt)  # + the estimate's age
-        self.occupancy = OccupancyStage(predictors, self.horizon, pred.period_s, bool(self.agents), occupancy_slices)
+        # issue 14: the out-of-bounds monitor on the estimates and the Γ_POS fallback (sim/occupancy.py)
+        self.occupancy = OccupancyStage(predictors, self.horizon, pred.period_s, bool(self.agents), occupancy_slices,
+                                        monitor=make_oob_monitor(pred.name, limits, sc.sensing.mode), fallback=oob_fallback)
+        self.oob_log = M.OobDelayLog(len(self.agents), self.horizon + sc.sensing.latency_s)
         safety = SafetyParameters(braking_time=ctrl.braking_time, safety_margin=ctrl.safety_margin)
         self.data = model.create_data()
         model.forward(self.data, self.q, self.v)
@@ -201,6 +208,9 @@ class ClosedLoop:
         t0 = time.perf_counter()
         occupancy, valid_for = self.occupancy.step(t, list(self.last_est.values()))
         self.occ_ms.append((time.perf_counter() - t0) * 1e3)
+        n.oob_detections, n.oob_fallback_ticks = self.occupancy.detections, self.occupancy.fallback_ticks
+        n.oob_uncontained_ticks += self.oob_log.update(k, t, oobs, self.last_est, self.occupancy.last_detections,
+                                                       truth_pts, occupancy.volumes)
         # ---- 4. controller, and an independent check of the executed command at this state
         t0 = time.perf_counter()
         out = self.controller.step(self.q, self.v, occupancy, valid_for, data.tcp_position, dt)
@@ -271,6 +281,7 @@ class ClosedLoop:
                    "occupancy_ms": M.percentile_summary(self.occ_ms),
                    "fusion_ms": M.percentile_summary(self.fus_ms),
                    "occupancy_growth_per_prediction_m": M.percentile_summary(self.occupancy.growth),
+                   **self.oob_log.summary(),
                    "estimate_error_vs_bound": (self.ratio_log.summary(tuple(POINTS))
                                                if self.sensing.tracker is not None else None),
                    "partial": not finished}
@@ -283,16 +294,18 @@ class ClosedLoop:
 def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None = None,
                    observer: Callable[[dict[str, Any]], None] | None = None, observe_every: int = 10,
                    max_duration_s: float | None = None, progress: bool = False,
-                   occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES) -> RunResult:
+                   occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES, oob_fallback: OobFallback | None = None) -> RunResult:
     """Simulate one run (module docstring); write the run folder if ``out_dir`` is given.
 
     Raises ConfigurationError for a scenario that cannot be built (unknown predictor, replay
     file missing, unreachable first waypoint). KeyboardInterrupt and crashes still write the
     files, marked ``partial: true``, then propagate. ``occupancy_slices``: time slices of the
-    occupancy handed to the controller (:mod:`safe_traj.sim.occupancy`).
+    occupancy handed to the controller (:mod:`safe_traj.sim.occupancy`). ``oob_fallback``: the
+    out-of-bounds fallback's parameters (default :class:`~safe_traj.sim.occupancy.OobFallback`;
+    ``enabled=False`` keeps only the monitor).
     """
     seed = check_integer("run_simulation", "seed", seed, minimum=0)
-    loop = ClosedLoop(scenario, seed, occupancy_slices)
+    loop = ClosedLoop(scenario, seed, occupancy_slices, oob_fallback)
     dt = loop.dt
     t_end = scenario.run.max_duration_s if max_duration_s is None else float(max_duration_s)
     out = Path(out_dir) if out_dir is not None else None

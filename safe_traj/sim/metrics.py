@@ -271,3 +271,62 @@ def summarise(cols: dict[str, np.ndarray], *, dt: float) -> dict[str, Any]:
     vd = cols["min_volume_distance"]
     out["min_volume_distance_m"] = float(np.min(vd)) if np.isfinite(vd).any() else None
     return out
+
+
+class OobDelayLog:
+    """Out-of-bounds bookkeeping of a run (issue 14): ground-truth onsets vs the monitor's detections.
+
+    An onset is a tick where a person's ground truth goes from within to beyond the model's bounds
+    with no earlier onset still undetected. Its delay is counted (in ticks) to the first
+    detection of that person at or after it: ``oob_detection_delay_ticks`` from the true onset
+    (includes the sensing latency), ``oob_detection_delay_after_estimate_ticks`` from the first
+    tick whose estimate of the person is at least as recent as the onset (the estimate "showing"
+    it). ``oob_onsets_undetected`` counts onsets never detected (motion beyond the bounds by less
+    than the estimate's error bound is not observable). :meth:`update` also returns whether some
+    person's true skeleton point lies outside every occupancy volume, checked while the person is
+    beyond the bounds and for ``window_s`` after (the ``oob_uncontained_ticks`` counter).
+    """
+
+    def __init__(self, n_humans: int, window_s: float) -> None:
+        self.window_s = float(window_s)
+        self._was = [False] * n_humans
+        self._onset: list[tuple[int, float] | None] = [None] * n_humans
+        self._est_k: list[int | None] = [None] * n_humans
+        self._last_oob_t = [-math.inf] * n_humans
+        self.onsets = 0
+        self.delays: list[int] = []
+        self.delays_after_estimate: list[int] = []
+
+    def update(self, k: int, t: float, oobs: Sequence[bool], last_est: dict[int, Any], detections: Sequence[Any],
+               truth_pts: Sequence[np.ndarray], volumes: Sequence[SweptVolume]) -> bool:
+        detected = {d.human_id for d in detections}
+        uncontained = False
+        for i, oob in enumerate(oobs):
+            if oob and not self._was[i] and self._onset[i] is None:
+                self._onset[i] = (k, t)
+                self._est_k[i] = None
+                self.onsets += 1
+            self._was[i] = bool(oob)
+            if oob:
+                self._last_oob_t[i] = t
+            on = self._onset[i]
+            if on is not None:
+                e = last_est.get(i)
+                if self._est_k[i] is None and e is not None and e.t >= on[1] - 1e-9:
+                    self._est_k[i] = k
+                if i in detected:
+                    self.delays.append(k - on[0])
+                    self.delays_after_estimate.append(k - (self._est_k[i] if self._est_k[i] is not None else k))
+                    self._onset[i] = None
+            if t - self._last_oob_t[i] <= self.window_s and volumes:
+                inside = np.zeros(len(truth_pts[i]), dtype=bool)
+                for v in volumes:
+                    inside |= v.contains(truth_pts[i])
+                uncontained |= not bool(inside.all())
+        return uncontained
+
+    def summary(self) -> dict[str, Any]:
+        return {"oob_onsets": self.onsets,
+                "oob_onsets_undetected": sum(o is not None for o in self._onset),
+                "oob_detection_delay_ticks": list(self.delays),
+                "oob_detection_delay_after_estimate_ticks": list(self.delays_after_estimate)}

@@ -11,11 +11,30 @@ prediction tick: the union above as ``volumes`` and ``n_slices`` time slices
 ``[age + e_i, age + e_{i+1}]`` with ``e_i = i H / n_slices`` (each predicted over its own
 interval, so each encloses the person over that slice; the union is unchanged). Between
 predictions the occupancy is aged by the elapsed time.
+
+**A person out of bounds** (issue 14). With a ``monitor``
+(:class:`~safe_traj.human.occupancy.monitor.OutOfBoundsMonitor`, built by :func:`make_oob_monitor`
+for the active predictor), every tick's new estimates are checked; when the monitor proves that a
+person moves beyond the predictor's bounds, that person's occupancy switches at once (a new
+prediction is made that tick) to the Γ_POS set of Pereira & Althoff (section III-B.4,
+:func:`fallback_predictor`): each arm within its length of the shoulder's reachable ball, head
+and thorax by the velocity model eq. (4), every trunk point (head, neck, hip, shoulders) with
+the speed bound ``v_fb = max(trunk_v_floor, margin * max ||v̂_i|| + δv_i)`` over the trunk
+points as observed (upper bound with the estimate's error) during the episode. It stays for
+``hold_off_s`` after the LAST detection. Γ_POS does not depend on the arms' speed at all, so a
+throw, however fast, stays inside it. **Assumption** under which it is sound: during the
+hold-off the trunk points move at most ``v_fb`` (the person's trunk does not accelerate beyond
+``margin`` times what was observed, nor beyond the 2 m/s floor), the segment lengths are the
+estimate's (within its position error), and the estimate's error bounds hold. After the
+hold-off without a new detection the regular model returns (the monitor's checks mean nothing
+was proved beyond the bounds for ``hold_off_s``; motion beyond the bounds by less than the
+error bound is not observable and stays the regular model's risk).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -24,13 +43,15 @@ from safe_traj.errors import ConfigurationError
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.limits import HumanLimits
-from safe_traj.human.occupancy.cartesian import CartesianPredictor
+from safe_traj.human.occupancy.cartesian import CartesianParameters, CartesianPredictor, PointLimits
 from safe_traj.human.occupancy.combination import CombinedPredictor
 from safe_traj.human.occupancy.growth import occupancy_growth
 from safe_traj.human.occupancy.iso13855 import Iso13855Predictor
 from safe_traj.human.occupancy.joint_space import JointSpacePredictor
+from safe_traj.human.occupancy.monitor import TRUNK_POINTS, MonitorParams, OutOfBoundsMonitor, table1_point_speed_bound
 from safe_traj.human.occupancy.ragaglia import RagagliaParams, RagagliaPredictor
 from safe_traj.human.state import HumanEstimate
+from safe_traj.human.model import POINTS
 from safe_traj.validation import check_integer
 
 #: time slices of the occupancy over the horizon (see the module docstring).
@@ -61,11 +82,74 @@ def make_predictors(name: str, limits: HumanLimits) -> list[Any]:
     return [factories[name]()]
 
 
+#: predictors whose assumption is a Cartesian point bound (pereira2017: v_max 2 m/s, a_max 50 m/s^2)
+CARTESIAN_PREDICTORS = ("acc", "vel", "cartesian", "combined")
+
+
+@dataclass(frozen=True)
+class OobFallback:
+    """The out-of-bounds fallback (module docstring): ``hold_off_s`` (s) after the last detection,
+    ``margin`` (>= 1) on the observed trunk speed, ``trunk_v_floor`` (m/s) the least trunk speed
+    bound; ``enabled = False`` keeps only the monitor (the detections are still reported: the
+    mutant of tests/sim/test_oob_monitor.py)."""
+
+    hold_off_s: float = 1.0
+    margin: float = 1.5
+    trunk_v_floor: float = 2.0
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        for name, lo in (("hold_off_s", 0.0), ("margin", 1.0), ("trunk_v_floor", 0.0)):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v < lo:
+                raise ConfigurationError(f"OobFallback.{name} must be finite and >= {lo}, got {getattr(self, name)!r}")
+
+
+def make_oob_monitor(predictor: str, limits: HumanLimits, sensing_mode: str) -> OutOfBoundsMonitor:
+    """The monitor for ``[predictor].name`` (module docstring of :mod:`safe_traj.human.occupancy.monitor`).
+
+    Point speed / displacement: the tightest bound any of the predictor's models assumes
+    (pereira2017's 2 m/s per point for the Cartesian models, the ISO 1.6 m/s for ``iso``; for the
+    joint-space models :func:`table1_point_speed_bound`), acceleration with pereira2017's a_max for
+    ``acc``/``cartesian``/``combined``. Joint rates against ``limits`` only with truth sensing,
+    where the estimate's joint rates are the delayed truth (error 0); the fusion states no
+    joint-rate bound. ``pos`` assumes only the trunk speed (2 m/s), checked on every point:
+    conservative (it can only flag more, which only switches to the same Γ_POS set). ``js`` is
+    checked against Table 1 (its own bounds are not loaded here).
+    """
+    cart = CartesianParameters.iso13855() if predictor == "iso" else CartesianParameters.pereira2017()
+    if predictor in CARTESIAN_PREDICTORS or predictor in ("iso", "pos"):
+        v = cart.v_max_array()
+        if predictor == "combined":
+            v = np.minimum(v, table1_point_speed_bound(limits))
+    else:
+        v = table1_point_speed_bound(limits)
+    a = cart.a_max_array() if predictor in ("acc", "cartesian", "combined") else None
+    joint = predictor in ("ragaglia", "ragaglia_pos", "js", "combined") and sensing_mode == "truth"
+    return OutOfBoundsMonitor(MonitorParams(point_v_max=v, point_a_max=a, limits=limits if joint else None,
+                                            joint_rate_error=0.0 if joint else None, source=predictor))
+
+
+def fallback_predictor(trunk_speed: float) -> CartesianPredictor:
+    """Γ_POS (Pereira & Althoff III-B.4) with every point's speed bound ``trunk_speed`` (m/s):
+    only the trunk points' (head, neck, hip, shoulders) bounds enter it (module docstring)."""
+    lim = PointLimits(v_max=float(trunk_speed), a_max=50.0)
+    base = CartesianParameters.pereira2017()
+    return CartesianPredictor(base._replace(**{p: lim for p in POINTS}, source=f"oob fallback {trunk_speed:.2f} m/s"),
+                              models=("pos",), name="oob_pos")
+
+
 class OccupancyStage:
-    """Predicts at the prediction rate, ages the occupancy in between (module docstring)."""
+    """Predicts at the prediction rate, ages the occupancy in between (module docstring).
+
+    ``monitor`` / ``fallback``: the out-of-bounds path (module docstring); ``detections`` (episodes
+    started), ``fallback_ticks`` (ticks with some person's fallback active) and
+    ``last_detections`` (this tick's) report it.
+    """
 
     def __init__(self, predictors: Sequence[Any], horizon: float, period: float, has_humans: bool,
-                 n_slices: int = DEFAULT_OCCUPANCY_SLICES) -> None:
+                 n_slices: int = DEFAULT_OCCUPANCY_SLICES, monitor: OutOfBoundsMonitor | None = None,
+                 fallback: OobFallback | None = None) -> None:
         n_slices = check_integer("OccupancyStage", "n_slices", n_slices, minimum=0)
         self.predictors = list(predictors)
         self.horizon = horizon
@@ -77,12 +161,45 @@ class OccupancyStage:
         #: per prediction: how far the new occupancy reaches beyond the previous one (m, issue 12)
         self.growth: list[float] = []
         self._timed = TimedOccupancy.single([], math.inf)
+        self.monitor = monitor
+        self.fallback = fallback if fallback is not None else OobFallback()
+        self._fb_until: dict[int, float] = {}  # person -> end of the hold-off (s)
+        self._fb_speed: dict[int, float] = {}  # person -> the fallback's trunk speed bound (m/s)
+        self._fb_pred: dict[int, CartesianPredictor] = {}
+        self.detections = 0
+        self.fallback_ticks = 0
+        self.last_detections: list[Any] = []
+
+    def _predictors_for(self, human_id: int) -> Sequence[Any]:
+        fb = self._fb_pred.get(human_id) if self.fallback.enabled else None
+        return [fb] if fb is not None else self.predictors
+
+    def _monitor(self, t: float, estimates: Sequence[HumanEstimate]) -> bool:
+        """Run the monitor on this tick's estimates; True when a person's fallback starts or its
+        speed bound grows (re-predict now). Expired hold-offs end here."""
+        dets = self.monitor.update(estimates) if self.monitor is not None else []
+        self.last_detections = dets
+        fb, changed = self.fallback, False
+        for d in dets:
+            hid = d.human_id
+            if hid not in self._fb_until:
+                self.detections += 1
+            self._fb_until[hid] = t + fb.hold_off_s
+            v = max(fb.trunk_v_floor, fb.margin * float(np.max(d.speed_upper[list(TRUNK_POINTS)])))
+            if v > self._fb_speed.get(hid, 0.0):
+                self._fb_speed[hid] = v
+                self._fb_pred[hid] = fallback_predictor(v)
+                changed = True
+        for hid in [h for h, until in self._fb_until.items() if t > until + 1e-9]:
+            del self._fb_until[hid], self._fb_speed[hid], self._fb_pred[hid]
+        self.fallback_ticks += bool(self._fb_until) and fb.enabled
+        return changed and fb.enabled
 
     def _predict(self, estimates: Sequence[HumanEstimate]) -> TimedOccupancy:
         vols: list[SweptVolume] = []
         for e in estimates:
             tb = max(self.t_pred - e.t, 0.0) + self.horizon
-            for pr in self.predictors:
+            for pr in self._predictors_for(e.human_id):
                 vols += pr.predict(e, 0.0, tb)
         self.growth.append(occupancy_growth(vols, self.volumes))
         self.volumes = vols
@@ -92,7 +209,7 @@ class OccupancyStage:
         for e in estimates:
             age = max(self.t_pred - e.t, 0.0)
             for i in range(len(slices)):
-                for pr in self.predictors:
+                for pr in self._predictors_for(e.human_id):
                     slices[i] += pr.predict(e, age + float(self.edges[i]), age + float(self.edges[i + 1]))
         return TimedOccupancy(vols, self.edges, slices)
 
@@ -101,7 +218,7 @@ class OccupancyStage:
         humans in the scenario). ``estimates``: the latest estimate of every person."""
         if not self.has_humans:
             return self._timed, math.inf
-        if t - self.t_pred >= self.period - 1e-9:
+        if self._monitor(t, estimates) or (t - self.t_pred >= self.period - 1e-9):
             self.t_pred = t
             self._timed = self._predict(estimates)
         elapsed = t - self.t_pred

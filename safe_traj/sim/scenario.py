@@ -54,7 +54,8 @@ CONTROLLERS: tuple[str, ...] = ("qp", "qp-unverified", "scaling", "qp+shield")
 #: predictor names accepted by ``[predictor].name`` / ``--predictor``; ``combined`` is the
 #: per-link tightest-of-models combination of every available model.
 PREDICTORS: tuple[str, ...] = ("ragaglia", "ragaglia_pos", "acc", "vel", "pos", "cartesian", "iso", "js", "combined")
-BEHAVIOURS: tuple[str, ...] = ("none", "scripted", "replay", "adversarial")
+#: ``throw`` (issue 14): a reach toward the robot faster than Table 1 (safe_traj/sim/motion/throw.py)
+BEHAVIOURS: tuple[str, ...] = ("none", "scripted", "replay", "adversarial", "throw")
 SCRIPTED_VARIANTS: tuple[str, ...] = ("reach", "reach_both", "lean", "walk_by")
 #: adversaries of ``behaviour = "adversarial"`` (``adversary = NAME`` or ``--behaviour adversarial:NAME``),
 #: motion sources in :mod:`safe_traj.sim.motion` (bounded.py); plain ``adversarial`` is ``cautious``.
