@@ -105,6 +105,7 @@ class RunCounters:
     oob_detections: int = 0
     oob_fallback_ticks: int = 0
     oob_uncontained_ticks: int = 0
+    oob_uncontained_after_detection_ticks: int = 0
 
 
 class ClosedLoop:
@@ -138,7 +139,7 @@ class ClosedLoop:
         # issue 14: the out-of-bounds monitor on the estimates and the Γ_POS fallback (sim/occupancy.py)
         self.occupancy = OccupancyStage(predictors, self.horizon, pred.period_s, bool(self.agents), occupancy_slices,
                                         monitor=make_oob_monitor(pred.name, limits, sc.sensing.mode), fallback=oob_fallback)
-        self.oob_log = M.OobDelayLog(len(self.agents), self.horizon + sc.sensing.latency_s)
+        self.oob_log = M.OobDelayLog(len(self.agents), self.horizon)
         safety = SafetyParameters(braking_time=ctrl.braking_time, safety_margin=ctrl.safety_margin)
         self.data = model.create_data()
         model.forward(self.data, self.q, self.v)
@@ -209,8 +210,11 @@ class ClosedLoop:
         occupancy, valid_for = self.occupancy.step(t, list(self.last_est.values()))
         self.occ_ms.append((time.perf_counter() - t0) * 1e3)
         n.oob_detections, n.oob_fallback_ticks = self.occupancy.detections, self.occupancy.fallback_ticks
-        n.oob_uncontained_ticks += self.oob_log.update(k, t, oobs, self.last_est, self.occupancy.last_detections,
-                                                       truth_pts, occupancy.volumes)
+        st = self.occupancy
+        miss, miss_after = self.oob_log.update(k, t, oobs, self.last_est, st.last_detections, truth_pts,
+                                               st.t_pred, st.volumes, st.in_episode)
+        n.oob_uncontained_ticks += miss
+        n.oob_uncontained_after_detection_ticks += miss_after
         # ---- 4. controller, and an independent check of the executed command at this state
         t0 = time.perf_counter()
         out = self.controller.step(self.q, self.v, occupancy, valid_for, data.tcp_position, dt)

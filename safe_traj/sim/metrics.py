@@ -273,8 +273,28 @@ def summarise(cols: dict[str, np.ndarray], *, dt: float) -> dict[str, Any]:
     return out
 
 
+def _all_contained(points: np.ndarray, volumes: Sequence[SweptVolume]) -> bool:
+    """Whether every point lies in some volume (exact ``SweptVolume.contains``, called only for the
+    points not yet found inside, within the volume's bounding sphere and not within its radius of
+    one of its vertices)."""
+    inside = np.zeros(len(points), dtype=bool)
+    for v in volumes:
+        c, r = v.bounding_sphere()
+        cand = ~inside & (np.linalg.norm(points - c, axis=1) <= r + 1e-9)
+        if cand.any():  # quick accept: within the radius of a vertex (the hull's distance is no larger)
+            near = np.min(np.linalg.norm(points[:, None, :] - v.vertices[None], axis=2), axis=1) <= v.radius
+            inside |= cand & near
+            cand &= ~near
+        if cand.any():
+            inside[cand] |= v.contains(points[cand])
+            if inside.all():
+                return True
+    return bool(inside.all())
+
+
 class OobDelayLog:
-    """Out-of-bounds bookkeeping of a run (issue 14): ground-truth onsets vs the monitor's detections.
+    """Out-of-bounds bookkeeping of a run (issue 14): ground-truth onsets vs the monitor's detections,
+    and whether the predicted occupancies contained the person.
 
     An onset is a tick where a person's ground truth goes from within to beyond the model's bounds
     with no earlier onset still undetected. Its delay is counted (in ticks) to the first
@@ -282,25 +302,38 @@ class OobDelayLog:
     (includes the sensing latency), ``oob_detection_delay_after_estimate_ticks`` from the first
     tick whose estimate of the person is at least as recent as the onset (the estimate "showing"
     it). ``oob_onsets_undetected`` counts onsets never detected (motion beyond the bounds by less
-    than the estimate's error bound is not observable). :meth:`update` also returns whether some
-    person's true skeleton point lies outside every occupancy volume, checked while the person is
-    beyond the bounds and for ``window_s`` after (the ``oob_uncontained_ticks`` counter).
+    than the estimate's error bound is not observable).
+
+    Containment (the claim of :mod:`safe_traj.sim.occupancy`: a prediction made at ``t_p``
+    encloses the person over ``[t_p, t_p + H]``): every prediction of the last ``horizon_s`` is
+    kept, and while a person is beyond the bounds or within ``horizon_s`` after, the person's true
+    skeleton points at this tick are tested against each (any volume of it). :meth:`update`
+    returns ``(missed_any, missed_after_detection)``: some kept prediction misses a point; some
+    prediction made while a detection episode was active (the fallback's, or in the mutant
+    without fallback the regular model's) misses one (counters ``oob_uncontained_ticks`` and
+    ``oob_uncontained_after_detection_ticks``). Predictions made before the detection can miss
+    by construction: the monitor cannot see the future.
     """
 
-    def __init__(self, n_humans: int, window_s: float) -> None:
-        self.window_s = float(window_s)
+    def __init__(self, n_humans: int, horizon_s: float) -> None:
+        self.horizon_s = float(horizon_s)
         self._was = [False] * n_humans
         self._onset: list[tuple[int, float] | None] = [None] * n_humans
         self._est_k: list[int | None] = [None] * n_humans
         self._last_oob_t = [-math.inf] * n_humans
+        self._preds: list[tuple[float, Sequence[SweptVolume], bool]] = []
         self.onsets = 0
         self.delays: list[int] = []
         self.delays_after_estimate: list[int] = []
 
     def update(self, k: int, t: float, oobs: Sequence[bool], last_est: dict[int, Any], detections: Sequence[Any],
-               truth_pts: Sequence[np.ndarray], volumes: Sequence[SweptVolume]) -> bool:
+               truth_pts: Sequence[np.ndarray], t_pred: float, volumes: Sequence[SweptVolume],
+               in_episode: bool) -> tuple[bool, bool]:
         detected = {d.human_id for d in detections}
-        uncontained = False
+        if not self._preds or self._preds[-1][0] != t_pred:
+            self._preds.append((t_pred, volumes, in_episode))
+        self._preds = [p for p in self._preds if p[0] >= t - self.horizon_s - 1e-9]
+        missed = missed_after = False
         for i, oob in enumerate(oobs):
             if oob and not self._was[i] and self._onset[i] is None:
                 self._onset[i] = (k, t)
@@ -318,13 +351,15 @@ class OobDelayLog:
                     self.delays.append(k - on[0])
                     self.delays_after_estimate.append(k - (self._est_k[i] if self._est_k[i] is not None else k))
                     self._onset[i] = None
-            if t - self._last_oob_t[i] <= self.window_s and volumes:
-                inside = np.zeros(len(truth_pts[i]), dtype=bool)
-                for v in volumes:
-                    inside |= v.contains(truth_pts[i])
-                uncontained |= not bool(inside.all())
-        return uncontained
-
+            if t - self._last_oob_t[i] <= self.horizon_s:
+                P = truth_pts[i]
+                for _, vols, after in self._preds:
+                    if not vols:
+                        continue
+                    if not _all_contained(P, vols):
+                        missed = True
+                        missed_after |= after
+        return missed, missed_after
     def summary(self) -> dict[str, Any]:
         return {"oob_onsets": self.onsets,
                 "oob_onsets_undetected": sum(o is not None for o in self._onset),

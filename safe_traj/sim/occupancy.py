@@ -170,6 +170,11 @@ class OccupancyStage:
         self.fallback_ticks = 0
         self.last_detections: list[Any] = []
 
+    @property
+    def in_episode(self) -> bool:
+        """Whether some person is within the hold-off of a detection (also with the fallback disabled)."""
+        return bool(self._fb_until)
+
     def _predictors_for(self, human_id: int) -> Sequence[Any]:
         fb = self._fb_pred.get(human_id) if self.fallback.enabled else None
         return [fb] if fb is not None else self.predictors

@@ -62,9 +62,11 @@ class ThrowMotion:
         self.out_of_bounds_ticks += beyond
 
 
-def throw_motion(h: HumanConfig, limits: HumanLimits, where: str, factor: float = THROW_FACTOR,
+def throw_motion(h: HumanConfig, limits: HumanLimits, where: str, factor: float | None = None,
                  throws: int = 2, stand_m: float = 0.05, table_front_x: float = 1.1) -> ThrowMotion:
-    """The throw of ``h`` (start, heading, start time, stature, pace, holds from the config)."""
+    """The throw of ``h`` (start, heading, start time, stature, pace, holds from the config);
+    ``factor`` (default :data:`THROW_FACTOR`): peak joint rate over its Table 1 bound."""
+    factor = THROW_FACTOR if factor is None else float(factor)
     model = HumanModel(HumanDimensions.from_stature(h.stature_m))
     a = limits.arrays()
     th = math.radians(h.heading_deg)
