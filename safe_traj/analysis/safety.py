@@ -155,10 +155,11 @@ def load_safety_campaign(path: str | Path) -> tuple[str, SafetyConfig]:
         raise ConfigurationError(f"{src}: [safety.draw.\"BEHAVIOUR\"]: at least one behaviour table is required")
     for beh, d in dt_.items():
         name, _, variant = beh.partition(":")
-        ok = (name == "adversarial" and variant in ADVERSARIES) or (name == "scripted" and variant in SCRIPTED_VARIANTS)
+        ok = ((name == "adversarial" and variant in ADVERSARIES) or (name == "scripted" and variant in SCRIPTED_VARIANTS)
+              or beh == "throw")  # issue 14: beyond the preset on purpose (safe_traj/sim/motion/throw.py)
         if not ok:
-            raise ConfigurationError(f"{src}: [safety.draw.{beh!r}]: behaviour must be adversarial:{{{','.join(ADVERSARIES)}}} "
-                                     f"or scripted:{{{','.join(SCRIPTED_VARIANTS)}}}")
+            raise ConfigurationError(f"{src}: [safety.draw.{beh!r}]: behaviour must be adversarial:{{{','.join(ADVERSARIES)}}}, "
+                                     f"scripted:{{{','.join(SCRIPTED_VARIANTS)}}} or throw")
         if not isinstance(d, dict):
             raise ConfigurationError(f"{src}: [safety.draw.{beh!r}] must be a table")
         bad = sorted(set(d) - set(_RANGE_KEYS) - {"weight"})
@@ -195,7 +196,13 @@ def draw_human(cfg: SafetyConfig, index: int) -> tuple[str, HumanConfig]:
     beh, _, R = cfg.draws[int(rng.choice(len(cfg.draws), p=w / w.sum()))]
     u = {k: float(rng.uniform(*R[k])) for k in _RANGE_KEYS}
     name, _, variant = beh.partition(":")
-    if name == "scripted":
+    if name == "throw":
+        # bent over the table, throwing an arm toward the robot: start near the table front, lateral offset
+        x = float(np.clip(u["distance_m"], 1.0, 1.3))
+        y = float(np.clip(x * math.tan(math.radians(np.clip(u["bearing_deg"], -30, 30))), -0.4, 0.4))
+        h = HumanConfig(behaviour="throw", start=(x, y), heading_deg=180.0 + u["heading_offset_deg"],
+                        t_start_s=u["t_start_s"], stature_m=u["stature_m"])
+    elif name == "scripted":
         # the scripts walk in along -x to the table: start on the worker side, lateral offset from the bearing
         x = max(u["distance_m"], 1.45)
         y = float(np.clip(x * math.tan(math.radians(np.clip(u["bearing_deg"], -30, 30))), -0.6, 0.6))

@@ -15,7 +15,11 @@ One tick at time ``t = k Δt``:
    Δt]`` (absolute times after the estimate): it encloses the person from now until the robot
    can have stopped, for every tick until the next prediction (the elapsed time is added). A
    person whose track is lost keeps being predicted from the last estimate with the growing
-   elapsed time (sound under the model's bounds);
+   elapsed time (sound under the model's bounds). A person the out-of-bounds monitor
+   (:mod:`safe_traj.human.occupancy.monitor`) proves to move beyond the predictor's bounds gets
+   the Γ_POS fallback occupancy at once, for a hold-off after the last detection (issue 14;
+   metrics ``oob_detections``, ``oob_fallback_ticks``, ``oob_detection_delay_ticks``,
+   ``oob_uncontained_ticks``: :class:`~safe_traj.sim.metrics.OobDelayLog`);
 4. **controller** (:mod:`.controllers`, chosen by name from a registry): ``qp`` (eq. 66 with :class:`~safe_traj.sim.path.ProgressClock`),
    ``scaling`` (:mod:`safe_traj.robot.controller.scaling`) or ``qp+shield``
    (:mod:`safe_traj.robot.controller.shield`);
