@@ -235,7 +235,11 @@ _EPISODE_METRICS = ("pieces_placed", "pieces_total", "completed", "cycle_time_s"
                     "stopped_within_0p5m_fraction", "min_true_distance_m", "min_true_distance_moving_m", "contacts",
                     "contacts_robot_moving", "contacts_robot_at_rest", "contacts_joint_moving", "violations",
                     "brake_ticks", "unverified_stops", "stop_overrides", "shield_overrides", "human_out_of_bounds_ticks",
-                    "first_robot_moving_contact", "simulated_s", "partial")
+                    "first_robot_moving_contact", "simulated_s", "partial",
+                    # issue 14: the out-of-bounds monitor and fallback (safe_traj.sim.metrics.OobDelayLog)
+                    "oob_detections", "oob_fallback_ticks", "oob_onsets", "oob_onsets_undetected",
+                    "oob_detection_delay_ticks", "oob_detection_delay_after_estimate_ticks",
+                    "oob_uncontained_ticks", "oob_uncontained_after_detection_ticks")
 
 
 def run_episode(ep: Episode) -> dict[str, Any]:
