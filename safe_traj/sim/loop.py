@@ -15,7 +15,11 @@ One tick at time ``t = k Δt``:
    Δt]`` (absolute times after the estimate): it encloses the person from now until the robot
    can have stopped, for every tick until the next prediction (the elapsed time is added). A
    person whose track is lost keeps being predicted from the last estimate with the growing
-   elapsed time (sound under the model's bounds);
+   elapsed time (sound under the model's bounds). A person the out-of-bounds monitor
+   (:mod:`safe_traj.human.occupancy.monitor`) proves to move beyond the predictor's bounds gets
+   the Γ_POS fallback occupancy at once, for a hold-off after the last detection (issue 14;
+   metrics ``oob_detections``, ``oob_fallback_ticks``, ``oob_detection_delay_ticks``,
+   ``oob_uncontained_ticks``: :class:`~safe_traj.sim.metrics.OobDelayLog`);
 4. **controller** (:mod:`.controllers`, chosen by name from a registry): ``qp`` (eq. 66 with :class:`~safe_traj.sim.path.ProgressClock`),
    ``scaling`` (:mod:`safe_traj.robot.controller.scaling`) or ``qp+shield``
    (:mod:`safe_traj.robot.controller.shield`);
@@ -61,8 +65,8 @@ from safe_traj.robot.presets import load_robot
 from safe_traj.sim import metrics as M
 from safe_traj.sim.agents import HumanAgent, body_volumes
 from safe_traj.sim.controllers import ControlOutput, make_controller
-from safe_traj.sim.occupancy import (DEFAULT_OCCUPANCY_SLICES, OccupancyStage, human_limits, load_predictor_preset,
-                                     make_predictors)
+from safe_traj.sim.occupancy import (DEFAULT_OCCUPANCY_SLICES, OccupancyStage, OobFallback, human_limits,
+                                     load_predictor_preset, make_oob_monitor, make_predictors)
 from safe_traj.sim.output import tick_columns, volume_json, write_run, write_start
 from safe_traj.sim.reach import fit_task_to_robot
 from safe_traj.sim.records import TICK_COLUMNS, TickRecord, extra_joint_columns, human_columns, split_joints
@@ -103,12 +107,17 @@ class RunCounters:
     stop_overrides: int = 0
     human_out_of_bounds_ticks: int = 0
     untracked_human_ticks: int = 0
+    oob_detections: int = 0
+    oob_fallback_ticks: int = 0
+    oob_uncontained_ticks: int = 0
+    oob_uncontained_after_detection_ticks: int = 0
 
 
 class ClosedLoop:
     """One run's stages and state; :meth:`tick` is one 4 ms cycle (module docstring)."""
 
-    def __init__(self, scenario: Scenario, seed: int, occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES) -> None:
+    def __init__(self, scenario: Scenario, seed: int, occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES,
+                 oob_fallback: OobFallback | None = None) -> None:
         self.dt = dt = scenario.run.dt
         ctrl, pred = scenario.controller, scenario.predictor
         rb = scenario.robot  # [robot]: preset / URDF / links file; the task fitted to its reach
@@ -133,7 +142,10 @@ class ClosedLoop:
         self.controller = make_controller(ctrl.name, model, path, sc)
         self.sensing = Sensing(sc, self.agents, limits, np.random.SeedSequence(seed), dt)
         self.horizon = occupancy_horizon(ctrl.braking_time, pred.period_s, dt)  # + the estimate's age
-        self.occupancy = OccupancyStage(predictors, self.horizon, pred.period_s, bool(self.agents), occupancy_slices)
+        # issue 14: the out-of-bounds monitor on the estimates and the Γ_POS fallback (sim/occupancy.py)
+        self.occupancy = OccupancyStage(predictors, self.horizon, pred.period_s, bool(self.agents), occupancy_slices,
+                                        monitor=make_oob_monitor(pred.name, limits, sc.sensing.mode), fallback=oob_fallback)
+        self.oob_log = M.OobDelayLog(len(self.agents), self.horizon)
         safety = SafetyParameters(braking_time=ctrl.braking_time, safety_margin=ctrl.safety_margin)
         self.data = model.create_data()
         model.forward(self.data, self.q, self.v)
@@ -210,6 +222,12 @@ class ClosedLoop:
         occupancy, valid_for = self.occupancy.step(t, list(self.last_est.values()))
         self.occ_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.occ_ms.append((time.perf_counter() - t0) * 1e3)
+        n.oob_detections, n.oob_fallback_ticks = self.occupancy.detections, self.occupancy.fallback_ticks
+        st = self.occupancy
+        miss, miss_after = self.oob_log.update(k, t, oobs, self.last_est, st.last_detections, truth_pts,
+                                               st.t_pred, st.volumes, st.in_episode)
+        n.oob_uncontained_ticks += miss
+        n.oob_uncontained_after_detection_ticks += miss_after
         # ---- 4. controller, and an independent check of the executed command at this state
         t0, c0 = time.perf_counter(), time.thread_time()
         out = self.controller.step(self.q, self.v, occupancy, valid_for, data.tcp_position, dt)
@@ -284,6 +302,7 @@ class ClosedLoop:
                    "occupancy_ms": M.percentile_summary(self.occ_ms),
                    "fusion_ms": M.percentile_summary(self.fus_ms),
                    "occupancy_growth_per_prediction_m": M.percentile_summary(self.occupancy.growth),
+                   **self.oob_log.summary(),
                    "estimate_error_vs_bound": (self.ratio_log.summary(tuple(POINTS))
                                                if self.sensing.tracker is not None else None),
                    "partial": not finished}
@@ -296,16 +315,18 @@ class ClosedLoop:
 def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None = None,
                    observer: Callable[[dict[str, Any]], None] | None = None, observe_every: int = 10,
                    max_duration_s: float | None = None, progress: bool = False,
-                   occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES) -> RunResult:
+                   occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES, oob_fallback: OobFallback | None = None) -> RunResult:
     """Simulate one run (module docstring); write the run folder if ``out_dir`` is given.
 
     Raises ConfigurationError for a scenario that cannot be built (unknown predictor, replay
     file missing, unreachable first waypoint). KeyboardInterrupt and crashes still write the
     files, marked ``partial: true``, then propagate. ``occupancy_slices``: time slices of the
-    occupancy handed to the controller (:mod:`safe_traj.sim.occupancy`).
+    occupancy handed to the controller (:mod:`safe_traj.sim.occupancy`). ``oob_fallback``: the
+    out-of-bounds fallback's parameters (default :class:`~safe_traj.sim.occupancy.OobFallback`;
+    ``enabled=False`` keeps only the monitor).
     """
     seed = check_integer("run_simulation", "seed", seed, minimum=0)
-    loop = ClosedLoop(scenario, seed, occupancy_slices)
+    loop = ClosedLoop(scenario, seed, occupancy_slices, oob_fallback)
     dt = loop.dt
     t_end = scenario.run.max_duration_s if max_duration_s is None else float(max_duration_s)
     out = Path(out_dir) if out_dir is not None else None
