@@ -3,7 +3,11 @@
 A campaign is a list of :class:`RunSpec` (scenario file text + overrides + seed); each run is a
 pure function of its spec (:func:`execute`), so the same list can be shipped to a cluster engine
 unchanged (every spec is JSON-serialisable, :meth:`RunSpec.to_dict`). Locally the specs run in a
-``concurrent.futures.ProcessPoolExecutor`` with a tqdm progress bar; results are collected into
+``concurrent.futures.ProcessPoolExecutor`` (the default), or as Ray tasks (``backend="ray"``,
+:mod:`safe_traj.analysis.ray_backend`: each run writes into a temporary folder on its worker and its
+files come back to the driver as bytes, :func:`execute_shipped`), with a tqdm progress bar. Every
+finished row is appended to ``OUT/episodes.partial.jsonl`` as it arrives; a re-run with the same
+``OUT`` skips the runs already there (:mod:`safe_traj.analysis.executors`). Results are collected into
 one CSV table (``results.csv``, one row per run) and a Markdown summary (``summary.md``) that
 compares the controllers (means over seeds, per behaviour and predictor).
 
@@ -15,19 +19,21 @@ from __future__ import annotations
 
 import io
 import itertools
+import json
 import math
 import os
+import tempfile
 import tomllib
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
 
+from safe_traj.analysis.executors import PARTIAL_LOG, iter_results, read_log, task_key
 from safe_traj.analysis.plots import plot_comparison
 from safe_traj.atomic_file import write_text_atomic
 from safe_traj.errors import ConfigurationError, SafeTrajError
 from safe_traj.sim.loop import run_simulation
-from safe_traj.sim.metrics import write_csv_atomic
+from safe_traj.sim.metrics import _jsonable, write_csv_atomic
 from safe_traj.sim.scenario import ADVERSARIES, BEHAVIOURS, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, parse_scenario
 
 #: columns of results.csv (scalar metrics of each run)
@@ -156,35 +162,80 @@ def make_specs(scenario_toml: str, source: str, camp: dict[str, Any], seeds: int
     return specs
 
 
-def run_campaign(specs: Sequence[RunSpec], workers: int, out_dir: Path, progress: bool = True) -> list[dict[str, Any]]:
-    """Execute specs on ``workers`` processes; write results.csv and summary.md into ``out_dir``."""
-    rows: list[dict[str, Any]] = []
+def execute_shipped(spec: RunSpec) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """:func:`execute` into a temporary folder on the worker; returns the row and the run's files
+    (path relative to the run folder -> bytes), so the driver can write them: no shared disk."""
+    if spec.out_dir is None:
+        return execute(spec), {}
+    with tempfile.TemporaryDirectory(prefix="safe_traj_run_") as tmp:
+        row = execute(replace(spec, out_dir=tmp))
+        root = Path(tmp)
+        files = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+    row["run_dir"] = spec.out_dir
+    return row, files
+
+
+def _write_files(run_dir: str | None, files: dict[str, bytes]) -> None:
+    if run_dir is None:
+        return
+    root = Path(run_dir)
+    for rel, data in files.items():
+        dest = root / rel
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dest.with_name(dest.name + ".part")
+        tmp.write_bytes(data)
+        tmp.replace(dest)
+
+
+def run_campaign(specs: Sequence[RunSpec], workers: int, out_dir: Path, progress: bool = True,
+                 backend: str = "local", address: str | None = None, max_retries: int = 3) -> list[dict[str, Any]]:
+    """Execute specs on ``workers`` processes (``backend="local"``) or as Ray tasks (``"ray"``, a
+    local instance of ``workers`` CPUs or the cluster at ``address``); write results.csv and
+    summary.md into ``out_dir``. Runs already finished in ``out_dir/episodes.partial.jsonl`` (an
+    interrupted campaign) are not run again; a run whose worker died is a row with an error."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log_path = out_dir / PARTIAL_LOG
+    done = read_log(log_path)
+    keys = [task_key(s) for s in specs]
+    rows: list[dict[str, Any]] = [done[k] for k in keys if k in done]
+    todo = [s for s, k in zip(specs, keys) if k not in done]
+    todo_keys = [k for k in keys if k not in done]
+    if rows and progress:
+        print(f"safe-traj campaign: resuming, {len(rows)} of {len(specs)} runs already in {log_path}", flush=True)
     bar = None
     if progress:
         try:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(specs), unit="run", desc="campaign")
+            bar = tqdm(total=len(specs), initial=len(rows), unit="run", desc="campaign")
         except ImportError:  # pragma: no cover
             bar = None
-    if workers <= 1:
-        for s in specs:
-            rows.append(execute(s))
+    fn = execute_shipped if backend == "ray" else execute
+    with log_path.open("a") as log:
+        for i, res, err in iter_results(fn, todo, workers, backend, address, max_retries):
+            if backend == "ray" and res is not None:
+                row, files = res
+                _write_files(row.get("run_dir"), files)
+            elif res is not None:
+                row = res
+            else:
+                s = todo[i]
+                row = {"controller": s.controller, "behaviour": s.behaviour, "predictor": s.predictor,
+                       "seed": s.seed, "run_dir": s.out_dir, "error": err}
+            row = _jsonable(row)
+            rows.append(row)
+            log.write(json.dumps({"key": todo_keys[i], "record": row}) + "\n")
+            log.flush()
             if bar:
                 bar.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            futs = [ex.submit(execute, s) for s in specs]
-            for f in as_completed(futs):
-                rows.append(f.result())
-                if bar:
-                    bar.update(1)
     if bar:
         bar.close()
     rows.sort(key=lambda r: (r["controller"], r["behaviour"], r["predictor"], r["seed"]))
     write_csv_atomic(out_dir / "results.csv", RESULT_COLUMNS, [[r.get(k, "") for k in RESULT_COLUMNS] for r in rows])
     write_text_atomic(out_dir / "summary.md", summary_markdown(rows))
     plot_comparisons(rows, out_dir)
+    if not any(r.get("error") for r in rows):
+        log_path.unlink(missing_ok=True)  # complete: the tables hold everything
     return rows
 
 

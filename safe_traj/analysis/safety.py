@@ -30,7 +30,6 @@ import math
 import os
 import time
 import tomllib
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
@@ -255,10 +254,15 @@ def run_episode(ep: Episode) -> dict[str, Any]:
     return rec
 
 
-def run_safety_campaign(episodes: Sequence[Episode], workers: int, out_dir: Path, progress: bool = True) -> dict[str, Any]:
-    """Run every episode on ``workers`` processes; write episodes.jsonl, summary.json, summary.md."""
+def run_safety_campaign(episodes: Sequence[Episode], workers: int, out_dir: Path, progress: bool = True,
+                        backend: str = "local", address: str | None = None, max_retries: int = 3) -> dict[str, Any]:
+    """Run every episode on ``workers`` processes (``backend="local"``) or as Ray tasks (``"ray"``,
+    :mod:`safe_traj.analysis.executors`); write episodes.jsonl, summary.json, summary.md. Episodes
+    already finished in ``out_dir/episodes.partial.jsonl`` (an interrupted campaign) are not run again;
+    an episode whose worker died is a failed record."""
+    from safe_traj.analysis.executors import PARTIAL_LOG, iter_results, read_log, task_key
+
     out_dir.mkdir(parents=True, exist_ok=True)
-    recs: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     step = max(1, len(episodes) // 50)
 
@@ -270,27 +274,30 @@ def run_safety_campaign(episodes: Sequence[Episode], workers: int, out_dir: Path
     from safe_traj.atomic_file import write_text_atomic
     from safe_traj.sim.metrics import _jsonable
 
-    partial = out_dir / "episodes.partial.jsonl"  # every finished run, as it finishes (an interrupted campaign keeps them)
-    with partial.open("w") as log:
-        def done(r: dict[str, Any]) -> None:
+    partial = out_dir / PARTIAL_LOG  # every finished run, as it finishes (an interrupted campaign resumes from it)
+    done_before = read_log(partial)
+    keys = [task_key(e) for e in episodes]
+    recs: list[dict[str, Any]] = [done_before[k] for k in keys if k in done_before]
+    todo = [(e, k) for e, k in zip(episodes, keys) if k not in done_before]
+    if recs and progress:
+        print(f"safe-traj campaign: resuming, {len(recs)} of {len(episodes)} runs already in {partial}", flush=True)
+    with partial.open("a") as log:
+        for i, r, err in iter_results(run_episode, [e for e, _ in todo], workers, backend, address, max_retries):
+            e = todo[i][0]
+            if r is None:
+                r = {"episode": e.index, "controller": e.controller, "seed": e.seed, "behaviour": e.behaviour,
+                     "human": e.human, "error": err}
+            r = _jsonable(r)
             recs.append(r)
-            log.write(json.dumps(_jsonable(r)) + "\n")
+            log.write(json.dumps({"key": todo[i][1], "record": r}) + "\n")
             log.flush()
             tick(len(recs))
-
-        if workers <= 1:
-            for e in episodes:
-                done(run_episode(e))
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as ex:
-                futs = [ex.submit(run_episode, e) for e in episodes]
-                for f in as_completed(futs):
-                    done(f.result())
     wall = time.perf_counter() - t0
     recs.sort(key=lambda r: (r["episode"], r["controller"]))
 
     write_text_atomic(out_dir / "episodes.jsonl", "".join(json.dumps(_jsonable(r)) + "\n" for r in recs))
-    partial.unlink(missing_ok=True)
+    if not any(r.get("error") for r in recs):
+        partial.unlink(missing_ok=True)  # complete: episodes.jsonl holds everything
     controllers = list(dict.fromkeys(e.controller for e in episodes))
     summary = {"wall_s": wall, "workers": workers, "runs": len(recs),
                "episodes_per_controller": len(episodes) // max(len(controllers), 1),

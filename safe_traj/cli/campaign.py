@@ -4,6 +4,11 @@
 ``[campaign]`` table (``controllers``, ``behaviours``, ``predictors``, ``duration_s``). Writes
 ``OUT/results.csv`` (one row per run), ``OUT/summary.md`` (controllers compared) and every run's
 folder under ``OUT/runs/``. Each run is a pure function of (config, seed).
+
+``--backend ray [--address ADDRESS]`` runs them as Ray tasks (a local Ray instance of ``--workers``
+CPUs, or the cluster at ADDRESS; the optional extra ``pip install "safe-traj[ray]"``); results and run
+files come back to the driver. A re-run with the same ``--out`` resumes an interrupted campaign: runs
+already in ``OUT/episodes.partial.jsonl`` are not run again.
 """
 
 from __future__ import annotations
@@ -23,13 +28,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, metavar="N",
                         help="safety campaigns ([safety] table): episodes per controller (default [safety].episodes, 1000)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--out", metavar="DIR", help="output folder (default ./campaigns/<timestamp>)")
+    parser.add_argument("--out", metavar="DIR",
+                        help="output folder (default ./campaigns/<timestamp>); re-using it resumes an interrupted campaign")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local process pool (default) or Ray tasks (pip install \"safe-traj[ray]\")")
+    parser.add_argument("--address", metavar="ADDRESS",
+                        help="Ray cluster to join (e.g. 'auto' on a cluster node, 'ray://HEAD:10001'); "
+                             "default: start a local Ray instance of --workers CPUs")
+    parser.add_argument("--max-retries", type=int, default=3,
+                        help="Ray: retries of a task whose worker died before it is reported failed (default 3)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
     check_integer("", "--seeds", args.seeds, minimum=1)
     check_integer("", "--workers", args.workers, minimum=1)
+    check_integer("", "--max-retries", args.max_retries, minimum=0)
+    from safe_traj.analysis.executors import check_backend
+
+    check_backend(args.backend, args.address)  # one line (e.g. how to install Ray) before anything runs
     out = Path(args.out) if args.out else Path("campaigns") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
         raise ConfigurationError(f"--out {str(out)!r} is an existing file, not a folder")
@@ -44,8 +61,9 @@ def run(args: argparse.Namespace) -> int:
     text, camp = load_campaign(args.config)
     out.mkdir(parents=True, exist_ok=True)
     specs = make_specs(text, repr(str(args.config)), camp, args.seeds, out)
-    print(f"safe-traj campaign: {len(specs)} runs on {args.workers} workers -> {out}")
-    rows = run_campaign(specs, args.workers, out, progress=not args.no_progress)
+    print(f"safe-traj campaign: {len(specs)} runs on {_where(args)} -> {out}", flush=True)
+    rows = run_campaign(specs, args.workers, out, progress=not args.no_progress, backend=args.backend,
+                        address=args.address, max_retries=args.max_retries)
     print((out / "summary.md").read_text())
     bad = [r for r in rows if r.get("error") or (r.get("contacts_robot_moving") or 0) > 0 or (r.get("violations") or 0) > 0]
     return 1 if bad else 0
@@ -61,8 +79,15 @@ def _run_safety(args: argparse.Namespace, out: Path) -> int:
     text, cfg = load_safety_campaign(args.config)
     eps = make_episodes(text, repr(str(args.config)), cfg, args.episodes)
     print(f"safe-traj campaign: safety, {len(eps) // len(cfg.controllers)} episodes x {len(cfg.controllers)} controllers "
-          f"on {args.workers} workers -> {out}", flush=True)
-    summary = run_safety_campaign(eps, args.workers, out, progress=not args.no_progress)
+          f"on {_where(args)} -> {out}", flush=True)
+    summary = run_safety_campaign(eps, args.workers, out, progress=not args.no_progress, backend=args.backend,
+                                  address=args.address, max_retries=args.max_retries)
     print((out / "summary.md").read_text())
     s = summary["controllers"][cfg.controllers[0]]
     return 1 if (s["contacts_robot_moving"] or s["violations"] or s["failed_episodes"]) else 0
+
+
+def _where(args: argparse.Namespace) -> str:
+    if args.backend == "ray":
+        return f"the Ray cluster at {args.address}" if args.address else f"a local Ray instance of {args.workers} CPUs"
+    return f"{args.workers} workers"
