@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import sys
 from pathlib import Path
 
 from safe_traj.errors import ConfigurationError
@@ -50,6 +51,15 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("campaigns") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
         raise ConfigurationError(f"--out {str(out)!r} is an existing file, not a folder")
+    try:
+        return _run(args, out)
+    except KeyboardInterrupt:
+        print(f"safe-traj campaign: interrupted; finished runs are in {out / 'episodes.partial.jsonl'}: "
+              f"re-run with --out {str(out)!r} to resume", file=sys.stderr)
+        raise
+
+
+def _run(args: argparse.Namespace, out: Path) -> int:
     from safe_traj.analysis.safety import is_safety_campaign
 
     if is_safety_campaign(args.config):
