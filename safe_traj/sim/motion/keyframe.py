@@ -107,6 +107,20 @@ def _blend_time(delta: float, acc: float, vel: float, margin: float = 1.15) -> f
     return margin * max(math.sqrt(math.pi**2 * d / (2 * acc)), math.pi * d / (2 * vel))
 
 
+
+def step_time(d: np.ndarray, fwd: np.ndarray, lat: np.ndarray, arrays: dict, margin: float) -> float:
+    """Duration (s, >= 0.05) of one cosine-blended keyframe step by ``d`` (12 joint increments)
+    that keeps every DOF within its Table 1 velocity and acceleration bounds (``arrays`` =
+    ``HumanLimits.arrays()``), the walking step measured in the body frame (``fwd``, ``lat``)
+    as eq. (33) bounds it; ``margin`` > 1 stretches the blend (see :func:`_blend_time`)."""
+    body = (float(fwd @ d[:2]), float(lat @ d[:2]))
+    T = max(_blend_time(body[0], arrays["acc_max"][0], arrays["vel_max"][0], margin),
+            _blend_time(body[1], arrays["acc_max"][1], arrays["vel_max"][1], margin),
+            max((_blend_time(d[j], arrays["acc_max"][j], arrays["vel_max"][j], margin) for j in range(2, N_DOF)),
+                default=0.0))
+    return max(T, 0.05)
+
+
 def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front_x: float = 1.1) -> KeyframeMotion:
     """Scripted worker: walks in (forward), reaches into the shared area, retracts, leaves sideways.
 
@@ -135,12 +149,7 @@ def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front
     def go(target: np.ndarray, hold: float = 0.0) -> None:
         nonlocal t, cur
         d = target - cur
-        body = np.array([fwd @ d[:2], lat @ d[:2]])
-        mg = 1.15 * max(h.pace, 1.0)
-        T = max(_blend_time(body[0], a["acc_max"][0], a["vel_max"][0], mg),
-                _blend_time(body[1], a["acc_max"][1], a["vel_max"][1], mg),
-                max((_blend_time(d[j], a["acc_max"][j], a["vel_max"][j], mg) for j in range(2, N_DOF)), default=0.0), 0.05)
-        t += T
+        t += step_time(d, fwd, lat, a, 1.15 * max(h.pace, 1.0))
         cur = target.copy()
         poses.append(cur.copy())
         times.append(t)

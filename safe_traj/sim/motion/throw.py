@@ -22,7 +22,7 @@ import numpy as np
 
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.model import N_DOF, HumanDimensions, HumanModel
-from safe_traj.sim.motion.keyframe import KeyframeMotion, _blend_time, neutral_pose
+from safe_traj.sim.motion.keyframe import KeyframeMotion, neutral_pose, step_time
 from safe_traj.sim.scenario import HumanConfig
 
 #: peak joint rate of the throw over its Table 1 bound
@@ -86,10 +86,7 @@ def throw_motion(h: HumanConfig, limits: HumanLimits, where: str, factor: float 
         if fast:  # the fastest DOF peaks at factor x its velocity bound: pi |d| / (2 T) = factor v_max
             T = max(math.pi * abs(d[j]) / (2.0 * factor * a["vel_max"][j]) for j in range(3, N_DOF))
         else:
-            body = np.array([fwd @ d[:2], lat @ d[:2]])
-            T = max(_blend_time(body[0], a["acc_max"][0], a["vel_max"][0], mg),
-                    _blend_time(body[1], a["acc_max"][1], a["vel_max"][1], mg),
-                    max(_blend_time(d[j], a["acc_max"][j], a["vel_max"][j], mg) for j in range(2, N_DOF)))
+            T = step_time(d, fwd, lat, a, mg)
         t += max(T, 0.05)
         cur = target.copy()
         poses.append(cur.copy())
