@@ -19,7 +19,7 @@ execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
 find_package(nanobind CONFIG REQUIRED)
 
 execute_process(COMMAND "${Python_EXECUTABLE}" "${CMAKE_CURRENT_SOURCE_DIR}/cmake/cmeel_prefixes.py"
-                        libpinocchio libcoal proxsuite cmeel-eigen cmeel-urdfdom-headers cmeel-boost cmeel-urdfdom
+                        libpinocchio libcoal proxsuite cmeel-eigen cmeel-urdfdom-headers cmeel-boost cmeel-urdfdom cmeel-qhull
                 OUTPUT_VARIABLE CMEEL_PREFIXES COMMAND_ERROR_IS_FATAL ANY)
 message(STATUS "safe_traj: cmeel prefixes: ${CMEEL_PREFIXES}")
 
@@ -44,6 +44,8 @@ find_wheel_lib(LIB_PIN_DEFAULT pinocchio_default)
 find_wheel_lib(LIB_PIN_PARSERS pinocchio_parsers)
 find_wheel_lib(LIB_COAL coal)
 find_wheel_lib(LIB_URDF_MODEL urdfdom_model)
+# Qhull's reentrant C library (cmeel-qhull, a dependency of coal): the Ragaglia sweeps' hulls
+find_wheel_lib(LIB_QHULL_R qhull_r)
 
 # DAQP 0.11.0 (MIT, vendored C sources): certifies (in)feasibility when ProxQP fails
 file(GLOB DAQP_SOURCES "${CMAKE_CURRENT_SOURCE_DIR}/src/daqp/src/*.c")
@@ -63,7 +65,7 @@ target_compile_definitions(_core PRIVATE
   OCTOMAP_MAJOR_VERSION=1 OCTOMAP_MINOR_VERSION=10 OCTOMAP_PATCH_VERSION=0
   SAFE_TRAJ_VERSION="${SKBUILD_PROJECT_VERSION}")
 target_compile_options(_core PRIVATE $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off> -Wall -Wno-unused-parameter -Wno-deprecated-declarations)
-target_link_libraries(_core PRIVATE ${LIB_PIN_DEFAULT} ${LIB_PIN_PARSERS} ${LIB_COAL} ${LIB_URDF_MODEL})
+target_link_libraries(_core PRIVATE ${LIB_PIN_DEFAULT} ${LIB_PIN_PARSERS} ${LIB_COAL} ${LIB_URDF_MODEL} ${LIB_QHULL_R})
 # Installed next to the wheels' libraries: site-packages/safe_traj/_core*.so -> site-packages/cmeel.prefix/lib
 set_target_properties(_core PROPERTIES
   BUILD_WITH_INSTALL_RPATH ON

@@ -19,7 +19,10 @@ with the thread CPU time (``CLOCK_THREAD_CPUTIME_ID``) of the same calls; the cl
 - ``cartesian_batched_frames_per_s``: ``predict_arrays`` over every usable frame of the
   recording (median of ``--batch-repeats`` runs; ``..._cpu_frames_per_s`` in thread CPU time);
 - ``acc/vel/pos/iso_single_us``, ``ragaglia_single_ms``, ``js_single_ms`` (these two with the
-  predictors' defaults);
+  predictors' default parameters and default backend -- ``ragaglia_backend`` / ``js_backend`` say
+  which; when that is ``"compiled"`` the numpy reference of the same predictor is timed on the
+  same frames under ``reference`` with the same keys, and ``ragaglia_speedup_cpu`` is the ratio
+  of the thread-CPU medians);
 - mean vertex / volume counts per predictor, the 1-minute load average.
 
 The JSON is strict: non-finite numbers are written as ``null``.
@@ -229,10 +232,18 @@ def run(args: argparse.Namespace) -> int:
             res[key] = {"unavailable": avail[name]}
             continue
         pred = make_expensive_predictor(name)
+        kind = getattr(pred, "backend", "reference")
+        res[f"{name}_backend"] = kind
         _put(res, key, _time_calls(lambda e, p=pred: p.predict(e, t_a, t_b), jests, repeat_first=5), 1e3)
         vv = [pred.predict(e, t_a, t_b) for e in jests[:20]]
         res[f"{name}_volumes"] = len(vv[0])
         res[f"{name}_vertices_mean"] = float(np.mean([sum(v.n_vertices for v in vs) for vs in vv]))
+        if kind == "compiled" and "reference" in backends:  # the oracle on the same frames
+            ref = type(pred)(pred.params, backend="reference")
+            rr = res.setdefault("reference", {})
+            _put(rr, key, _time_calls(lambda e, p=ref: p.predict(e, t_a, t_b), jests, repeat_first=5), 1e3)
+            stem, unit = key.rsplit("_", 1)
+            res[f"{name}_speedup_cpu"] = rr[f"{stem}_cpu_{unit}"]["median"] / max(res[f"{stem}_cpu_{unit}"]["median"], 1e-12)
     res["loadavg_1min_end"] = os.getloadavg()[0]
 
     print(f"occupancy predictors, interval [{t_a}, {t_b}] s, {len(ests)} frames of {rec.source}")
@@ -254,7 +265,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"  cartesian_batched_frames_per_s {r['cartesian_batched_frames_per_s']:,.0f} wall, "
               f"{r['cartesian_batched_cpu_frames_per_s']:,.0f} CPU ({r['cartesian_batched_frames']} frames)")
     for k in ("ragaglia_single_ms", "js_single_ms"):
-        line(k, res, k)
+        name = k.split("_")[0]
+        line(f"{k} ({res.get(name + '_backend', '?')})", res, k)
+        if isinstance(res.get("reference"), dict) and k in res["reference"]:
+            line(f"{k} (reference)", res["reference"], k)
     print(f"  vertices: cartesian {res['cartesian_vertices']} in {res['cartesian_volumes']} volumes"
           + "".join(f", {n} {res.get(n + '_vertices_mean', 0):.0f} mean" for n in ("ragaglia", "js")))
     print(f"  1-min load average {res['loadavg_1min']:.2f} -> {res['loadavg_1min_end']:.2f} (shared machine)")

@@ -19,6 +19,7 @@
 #include "human/cartesian_occupancy.hpp"
 #include "human/human_model.hpp"
 #include "human/kalman.hpp"
+#include "human/ragaglia.hpp"
 
 namespace nb = nanobind;
 using namespace safe_traj::human;
@@ -415,6 +416,158 @@ class CartesianCore {
 };
 
 // CE/BE terms over n ball pairs (inputs already broadcast and C-contiguous; outputs caller-owned).
+
+// RagagliaCore: the compiled RagagliaPredictor.predict (src/human/ragaglia.hpp) of one
+// RagagliaParams. Status codes, no exceptions, for bad input: the Python layer then runs the
+// reference, which raises the package's errors with their messages.
+class RagagliaCore {
+ public:
+  RagagliaCore(const std::vector<double>& limits, const std::vector<int>& periodic, bool coupled_shoulder,
+               const std::vector<double>& radius, double max_arc, bool velocity_only, int hull_threshold,
+               int tail_hull_threshold, int output_hull_threshold, double sagitta_tol, double base_capsule_tol,
+               double qhull_slack, double jitter_slack, const std::vector<double>& jitter)
+      : K_(make_config(limits, periodic, coupled_shoulder, radius, max_arc, velocity_only, hull_threshold,
+                       tail_hull_threshold, output_hull_threshold, sagitta_tol, base_capsule_tol, qhull_slack,
+                       jitter_slack, jitter)) {}
+
+  // One prediction from a HumanEstimate (attributes p, pdot, position_error_bound,
+  // velocity_error_bound) and the dimensions vector d (6,); returns 0 or a status.
+  int predict(nb::handle e, In d, double ta, double tb) {
+    static PyObject* k_p = PyUnicode_InternFromString("p");
+    static PyObject* k_pd = PyUnicode_InternFromString("pdot");
+    static PyObject* k_dy = PyUnicode_InternFromString("position_error_bound");
+    static PyObject* k_dv = PyUnicode_InternFromString("velocity_error_bound");
+    if (d.size() != 6) return kRagUnsupported;
+    nb::object p = nb::steal(PyObject_GetAttr(e.ptr(), k_p));
+    nb::object pd = nb::steal(PyObject_GetAttr(e.ptr(), k_pd));
+    nb::object dy = nb::steal(PyObject_GetAttr(e.ptr(), k_dy));
+    nb::object dv = nb::steal(PyObject_GetAttr(e.ptr(), k_dv));
+    if (!p.is_valid() || !pd.is_valid() || !dy.is_valid() || !dv.is_valid()) {
+      PyErr_Clear();
+      return kRagUnsupported;
+    }
+    double P[kDof], PD[kDof], DY[kPoints], DV[kPoints];
+    long sy = 0, sv = 0;
+    if (read_doubles(p.ptr(), P, kDof, 0, 0) != kDof || read_doubles(pd.ptr(), PD, kDof, 0, 0) != kDof ||
+        (sy = read_bound(dy.ptr(), DY)) == 0 || (sv = read_bound(dv.ptr(), DV)) == 0)
+      return kRagUnsupported;
+    if (sy == 1)
+      for (int i = 1; i < kPoints; ++i) DY[i] = DY[0];
+    if (sv == 1)
+      for (int i = 1; i < kPoints; ++i) DV[i] = DV[0];
+    return K_.predict(P, PD, d.data(), DY, DV, ta, tb);
+  }
+
+  // The raw kernel call (tests, benchmarks): p, pd (12,), d (6,), err, verr (9,).
+  int predict_arrays(In p, In pd, In d, In err, In verr, double ta, double tb) {
+    if (p.size() != kDof || pd.size() != kDof || d.size() != 6 || err.size() != kPoints || verr.size() != kPoints)
+      return kRagUnsupported;
+    return K_.predict(p.data(), pd.data(), d.data(), err.data(), verr.data(), ta, tb);
+  }
+
+  // The last prediction as flat arrays: vertices (K, 3) (a new read-only array), offsets (7,), radii (6,).
+  nb::tuple arrays() {
+    nb::object v = vertex_array();
+    const long* o = K_.offsets();
+    nb::list offs, rad;
+    for (int k = 0; k <= RagagliaKernel::kParts; ++k) offs.append(o[k]);
+    for (int k = 0; k < RagagliaKernel::kParts; ++k) rad.append(K_.radii()[k]);
+    return nb::make_tuple(v, offs, rad);
+  }
+
+  // The last prediction as six SweptVolume objects (views of one read-only vertex array).
+  nb::list volumes(nb::handle sv_type, nb::list parts, nb::handle model, nb::list groups) {
+    const int n = RagagliaKernel::kParts;
+    if (nb::len(parts) != size_t(n) || nb::len(groups) != size_t(n))
+      throw std::invalid_argument("RagagliaCore.volumes: six parts and groups");
+    nb::object base = vertex_array();
+    const long* offs = K_.offsets();
+    PyTypeObject* tp = reinterpret_cast<PyTypeObject*>(sv_type.ptr());
+    static PyObject* k_vertices = PyUnicode_InternFromString("vertices");
+    static PyObject* k_radius = PyUnicode_InternFromString("radius");
+    static PyObject* k_part = PyUnicode_InternFromString("part");
+    static PyObject* k_model = PyUnicode_InternFromString("model");
+    static PyObject* k_group = PyUnicode_InternFromString("group");
+    static PyObject* k_checked = PyUnicode_InternFromString("_checked");
+    PyObject* lst = PyList_New(n);
+    if (!lst) throw nb::python_error();
+    nb::list out = nb::steal<nb::list>(lst);
+    for (int i = 0; i < n; ++i) {
+      nb::object view = nb::steal(PySequence_GetSlice(base.ptr(), offs[i], offs[i + 1]));
+      if (!view.is_valid()) throw nb::python_error();
+      PyObject* o = tp->tp_alloc(tp, 0);
+      if (!o) throw nb::python_error();
+      nb::object obj = nb::steal(o);
+      nb::object r = nb::steal(PyFloat_FromDouble(K_.radii()[i]));
+      if (PyObject_GenericSetAttr(o, k_vertices, view.ptr()) || PyObject_GenericSetAttr(o, k_radius, r.ptr()) ||
+          PyObject_GenericSetAttr(o, k_part, PyList_GET_ITEM(parts.ptr(), i)) ||
+          PyObject_GenericSetAttr(o, k_model, model.ptr()) ||
+          PyObject_GenericSetAttr(o, k_group, PyList_GET_ITEM(groups.ptr(), i)) ||
+          PyObject_GenericSetAttr(o, k_checked, Py_True))
+        throw nb::python_error();
+      PyList_SET_ITEM(lst, i, obj.release().ptr());
+    }
+    return out;
+  }
+
+  std::vector<double> joint_intervals(In p, In pd, double ta, double tb) {
+    if (p.size() != kDof || pd.size() != kDof) throw std::invalid_argument("joint_intervals: p, pd (12,)");
+    std::vector<double> out(2 * kDof);
+    K_.joint_intervals(p.data(), pd.data(), ta, tb, out.data(), out.data() + kDof);
+    return out;
+  }
+
+ private:
+  static RagagliaConfig make_config(const std::vector<double>& limits, const std::vector<int>& periodic,
+                                    bool coupled_shoulder, const std::vector<double>& radius, double max_arc,
+                                    bool velocity_only, int hull_threshold, int tail_hull_threshold,
+                                    int output_hull_threshold, double sagitta_tol, double base_capsule_tol,
+                                    double qhull_slack, double jitter_slack, const std::vector<double>& jitter) {
+    if (limits.size() != 6 * kDof || periodic.size() != kDof || radius.size() != 6 || jitter.size() % 3 != 0)
+      throw std::invalid_argument("RagagliaCore: limits (6, 12), periodic (12,), radius (6,), jitter (n, 3)");
+    RagagliaConfig c;
+    for (int j = 0; j < kDof; ++j) {
+      c.pos_min[j] = limits[j];
+      c.pos_max[j] = limits[kDof + j];
+      c.vel_min[j] = limits[2 * kDof + j];
+      c.vel_max[j] = limits[3 * kDof + j];
+      c.acc_min[j] = limits[4 * kDof + j];
+      c.acc_max[j] = limits[5 * kDof + j];
+      c.periodic[j] = periodic[j] != 0;
+    }
+    c.coupled_shoulder = coupled_shoulder;
+    for (int k = 0; k < 6; ++k) c.radius[k] = radius[k];
+    c.max_arc = max_arc;
+    c.velocity_only = velocity_only;
+    c.hull_threshold = hull_threshold;
+    c.tail_hull_threshold = tail_hull_threshold;
+    c.output_hull_threshold = output_hull_threshold;
+    c.sagitta_tol = sagitta_tol;
+    c.base_capsule_tol = base_capsule_tol;
+    c.qhull_slack = qhull_slack;
+    c.jitter_slack = jitter_slack;
+    c.jitter = jitter;
+    return c;
+  }
+
+  nb::object vertex_array() {
+    const std::vector<double>& v = K_.verts();
+    const size_t K = v.size() / 3;
+    double* data = new double[std::max<size_t>(3 * K, 3)];
+    std::memcpy(data, v.data(), 3 * K * sizeof(double));
+    nb::capsule owner(data, [](void* q) noexcept { delete[] static_cast<double*>(q); });
+    size_t shape[2] = {K, 3};
+    nb::object arr = nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<2>>(data, 2, shape, owner));
+    static PyObject* k_flags = PyUnicode_InternFromString("flags");
+    static PyObject* k_writeable = PyUnicode_InternFromString("writeable");
+    nb::object flags = nb::steal(PyObject_GetAttr(arr.ptr(), k_flags));
+    if (!flags.is_valid() || PyObject_SetAttr(flags.ptr(), k_writeable, Py_False)) throw nb::python_error();
+    return arr;
+  }
+
+  RagagliaKernel K_;
+};
+
 void ce_be_terms_py(In p1, In r1, In p2, In r2, Out p_i, Out p_k, Out r_i, Out r_j, Out alpha) {
   const size_t n = r1.size();
   if (r2.size() != n || p1.size() != 3 * n || p2.size() != 3 * n || p_i.size() != 3 * n || p_k.size() != 3 * n ||
@@ -564,4 +717,23 @@ void bind_human(nb::module_& m) {
       .def("volumes", &CartesianCore::volumes, nb::arg("sv_type"), nb::arg("buffer"), nb::arg("models"), nb::arg("parts"),
            nb::arg("groups"),
            "The last single() call's volumes as SweptVolume objects (one read-only vertex array, views).");
+  nb::class_<RagagliaCore>(m, "RagagliaCore",
+                           "Compiled Ragaglia et al. swept volumes (Algorithms 1-2) of one RagagliaParams; "
+                           "built by safe_traj.human.occupancy.ragaglia.")
+      .def(nb::init<const std::vector<double>&, const std::vector<int>&, bool, const std::vector<double>&, double,
+                    bool, int, int, int, double, double, double, double, const std::vector<double>&>(),
+           nb::arg("limits"), nb::arg("periodic"), nb::arg("coupled_shoulder"), nb::arg("radius"), nb::arg("max_arc"),
+           nb::arg("velocity_only"), nb::arg("hull_threshold"), nb::arg("tail_hull_threshold"),
+           nb::arg("output_hull_threshold"), nb::arg("sagitta_tol"), nb::arg("base_capsule_tol"),
+           nb::arg("qhull_slack"), nb::arg("jitter_slack"), nb::arg("jitter"))
+      .def("predict", &RagagliaCore::predict, nb::arg("estimate"), nb::arg("d"), nb::arg("t_a"), nb::arg("t_b"),
+           "One prediction into the owned buffers; returns 0 or a status (1 non-finite, 2 interval, 3 hull, 4 "
+           "unsupported input).")
+      .def("predict_arrays", &RagagliaCore::predict_arrays, nb::arg("p"), nb::arg("pdot"), nb::arg("d"),
+           nb::arg("err"), nb::arg("verr"), nb::arg("t_a"), nb::arg("t_b"))
+      .def("arrays", &RagagliaCore::arrays, "(vertices (K, 3) read-only copy, offsets (7,), radii (6,)) of the last call")
+      .def("volumes", &RagagliaCore::volumes, nb::arg("sv_type"), nb::arg("parts"), nb::arg("model"),
+           nb::arg("groups"), "The last prediction as six SweptVolume objects.")
+      .def("joint_intervals", &RagagliaCore::joint_intervals, nb::arg("p"), nb::arg("pdot"), nb::arg("t_a"),
+           nb::arg("t_b"), "Algorithm 1 (or ref. [26]) intervals: lo (12) then hi (12).");
 }

@@ -82,6 +82,37 @@ from safe_traj.geometry.sweep import (
 from safe_traj.human.reachability.joint import acceleration_bounded_intervals, velocity_bounded_intervals
 from safe_traj.human.reachability.walking import base_displacement_polygon
 from safe_traj.human.state import HumanEstimate
+from safe_traj.geometry import sweep as _sweep
+
+#: backends of :class:`RagagliaPredictor`: the C++ kernel of ``safe_traj._core``
+#: (``src/human/ragaglia.hpp``) and this module's numpy code, its reference oracle
+BACKENDS: tuple[str, ...] = ("compiled", "reference")
+
+try:  # the compiled extension is optional at import time (a source tree without a build)
+    from safe_traj._core import RagagliaCore as _RagagliaCore
+except ImportError:  # pragma: no cover - depends on the build
+    _RagagliaCore = None
+
+#: whether the compiled backend is importable (``safe_traj._core`` built with the Ragaglia kernel)
+COMPILED_AVAILABLE: bool = _RagagliaCore is not None
+#: SweptVolume objects can be filled in without re-running the validating constructor
+_FAST = not hasattr(SweptVolume, "__slots__")
+
+
+def default_backend() -> str:
+    """``"compiled"`` when ``safe_traj._core`` is built, else ``"reference"``."""
+    return "compiled" if COMPILED_AVAILABLE else "reference"
+
+
+def _resolve_backend(backend: str | None) -> str:
+    if backend is None:
+        return default_backend()
+    if backend not in BACKENDS:
+        raise ConfigurationError(f"unknown Ragaglia occupancy backend {backend!r} (compiled, reference)")
+    if backend == "compiled" and not COMPILED_AVAILABLE:
+        raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package: "
+                                 "pip install -e .)")
+    return backend
 
 #: DOFs swept for each limb, innermost first (the base translation follows).
 LIMB_CHAINS: dict[str, tuple[int, ...]] = {
@@ -175,16 +206,58 @@ class RagagliaPredictor:
     """Ragaglia et al. Algorithm 2 swept volumes over ``[t_a, t_b]`` (see the module docstring).
 
     ``predict`` returns six :class:`SweptVolume` (one per body part), ``model = name``.
+
+    ``backend``: ``"compiled"`` (the C++ kernel of ``safe_traj._core``, ``src/human/ragaglia.hpp``:
+    the same operations in the same order, Qhull's C library with the same options and jitter as
+    :func:`~safe_traj.geometry.sweep.hull_vertices`), ``"reference"`` (this module's numpy code, the
+    oracle), or None (compiled when built). The compiled kernel hands any input it does not take
+    (bad interval, non-finite state, an error bound of another shape, ``base_capsule_tol = 0``, a
+    set Qhull refuses) to the reference, which validates, raises or uses its flat-set path: same
+    results, same errors (``tests/human/test_ragaglia_compiled.py``).
     """
 
-    def __init__(self, params: RagagliaParams | None = None) -> None:
+    def __init__(self, params: RagagliaParams | None = None, backend: str | None = None) -> None:
         self.params = params if params is not None else RagagliaParams.ragaglia2018()
         self.name = "ragaglia_pos" if self.params.velocity_only else "ragaglia"
+        self.backend = _resolve_backend(backend)
         self._positions_only = None
         if not self.params.velocity_only and math.isfinite(self.params.positions_only_alternative_m):
             from dataclasses import replace
 
-            self._positions_only = RagagliaPredictor(replace(self.params, velocity_only=True))
+            self._positions_only = RagagliaPredictor(replace(self.params, velocity_only=True), backend=self.backend)
+        self._group_cache: dict[int, list[str]] = {}
+        self._core = self._make_core() if self.backend == "compiled" else None
+
+    def __getstate__(self) -> dict:
+        """Pickle without the compiled kernel (rebuilt from the parameters on unpickling)."""
+        state = self.__dict__.copy()
+        state.pop("_core", None)
+        state["_group_cache"] = {}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.backend == "compiled" and not COMPILED_AVAILABLE:  # pragma: no cover - unbuilt receiver
+            self.backend = "reference"
+        self._core = self._make_core() if self.backend == "compiled" else None
+
+    def _make_core(self):
+        """The compiled kernel for these parameters (the same limits, radii and hull constants)."""
+        prm = self.params
+        a = prm.limits.arrays()
+        lim = np.concatenate([a[k] for k in ("pos_min", "pos_max", "vel_min", "vel_max", "acc_min", "acc_max")])
+        return _RagagliaCore(
+            lim.tolist(), [int(b) for b in a["periodic"]], bool(prm.limits.coupled_shoulder),
+            [prm.radius(part) for part in BODY_PARTS], float(prm.max_arc), bool(prm.velocity_only),
+            int(prm.hull_threshold), int(prm.tail_hull_threshold), int(prm.output_hull_threshold),
+            float(prm.sagitta_tol), float(prm.base_capsule_tol), _sweep.QHULL_SLACK_M,
+            _sweep.QHULL_SLACK_M + _sweep._JITTER_SLACK_M, (_sweep.JITTER_M * _sweep._JITTER).ravel().tolist())
+
+    def _groups(self, human_id: int) -> list[str]:
+        g = self._group_cache.get(human_id)
+        if g is None:
+            g = self._group_cache[human_id] = [group_name(human_id, part) for part in BODY_PARTS]
+        return g
 
     def joint_intervals(self, estimate: HumanEstimate, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
         """Algorithm 1 (+ eq. 40) or the ref. [26] intervals, ``(lo, hi)`` of shape ``(12,)``."""
@@ -242,6 +315,24 @@ class RagagliaPredictor:
         return arm_chain(sh, el, wr, axes, dlo, dhi, prm.max_arc, prm.sagitta_tol, prm.hull_threshold)
 
     def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
+        """Six volumes (``BODY_PARTS`` order) over ``[t_a, t_b]`` (s after the estimate), plus the
+        positions-only alternatives when the velocity term exceeds ``positions_only_alternative_m``."""
+        core = self._core
+        if core is not None and _FAST:
+            d = _model_for(estimate.dimensions)._d
+            if core.predict(estimate, d, t_a, t_b) == 0:
+                hid = int(estimate.human_id)
+                out = core.volumes(SweptVolume, _PARTS, self.name, self._groups(hid))
+                if self._positions_only is not None:
+                    vb = estimate.velocity_error_bound
+                    vmax = vb if type(vb) is float else float(np.max(vb))
+                    if vmax * float(t_b) > self.params.positions_only_alternative_m:
+                        out += self._positions_only.predict(estimate, t_a, t_b)
+                return out
+        return self._predict_reference(estimate, t_a, t_b)
+
+    def _predict_reference(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
+        """:meth:`predict` in numpy (the reference oracle)."""
         t_a, t_b = check_interval(t_a, t_b)
         prm = self.params
         p = estimate.p
@@ -306,9 +397,11 @@ class RagagliaPredictor:
                 r += float(verr[idx].max()) * t_b
             out.append(SweptVolume(V, r, part=part, model=self.name, group=group_name(estimate.human_id, part)))
         if self._positions_only is not None and float(verr.max()) * t_b > prm.positions_only_alternative_m:
-            out += self._positions_only.predict(estimate, t_a, t_b)
+            out += self._positions_only._predict_reference(estimate, t_a, t_b)
         return out
 
+
+_PARTS: list[str] = list(BODY_PARTS)
 
 #: per arm: shoulder, elbow, wrist point indices and the DOFs alpha1..alpha4
 _ARM_POINTS = (
@@ -381,6 +474,6 @@ def arm_chain(sh: np.ndarray, el: np.ndarray, wr: np.ndarray, axes: np.ndarray, 
     return Y[:ne], Y[ne:], s_el, s_wr
 
 
-def ragaglia_predictor(velocity_only: bool = False) -> RagagliaPredictor:
+def ragaglia_predictor(velocity_only: bool = False, backend: str | None = None) -> RagagliaPredictor:
     """``"ragaglia"`` (default) or ``"ragaglia_pos"`` with the ``ragaglia2018`` preset."""
-    return RagagliaPredictor(RagagliaParams.ragaglia2018(velocity_only=velocity_only))
+    return RagagliaPredictor(RagagliaParams.ragaglia2018(velocity_only=velocity_only), backend=backend)

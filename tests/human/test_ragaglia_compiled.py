@@ -1,0 +1,173 @@
+"""The compiled Ragaglia kernel (src/human/ragaglia.hpp) against the numpy reference oracle.
+
+Independent check of the *sets*: for every volume, the support function
+``h(d) = max_v d.v + r`` in 200 random unit directions (a convex set ``conv(V) (+) B(r)`` is
+determined by it), compiled vs reference within 1e-9 m; radii within 1e-12 m; same parts,
+models, groups, order; and identical vertex sets whenever the two hulls return the same count.
+Random estimates cover the model's whole joint ranges with t_a = 0 and t_a > 0 slices, the
+positions-only variant, the positions-only alternative, zero-length intervals and t_b = 0.
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safe_traj.errors import InputError
+from safe_traj.geometry.volume import SweptVolume
+from safe_traj.human.model import N_DOF, HumanDimensions, HumanModel
+from safe_traj.human.occupancy.ragaglia import COMPILED_AVAILABLE, RagagliaParams, RagagliaPredictor
+from safe_traj.human.state import HumanEstimate
+
+pytestmark = pytest.mark.skipif(not COMPILED_AVAILABLE, reason="safe_traj._core is not built")
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "hrc-mocap"
+MODEL = HumanModel()
+_DIRS = np.random.default_rng(7).normal(size=(200, 3))
+_DIRS /= np.linalg.norm(_DIRS, axis=1, keepdims=True)
+
+
+def _support(v: SweptVolume) -> np.ndarray:
+    return (_DIRS @ v.vertices.T).max(axis=1) + v.radius
+
+
+def assert_same(comp: list[SweptVolume], ref: list[SweptVolume]) -> None:
+    assert [(v.part, v.model, v.group) for v in comp] == [(v.part, v.model, v.group) for v in ref]
+    for c, r in zip(comp, ref):
+        assert c.vertices.flags.writeable is False
+        assert np.all(np.isfinite(c.vertices)) and c.vertices.shape[1] == 3
+        assert abs(c.radius - r.radius) <= 1e-12, (c.label, c.radius, r.radius)
+        np.testing.assert_allclose(_support(c), _support(r), rtol=0, atol=1e-9, err_msg=c.label)
+        if c.n_vertices == r.n_vertices:
+            np.testing.assert_allclose(c.vertices, r.vertices, rtol=0, atol=1e-12, err_msg=c.label)
+        # the fast construction equals the validating constructor (merging, dtype, shape)
+        v = SweptVolume(c.vertices, c.radius, part=c.part, model=c.model, group=c.group)
+        assert v.n_vertices == c.n_vertices
+
+
+def random_estimate(rng: np.random.Generator, human_id: int = 0, big_verr: bool = False) -> HumanEstimate:
+    """Joint positions across the Table 1 / eq. (34-35) ranges (some just outside: estimation
+    noise), velocities up to 1.5x the bounds, error bounds scalar or per point."""
+    lim = RagagliaParams().limits.arrays()
+    lo = np.where(np.isfinite(lim["pos_min"]), lim["pos_min"], -3.0)
+    hi = np.where(np.isfinite(lim["pos_max"]), lim["pos_max"], 3.0)
+    p = rng.uniform(lo - 0.05, hi + 0.05)
+    p[2] = rng.uniform(-np.pi, np.pi)
+    pd = rng.uniform(1.5 * lim["vel_min"], 1.5 * lim["vel_max"])
+    if rng.uniform() < 0.15:
+        pd[:] = 0.0
+    dims = HumanDimensions.default() if rng.uniform() < 0.7 else HumanDimensions.from_vector(
+        HumanDimensions.default().as_vector() * rng.uniform(0.85, 1.15, 6))
+    model = MODEL if dims == MODEL.dimensions else HumanModel(dims)
+    if rng.uniform() < 0.5:
+        dy, dv = float(rng.uniform(0, 0.05)), float(rng.uniform(0, 0.3))
+    else:
+        dy, dv = rng.uniform(0, 0.05, 9), rng.uniform(0, 0.3, 9)
+    if big_verr:
+        dv = float(rng.uniform(1.5, 4.0))
+    return HumanEstimate.from_joint_state(model, p, pd, human_id=human_id, position_error_bound=dy,
+                                          velocity_error_bound=dv)
+
+
+def _interval(rng: np.random.Generator) -> tuple[float, float]:
+    u = rng.uniform()
+    if u < 0.45:
+        return 0.0, float(rng.uniform(0.05, 0.5))
+    if u < 0.85:  # a slice
+        a = float(rng.uniform(0.0, 0.4))
+        return a, a + float(rng.uniform(0.004, 0.1))
+    if u < 0.95:  # zero length
+        a = float(rng.uniform(0.0, 0.4))
+        return a, a
+    return 0.0, 0.0
+
+
+PAIRS = {
+    "ragaglia": (RagagliaPredictor(backend="compiled"), RagagliaPredictor(backend="reference")),
+    "ragaglia_pos": (RagagliaPredictor(RagagliaParams.ragaglia2018(velocity_only=True), backend="compiled"),
+                     RagagliaPredictor(RagagliaParams.ragaglia2018(velocity_only=True), backend="reference")),
+}
+
+
+@pytest.mark.parametrize("name,n,seed", [("ragaglia", 400, 1), ("ragaglia_pos", 120, 2)])
+def test_compiled_equals_reference_random(name: str, n: int, seed: int) -> None:
+    comp, ref = PAIRS[name]
+    assert comp._core is not None and ref._core is None
+    rng = np.random.default_rng(seed)
+    n_alt = 0
+    for i in range(n):
+        est = random_estimate(rng, human_id=i % 3, big_verr=name == "ragaglia" and i % 10 == 0)
+        t_a, t_b = _interval(rng)
+        c, r = comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b)
+        n_alt += len(r) > 6
+        assert_same(c, r)
+    if name == "ragaglia":
+        assert n_alt >= 10  # the positions-only alternative was exercised
+
+
+def test_other_params_and_error_paths() -> None:
+    rng = np.random.default_rng(3)
+    variants = [RagagliaParams(sagitta_tol=0.0), RagagliaParams(max_arc=0.3, output_hull_threshold=8),
+                RagagliaParams(base_capsule_tol=0.1, tail_hull_threshold=4, hull_threshold=20),
+                RagagliaParams(positions_only_alternative_m=0.0), RagagliaParams(base_capsule_tol=0.0),
+                RagagliaParams(limits=replace(RagagliaParams().limits, coupled_shoulder=False))]
+    for prm in variants:
+        comp, ref = RagagliaPredictor(prm, backend="compiled"), RagagliaPredictor(prm, backend="reference")
+        for _ in range(15):
+            est = random_estimate(rng)
+            t_a, t_b = _interval(rng)
+            assert_same(comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b))
+    comp = PAIRS["ragaglia"][0]
+    est = random_estimate(rng)
+    for bad in ((-0.1, 0.2), (0.3, 0.2), (0.0, float("nan"))):  # the reference's errors
+        with pytest.raises(InputError):
+            comp.predict(est, *bad)
+    # pickling rebuilds the kernel
+    again = pickle.loads(pickle.dumps(comp))
+    assert again._core is not None
+    assert_same(again.predict(est, 0.0, 0.377), comp.predict(est, 0.0, 0.377))
+
+
+def test_joint_intervals_match_algorithm_1() -> None:
+    rng = np.random.default_rng(4)
+    for name in PAIRS:
+        comp, ref = PAIRS[name]
+        for _ in range(100):
+            est = random_estimate(rng)
+            t_a, t_b = _interval(rng)
+            got = np.asarray(comp._core.joint_intervals(est.p, est.pdot, t_a, t_b))
+            lo, hi = ref.joint_intervals(est, t_a, t_b)
+            np.testing.assert_allclose(got, np.r_[lo, hi], rtol=0, atol=1e-14)
+
+
+def test_default_backend_is_compiled() -> None:
+    assert RagagliaPredictor().backend == "compiled"
+    assert RagagliaPredictor()._positions_only.backend == "compiled"
+
+
+@pytest.mark.skipif(not DATA.exists(), reason="../shared/data/hrc-mocap not present")
+def test_compiled_equals_reference_recorded() -> None:
+    from safe_traj.analysis.conformance import joint_estimate, median_dimensions
+    from safe_traj.human.estimation_offline import filter_recording
+    from safe_traj.human.recordings import find_recordings, read_recording
+
+    rec = read_recording(find_recordings([DATA])[0])
+    track = filter_recording(rec)
+    usable = np.flatnonzero(track.frame_usable())
+    model = HumanModel(median_dimensions(track, track.frame_usable()))
+    comp, ref = PAIRS["ragaglia"]
+    for k in usable[:: max(1, usable.size // 150)]:
+        est = joint_estimate(track, int(k), model)
+        for t_a, t_b in ((0.0, 0.377), (0.1, 0.108)):
+            assert_same(comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b))
+
+
+def test_zero_state_shapes() -> None:
+    est = HumanEstimate.from_joint_state(MODEL, np.zeros(N_DOF), np.zeros(N_DOF))
+    comp, ref = PAIRS["ragaglia"]
+    for t_a, t_b in ((0.0, 0.0), (0.0, 0.377), (0.2, 0.2)):
+        assert_same(comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b))
