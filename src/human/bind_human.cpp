@@ -425,10 +425,10 @@ class RagagliaCore {
   RagagliaCore(const std::vector<double>& limits, const std::vector<int>& periodic, bool coupled_shoulder,
                const std::vector<double>& radius, double max_arc, bool velocity_only, int hull_threshold,
                int tail_hull_threshold, int output_hull_threshold, double sagitta_tol, double base_capsule_tol,
-               double qhull_slack, double jitter_slack, const std::vector<double>& jitter)
+               double qhull_slack, double jitter_slack, const std::vector<double>& jitter, bool own_hull)
       : K_(make_config(limits, periodic, coupled_shoulder, radius, max_arc, velocity_only, hull_threshold,
                        tail_hull_threshold, output_hull_threshold, sagitta_tol, base_capsule_tol, qhull_slack,
-                       jitter_slack, jitter)) {}
+                       jitter_slack, jitter, own_hull)) {}
 
   // One prediction from a HumanEstimate (attributes p, pdot, position_error_bound,
   // velocity_error_bound) and the dimensions vector d (6,); returns 0 or a status.
@@ -522,7 +522,8 @@ class RagagliaCore {
                                     bool coupled_shoulder, const std::vector<double>& radius, double max_arc,
                                     bool velocity_only, int hull_threshold, int tail_hull_threshold,
                                     int output_hull_threshold, double sagitta_tol, double base_capsule_tol,
-                                    double qhull_slack, double jitter_slack, const std::vector<double>& jitter) {
+                                    double qhull_slack, double jitter_slack, const std::vector<double>& jitter,
+                                    bool own_hull) {
     if (limits.size() != 6 * kDof || periodic.size() != kDof || radius.size() != 6 || jitter.size() % 3 != 0)
       throw std::invalid_argument("RagagliaCore: limits (6, 12), periodic (12,), radius (6,), jitter (n, 3)");
     RagagliaConfig c;
@@ -547,6 +548,7 @@ class RagagliaCore {
     c.qhull_slack = qhull_slack;
     c.jitter_slack = jitter_slack;
     c.jitter = jitter;
+    c.own_hull = own_hull;
     return c;
   }
 
@@ -721,11 +723,11 @@ void bind_human(nb::module_& m) {
                            "Compiled Ragaglia et al. swept volumes (Algorithms 1-2) of one RagagliaParams; "
                            "built by safe_traj.human.occupancy.ragaglia.")
       .def(nb::init<const std::vector<double>&, const std::vector<int>&, bool, const std::vector<double>&, double,
-                    bool, int, int, int, double, double, double, double, const std::vector<double>&>(),
+                    bool, int, int, int, double, double, double, double, const std::vector<double>&, bool>(),
            nb::arg("limits"), nb::arg("periodic"), nb::arg("coupled_shoulder"), nb::arg("radius"), nb::arg("max_arc"),
            nb::arg("velocity_only"), nb::arg("hull_threshold"), nb::arg("tail_hull_threshold"),
            nb::arg("output_hull_threshold"), nb::arg("sagitta_tol"), nb::arg("base_capsule_tol"),
-           nb::arg("qhull_slack"), nb::arg("jitter_slack"), nb::arg("jitter"))
+           nb::arg("qhull_slack"), nb::arg("jitter_slack"), nb::arg("jitter"), nb::arg("own_hull") = true)
       .def("predict", &RagagliaCore::predict, nb::arg("estimate"), nb::arg("d"), nb::arg("t_a"), nb::arg("t_b"),
            "One prediction into the owned buffers; returns 0 or a status (1 non-finite, 2 interval, 3 hull, 4 "
            "unsupported input).")

@@ -48,6 +48,249 @@ struct RagagliaConfig {
   double sagitta_tol = 0.005, base_capsule_tol = 0.02;
   double qhull_slack = 1e-10, jitter_slack = 1e-10;  // QHULL_SLACK_M, QHULL_SLACK_M + 2 sqrt(3) JITTER_M
   std::vector<double> jitter;                          // JITTER_M * _JITTER, (n_jit, 3)
+  bool own_hull = true;  // the incremental hull below first; Qhull when it reports a near-degenerate test
+};
+
+// Exact 3-D convex hull of points in general position (incremental, Barber et al.'s beneath-beyond
+// step without merging), for the jittered copies hull_vertices hands to Qhull ("Qt Q0"). Every
+// orientation test is compared with a bound on its own floating-point error (normalised
+// distance to the face plane vs 1e-15 S (|e1||e2|/|n| + 1), S the largest coordinate): when a
+// point is that close to a face plane the answer is not certain and the caller falls back to
+// Qhull. Otherwise every decision is exact, so the vertex set is THE vertex set of the hull of
+// the jittered points -- the one Qhull returns for points in general position (tested). Buffers
+// are kept between calls (no allocation once they have grown).
+class IncrementalHull {
+ public:
+  // q (n, 3): marks the hull vertices in mark (size n); false = degenerate / uncertain (no result)
+  bool run(const double* q, int n, std::vector<char>& mark) {
+    mark.assign(n, 0);
+    if (n < 4) return false;
+    double S = 0.0;
+    for (int i = 0; i < 3 * n; ++i) S = std::max(S, std::fabs(q[i]));
+    S = std::max(S, 1e-300);
+    q_ = q;
+    S_ = S;
+    faces_.clear();
+    free_.clear();
+    // initial simplex: extreme x, farthest from it, farthest from that line, farthest from that plane
+    int i0 = 0;
+    for (int i = 1; i < n; ++i)
+      if (q[3 * i] < q[3 * i0]) i0 = i;
+    int i1 = -1;
+    double best = -1.0;
+    for (int i = 0; i < n; ++i) {
+      const double d = sq(q + 3 * i, q + 3 * i0);
+      if (d > best) best = d, i1 = i;
+    }
+    if (!(best > 1e-18 * S * S)) return false;
+    int i2 = -1;
+    best = -1.0;
+    double e[3];
+    sub(q + 3 * i1, q + 3 * i0, e);
+    for (int i = 0; i < n; ++i) {
+      double w[3], c[3];
+      sub(q + 3 * i, q + 3 * i0, w);
+      cross(e, w, c);
+      const double d = dot(c, c);
+      if (d > best) best = d, i2 = i;
+    }
+    if (!(best > 1e-18 * S * S * dot(e, e))) return false;
+    double nrm[3], f[3];
+    sub(q + 3 * i2, q + 3 * i0, f);
+    cross(e, f, nrm);
+    int i3 = -1;
+    best = -1.0;
+    for (int i = 0; i < n; ++i) {
+      double w[3];
+      sub(q + 3 * i, q + 3 * i0, w);
+      const double d = std::fabs(dot(nrm, w));
+      if (d > best) best = d, i3 = i;
+    }
+    if (!(best > 1e-9 * S * std::sqrt(dot(nrm, nrm)))) return false;
+    {
+      double w[3];
+      sub(q + 3 * i3, q + 3 * i0, w);
+      if (dot(nrm, w) > 0.0) std::swap(i1, i2);  // i3 below face (i0, i1, i2)
+    }
+    // faces: (i0,i1,i2), (i0,i3,i1), (i1,i3,i2), (i2,i3,i0) -- outward with i3 below the first
+    const int F0 = add_face(i0, i1, i2), F1 = add_face(i0, i3, i1), F2 = add_face(i1, i3, i2), F3 = add_face(i2, i3, i0);
+    if (F0 < 0 || F1 < 0 || F2 < 0 || F3 < 0) return false;
+    link_all();
+    stamp_.assign(faces_.size(), -1);
+    start_.assign(n, -1);
+    end_.assign(n, -1);
+    nxt_.assign(n, -1);
+    head_.assign(faces_.size(), -1);
+    far_.assign(faces_.size(), -1);
+    fard_.assign(faces_.size(), 0.0);
+    work_.clear();
+    // Quickhull (Barber et al. 1996): every point in the outside set of one face it is above
+    const int init[4] = {F0, F1, F2, F3};
+    for (int p = 0; p < n; ++p) {
+      if (p == i0 || p == i1 || p == i2 || p == i3) continue;
+      if (!assign(p, init, 4)) return false;
+    }
+    for (int f : init)
+      if (head_[f] >= 0) work_.push_back(f);
+    while (!work_.empty()) {
+      const int seed = work_.back();
+      if (!faces_[seed].alive || head_[seed] < 0) {
+        work_.pop_back();
+        continue;
+      }
+      const int p = far_[seed];  // the farthest point above a face is a vertex of the hull
+      const double* x = q + 3 * p;
+      // visible region (connected): flood fill from the seed
+      vis_.clear();
+      stack_.clear();
+      stack_.push_back(seed);
+      stamp_[seed] = 2 * p + 1;
+      while (!stack_.empty()) {
+        const int fi = stack_.back();
+        stack_.pop_back();
+        vis_.push_back(fi);
+        for (int k = 0; k < 3; ++k) {
+          const int g = faces_[fi].nb[k];
+          if (stamp_[g] == 2 * p + 1 || stamp_[g] == 2 * p) continue;
+          const double d = dist(faces_[g], x);
+          if (std::fabs(d) <= faces_[g].tol) return false;
+          if (d > 0.0) {
+            stamp_[g] = 2 * p + 1;
+            stack_.push_back(g);
+          } else {
+            stamp_[g] = 2 * p;
+          }
+        }
+      }
+      // horizon edges -> new faces (a, b, p)
+      newf_.clear();
+      for (int fi : vis_) {
+        for (int k = 0; k < 3; ++k) {
+          const int g = faces_[fi].nb[k];
+          if (stamp_[g] == 2 * p + 1) continue;
+          const int a = faces_[fi].v[k], b = faces_[fi].v[(k + 1) % 3];
+          const int h = add_face(a, b, p);
+          if (h < 0) return false;
+          faces_[h].nb[0] = g;
+          Face& G = faces_[g];
+          for (int j = 0; j < 3; ++j)
+            if (G.nb[j] == fi) G.nb[j] = h;
+          start_[a] = h;
+          end_[b] = h;
+          newf_.push_back(h);
+        }
+      }
+      for (int h : newf_) {
+        Face& H = faces_[h];
+        H.nb[1] = start_[H.v[1]];
+        H.nb[2] = end_[H.v[0]];
+      }
+      // the visible faces' outside points go to the new faces (or are inside the new hull)
+      for (int fi : vis_) {
+        for (int r = head_[fi]; r >= 0;) {
+          const int nx = nxt_[r];
+          if (r != p && !assign(r, newf_.data(), static_cast<int>(newf_.size()))) return false;
+          r = nx;
+        }
+        head_[fi] = -1;
+        faces_[fi].alive = false;
+        free_.push_back(fi);
+      }
+      for (int h : newf_)
+        if (head_[h] >= 0) work_.push_back(h);
+    }
+    for (const Face& F : faces_)
+      if (F.alive)
+        for (int k = 0; k < 3; ++k) mark[F.v[k]] = 1;
+    return true;
+  }
+
+ private:
+  struct Face {
+    int v[3];
+    int nb[3];
+    double n[3];
+    double off, inv, tol;
+    bool alive;
+  };
+  static double dot(const double* a, const double* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+  static void sub(const double* a, const double* b, double* o) {
+    o[0] = a[0] - b[0], o[1] = a[1] - b[1], o[2] = a[2] - b[2];
+  }
+  static void cross(const double* a, const double* b, double* o) {
+    o[0] = a[1] * b[2] - a[2] * b[1];
+    o[1] = a[2] * b[0] - a[0] * b[2];
+    o[2] = a[0] * b[1] - a[1] * b[0];
+  }
+  static double sq(const double* a, const double* b) {
+    const double x = a[0] - b[0], y = a[1] - b[1], z = a[2] - b[2];
+    return x * x + y * y + z * z;
+  }
+  // normalised signed distance of x above the face plane (m)
+  static double dist(const Face& F, const double* x) { return (dot(F.n, x) - F.off) * F.inv; }
+  int add_face(int a, int b, int c) {
+    int id;
+    if (!free_.empty()) {
+      id = free_.back();
+      free_.pop_back();
+    } else {
+      id = static_cast<int>(faces_.size());
+      faces_.emplace_back();
+    }
+    if (head_.size() < faces_.size()) {
+      head_.resize(faces_.size(), -1);
+      far_.resize(faces_.size(), -1);
+      fard_.resize(faces_.size(), 0.0);
+      stamp_.resize(faces_.size(), -1);
+    }
+    head_[id] = -1;
+    far_[id] = -1;
+    if (static_cast<size_t>(id) < stamp_.size()) stamp_[id] = -1;
+    Face& F = faces_[id];
+    F.v[0] = a, F.v[1] = b, F.v[2] = c;
+    F.nb[0] = F.nb[1] = F.nb[2] = -1;
+    double e1[3], e2[3];
+    sub(q_ + 3 * b, q_ + 3 * a, e1);
+    sub(q_ + 3 * c, q_ + 3 * a, e2);
+    cross(e1, e2, F.n);
+    const double nn = std::sqrt(dot(F.n, F.n));
+    if (!(nn > 0.0)) return -1;
+    F.off = dot(F.n, q_ + 3 * a);
+    F.inv = 1.0 / nn;
+    F.tol = 1e-15 * S_ * (std::sqrt(dot(e1, e1) * dot(e2, e2)) / nn + 1.0);
+    F.alive = true;
+    return id;
+  }
+  // puts point r in the outside set of the first face of fs it is above; false when uncertain
+  bool assign(int r, const int* fs, int nf) {
+    const double* x = q_ + 3 * r;
+    for (int i = 0; i < nf; ++i) {
+      const int f = fs[i];
+      const double d = dist(faces_[f], x);
+      if (std::fabs(d) <= faces_[f].tol) return false;
+      if (d > 0.0) {
+        nxt_[r] = head_[f];
+        head_[f] = r;
+        if (far_[f] < 0 || d > fard_[f]) far_[f] = r, fard_[f] = d;
+        return true;
+      }
+    }
+    return true;  // below every face: inside
+  }
+  void link_all() {  // neighbours of the initial four faces by matching reversed edges
+    for (int f = 0; f < 4; ++f)
+      for (int k = 0; k < 3; ++k) {
+        const int a = faces_[f].v[k], b = faces_[f].v[(k + 1) % 3];
+        for (int g = 0; g < 4; ++g)
+          for (int j = 0; j < 3; ++j)
+            if (faces_[g].v[j] == b && faces_[g].v[(j + 1) % 3] == a) faces_[f].nb[k] = g;
+      }
+  }
+  const double* q_ = nullptr;
+  double S_ = 1.0;
+  std::vector<Face> faces_;
+  std::vector<int> free_, stamp_, start_, end_, vis_, stack_, newf_, nxt_, head_, far_, work_;
+  std::vector<double> fard_;
 };
 
 enum : int { kRagOk = 0, kRagNonFinite = 1, kRagBadInterval = 2, kRagHullFailed = 3, kRagUnsupported = 4 };
@@ -573,7 +816,7 @@ class RagagliaKernel {
       hbuf_.resize(3 * n);
       for (int i = 0; i < n; ++i)
         for (int c = 0; c < 3; ++c) hbuf_[3 * i + c] = (P[3 * i + c] - P[c]) + C_.jitter[3 * i + c];
-      if (qhull(n, "qhull i Qt Q0")) {
+      if ((C_.own_hull && ih_.run(hbuf_.data(), n, mark_)) || qhull(n, "qhull i Qt Q0")) {
         gather(P, n, out);
         return C_.jitter_slack;
       }
@@ -631,6 +874,7 @@ class RagagliaKernel {
 
   RagagliaConfig C_;
   FILE* errfile_ = nullptr;
+  IncrementalHull ih_;
   qhT qh_{};
   std::vector<double> A_, T_, T2_, W_, W2_, Y_, Y2_, P_, X_, V_, hv_, hbuf_, verts_, tmp_, base_, keys_;
   std::vector<double> sets_[kParts];

@@ -171,3 +171,18 @@ def test_zero_state_shapes() -> None:
     comp, ref = PAIRS["ragaglia"]
     for t_a, t_b in ((0.0, 0.0), (0.0, 0.377), (0.2, 0.2)):
         assert_same(comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b))
+
+
+def test_own_hull_equals_qhull_vertex_sets() -> None:
+    """The kernel's incremental hull returns exactly Qhull's vertex set of the same jittered copy."""
+    comp = PAIRS["ragaglia"][0]
+    own, qh = comp._make_core(own_hull=True), comp._make_core(own_hull=False)
+    rng = np.random.default_rng(5)
+    d = MODEL._d
+    for _ in range(150):
+        est = random_estimate(rng)
+        t_a, t_b = _interval(rng)
+        assert own.predict(est, d, t_a, t_b) == qh.predict(est, d, t_a, t_b)
+        (vo, oo, ro), (vq, oq, rq) = own.arrays(), qh.arrays()
+        assert oo == oq and ro == rq
+        np.testing.assert_array_equal(vo, vq)

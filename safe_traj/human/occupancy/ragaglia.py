@@ -95,6 +95,9 @@ except ImportError:  # pragma: no cover - depends on the build
 
 #: whether the compiled backend is importable (``safe_traj._core`` built with the Ragaglia kernel)
 COMPILED_AVAILABLE: bool = _RagagliaCore is not None
+#: the compiled kernel's hull: its own exact incremental hull of the jittered copy (falls back to
+#: Qhull "Qt Q0" when a test is within its floating-point error bound), else Qhull only
+OWN_HULL: bool = True
 #: SweptVolume objects can be filled in without re-running the validating constructor
 _FAST = not hasattr(SweptVolume, "__slots__")
 
@@ -241,8 +244,9 @@ class RagagliaPredictor:
             self.backend = "reference"
         self._core = self._make_core() if self.backend == "compiled" else None
 
-    def _make_core(self):
-        """The compiled kernel for these parameters (the same limits, radii and hull constants)."""
+    def _make_core(self, own_hull: bool | None = None):
+        """The compiled kernel for these parameters (the same limits, radii and hull constants);
+        ``own_hull``: see :data:`OWN_HULL` (default)."""
         prm = self.params
         a = prm.limits.arrays()
         lim = np.concatenate([a[k] for k in ("pos_min", "pos_max", "vel_min", "vel_max", "acc_min", "acc_max")])
@@ -251,7 +255,8 @@ class RagagliaPredictor:
             [prm.radius(part) for part in BODY_PARTS], float(prm.max_arc), bool(prm.velocity_only),
             int(prm.hull_threshold), int(prm.tail_hull_threshold), int(prm.output_hull_threshold),
             float(prm.sagitta_tol), float(prm.base_capsule_tol), _sweep.QHULL_SLACK_M,
-            _sweep.QHULL_SLACK_M + _sweep._JITTER_SLACK_M, (_sweep.JITTER_M * _sweep._JITTER).ravel().tolist())
+            _sweep.QHULL_SLACK_M + _sweep._JITTER_SLACK_M, (_sweep.JITTER_M * _sweep._JITTER).ravel().tolist(),
+            OWN_HULL if own_hull is None else bool(own_hull))
 
     def _groups(self, human_id: int) -> list[str]:
         g = self._group_cache.get(human_id)
