@@ -19,6 +19,7 @@
 #include "human/cartesian_occupancy.hpp"
 #include "human/human_model.hpp"
 #include "human/kalman.hpp"
+#include "human/joint_space.hpp"
 #include "human/ragaglia.hpp"
 
 namespace nb = nanobind;
@@ -417,6 +418,136 @@ class CartesianCore {
 
 // CE/BE terms over n ball pairs (inputs already broadcast and C-contiguous; outputs caller-owned).
 
+// A new read-only numpy array (K, 3) holding a copy of v (the volumes' one vertex array).
+nb::object readonly_vertex_array(const std::vector<double>& v) {
+  const size_t K = v.size() / 3;
+  double* data = new double[std::max<size_t>(3 * K, 3)];
+  std::memcpy(data, v.data(), 3 * K * sizeof(double));
+  nb::capsule owner(data, [](void* q) noexcept { delete[] static_cast<double*>(q); });
+  size_t shape[2] = {K, 3};
+  nb::object arr = nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<2>>(data, 2, shape, owner));
+  static PyObject* k_flags = PyUnicode_InternFromString("flags");
+  static PyObject* k_writeable = PyUnicode_InternFromString("writeable");
+  nb::object flags = nb::steal(PyObject_GetAttr(arr.ptr(), k_flags));
+  if (!flags.is_valid() || PyObject_SetAttr(flags.ptr(), k_writeable, Py_False)) throw nb::python_error();
+  return arr;
+}
+
+// n SweptVolume objects (views of one read-only copy of v, offsets (n + 1,), radii (n,)) filled
+// in without the validating constructor: the kernels' output is finite, (k, 3), merged.
+nb::list kernel_volumes(nb::handle sv_type, const std::vector<double>& v, const long* offs, const double* radii,
+                        int n, nb::list parts, nb::handle model, nb::list groups) {
+  if (nb::len(parts) != size_t(n) || nb::len(groups) != size_t(n))
+    throw std::invalid_argument("volumes: one part and group per volume");
+  nb::object base = readonly_vertex_array(v);
+  PyTypeObject* tp = reinterpret_cast<PyTypeObject*>(sv_type.ptr());
+  static PyObject* k_vertices = PyUnicode_InternFromString("vertices");
+  static PyObject* k_radius = PyUnicode_InternFromString("radius");
+  static PyObject* k_part = PyUnicode_InternFromString("part");
+  static PyObject* k_model = PyUnicode_InternFromString("model");
+  static PyObject* k_group = PyUnicode_InternFromString("group");
+  static PyObject* k_checked = PyUnicode_InternFromString("_checked");
+  PyObject* lst = PyList_New(n);
+  if (!lst) throw nb::python_error();
+  nb::list out = nb::steal<nb::list>(lst);
+  for (int i = 0; i < n; ++i) {
+    nb::object view = nb::steal(PySequence_GetSlice(base.ptr(), offs[i], offs[i + 1]));
+    if (!view.is_valid()) throw nb::python_error();
+    PyObject* o = tp->tp_alloc(tp, 0);
+    if (!o) throw nb::python_error();
+    nb::object obj = nb::steal(o);
+    nb::object r = nb::steal(PyFloat_FromDouble(radii[i]));
+    if (PyObject_GenericSetAttr(o, k_vertices, view.ptr()) || PyObject_GenericSetAttr(o, k_radius, r.ptr()) ||
+        PyObject_GenericSetAttr(o, k_part, PyList_GET_ITEM(parts.ptr(), i)) ||
+        PyObject_GenericSetAttr(o, k_model, model.ptr()) ||
+        PyObject_GenericSetAttr(o, k_group, PyList_GET_ITEM(groups.ptr(), i)) ||
+        PyObject_GenericSetAttr(o, k_checked, Py_True))
+      throw nb::python_error();
+    PyList_SET_ITEM(lst, i, obj.release().ptr());
+  }
+  return out;
+}
+
+// The estimate's p, pdot (12,), position/velocity error bounds (9,) and, with vel, its
+// point_velocities (9, 3); false when an attribute is not such a float64 buffer / scalar.
+bool read_estimate(nb::handle e, double* P, double* PD, double* DY, double* DV, double* VEL) {
+  static PyObject* k_p = PyUnicode_InternFromString("p");
+  static PyObject* k_pd = PyUnicode_InternFromString("pdot");
+  static PyObject* k_dy = PyUnicode_InternFromString("position_error_bound");
+  static PyObject* k_dv = PyUnicode_InternFromString("velocity_error_bound");
+  static PyObject* k_vel = PyUnicode_InternFromString("point_velocities");
+  nb::object p = nb::steal(PyObject_GetAttr(e.ptr(), k_p));
+  nb::object pd = nb::steal(PyObject_GetAttr(e.ptr(), k_pd));
+  nb::object dy = nb::steal(PyObject_GetAttr(e.ptr(), k_dy));
+  nb::object dv = nb::steal(PyObject_GetAttr(e.ptr(), k_dv));
+  nb::object vl = VEL ? nb::steal(PyObject_GetAttr(e.ptr(), k_vel)) : nb::none();
+  if (!p.is_valid() || !pd.is_valid() || !dy.is_valid() || !dv.is_valid() || !vl.is_valid()) {
+    PyErr_Clear();
+    return false;
+  }
+  long sy = 0, sv = 0;
+  if (read_doubles(p.ptr(), P, kDof, 0, 0) != kDof || read_doubles(pd.ptr(), PD, kDof, 0, 0) != kDof ||
+      (sy = read_bound(dy.ptr(), DY)) == 0 || (sv = read_bound(dv.ptr(), DV)) == 0)
+    return false;
+  if (VEL && read_doubles(vl.ptr(), VEL, 27, 9, 3) != 27) return false;
+  if (sy == 1)
+    for (int i = 1; i < kPoints; ++i) DY[i] = DY[0];
+  if (sv == 1)
+    for (int i = 1; i < kPoints; ++i) DV[i] = DV[0];
+  return true;
+}
+
+RagagliaConfig hull_config(double qhull_slack, double jitter_slack, const std::vector<double>& jitter, bool own_hull) {
+  if (jitter.size() % 3 != 0) throw std::invalid_argument("jitter (n, 3)");
+  RagagliaConfig c{};
+  c.qhull_slack = qhull_slack;
+  c.jitter_slack = jitter_slack;
+  c.jitter = jitter;
+  c.own_hull = own_hull;
+  return c;
+}
+
+// JointSpaceCore: the compiled JointSpacePredictor.predict (src/human/joint_space.hpp).
+class JointSpaceCore {
+ public:
+  JointSpaceCore(const std::vector<double>& joints, const std::vector<double>& scalars, int hull_threshold,
+                 double qhull_slack, double jitter_slack, const std::vector<double>& jitter, bool own_hull)
+      : K_(hull_config(qhull_slack, jitter_slack, jitter, own_hull), make_js(joints, scalars, hull_threshold)) {}
+
+  int predict(nb::handle e, In d, double ta, double tb) {
+    if (d.size() != 6) return kRagUnsupported;
+    double P[kDof], PD[kDof], DY[kPoints], DV[kPoints], VEL[27];
+    if (!read_estimate(e, P, PD, DY, DV, VEL)) return kRagUnsupported;
+    return K_.predict_js(P, PD, d.data(), VEL, DY, ta, tb);
+  }
+  int n_parts() const { return K_.n_parts(); }
+  nb::list volumes(nb::handle sv_type, nb::list parts, nb::handle model, nb::list groups) {
+    return kernel_volumes(sv_type, K_.verts(), K_.js_offsets(), K_.js_radii(), K_.n_out(), parts, model, groups);
+  }
+
+ private:
+  static JointSpaceConfig make_js(const std::vector<double>& joints, const std::vector<double>& sc, int hthr) {
+    if (joints.size() != 24 || sc.size() != 15)
+      throw std::invalid_argument("JointSpaceCore: joints (6, 4), scalars (15,)");
+    JointSpaceConfig c;
+    for (int j = 0; j < 4; ++j) {
+      c.pos_min[j] = joints[j];
+      c.pos_max[j] = joints[4 + j];
+      c.vel_min[j] = joints[8 + j];
+      c.vel_max[j] = joints[12 + j];
+      c.acc_min[j] = joints[16 + j];
+      c.acc_max[j] = joints[20 + j];
+    }
+    double* dst[15] = {&c.dq, &c.dv, &c.shoulder_dy, &c.shoulder_dv, &c.frame_angle, &c.frame_rate,
+                       &c.shoulder_acc_max, &c.frame_angular_acc_max, &c.arm_radius, &c.hand_radius,
+                       &c.head_radius, &c.thorax_radius, &c.max_arc, &c.sagitta_tol, &c.sagitta_rel};
+    for (int k = 0; k < 15; ++k) *dst[k] = sc[k];
+    c.hull_threshold = hthr;
+    return c;
+  }
+  JointSpaceKernel K_;
+};
+
 // RagagliaCore: the compiled RagagliaPredictor.predict (src/human/ragaglia.hpp) of one
 // RagagliaParams. Status codes, no exceptions, for bad input: the Python layer then runs the
 // reference, which raises the package's errors with their messages.
@@ -433,28 +564,9 @@ class RagagliaCore {
   // One prediction from a HumanEstimate (attributes p, pdot, position_error_bound,
   // velocity_error_bound) and the dimensions vector d (6,); returns 0 or a status.
   int predict(nb::handle e, In d, double ta, double tb) {
-    static PyObject* k_p = PyUnicode_InternFromString("p");
-    static PyObject* k_pd = PyUnicode_InternFromString("pdot");
-    static PyObject* k_dy = PyUnicode_InternFromString("position_error_bound");
-    static PyObject* k_dv = PyUnicode_InternFromString("velocity_error_bound");
     if (d.size() != 6) return kRagUnsupported;
-    nb::object p = nb::steal(PyObject_GetAttr(e.ptr(), k_p));
-    nb::object pd = nb::steal(PyObject_GetAttr(e.ptr(), k_pd));
-    nb::object dy = nb::steal(PyObject_GetAttr(e.ptr(), k_dy));
-    nb::object dv = nb::steal(PyObject_GetAttr(e.ptr(), k_dv));
-    if (!p.is_valid() || !pd.is_valid() || !dy.is_valid() || !dv.is_valid()) {
-      PyErr_Clear();
-      return kRagUnsupported;
-    }
     double P[kDof], PD[kDof], DY[kPoints], DV[kPoints];
-    long sy = 0, sv = 0;
-    if (read_doubles(p.ptr(), P, kDof, 0, 0) != kDof || read_doubles(pd.ptr(), PD, kDof, 0, 0) != kDof ||
-        (sy = read_bound(dy.ptr(), DY)) == 0 || (sv = read_bound(dv.ptr(), DV)) == 0)
-      return kRagUnsupported;
-    if (sy == 1)
-      for (int i = 1; i < kPoints; ++i) DY[i] = DY[0];
-    if (sv == 1)
-      for (int i = 1; i < kPoints; ++i) DV[i] = DV[0];
+    if (!read_estimate(e, P, PD, DY, DV, nullptr)) return kRagUnsupported;
     return K_.predict(P, PD, d.data(), DY, DV, ta, tb);
   }
 
@@ -477,37 +589,7 @@ class RagagliaCore {
 
   // The last prediction as six SweptVolume objects (views of one read-only vertex array).
   nb::list volumes(nb::handle sv_type, nb::list parts, nb::handle model, nb::list groups) {
-    const int n = RagagliaKernel::kParts;
-    if (nb::len(parts) != size_t(n) || nb::len(groups) != size_t(n))
-      throw std::invalid_argument("RagagliaCore.volumes: six parts and groups");
-    nb::object base = vertex_array();
-    const long* offs = K_.offsets();
-    PyTypeObject* tp = reinterpret_cast<PyTypeObject*>(sv_type.ptr());
-    static PyObject* k_vertices = PyUnicode_InternFromString("vertices");
-    static PyObject* k_radius = PyUnicode_InternFromString("radius");
-    static PyObject* k_part = PyUnicode_InternFromString("part");
-    static PyObject* k_model = PyUnicode_InternFromString("model");
-    static PyObject* k_group = PyUnicode_InternFromString("group");
-    static PyObject* k_checked = PyUnicode_InternFromString("_checked");
-    PyObject* lst = PyList_New(n);
-    if (!lst) throw nb::python_error();
-    nb::list out = nb::steal<nb::list>(lst);
-    for (int i = 0; i < n; ++i) {
-      nb::object view = nb::steal(PySequence_GetSlice(base.ptr(), offs[i], offs[i + 1]));
-      if (!view.is_valid()) throw nb::python_error();
-      PyObject* o = tp->tp_alloc(tp, 0);
-      if (!o) throw nb::python_error();
-      nb::object obj = nb::steal(o);
-      nb::object r = nb::steal(PyFloat_FromDouble(K_.radii()[i]));
-      if (PyObject_GenericSetAttr(o, k_vertices, view.ptr()) || PyObject_GenericSetAttr(o, k_radius, r.ptr()) ||
-          PyObject_GenericSetAttr(o, k_part, PyList_GET_ITEM(parts.ptr(), i)) ||
-          PyObject_GenericSetAttr(o, k_model, model.ptr()) ||
-          PyObject_GenericSetAttr(o, k_group, PyList_GET_ITEM(groups.ptr(), i)) ||
-          PyObject_GenericSetAttr(o, k_checked, Py_True))
-        throw nb::python_error();
-      PyList_SET_ITEM(lst, i, obj.release().ptr());
-    }
-    return out;
+    return kernel_volumes(sv_type, K_.verts(), K_.offsets(), K_.radii(), RagagliaKernel::kParts, parts, model, groups);
   }
 
   std::vector<double> joint_intervals(In p, In pd, double ta, double tb) {
@@ -552,20 +634,7 @@ class RagagliaCore {
     return c;
   }
 
-  nb::object vertex_array() {
-    const std::vector<double>& v = K_.verts();
-    const size_t K = v.size() / 3;
-    double* data = new double[std::max<size_t>(3 * K, 3)];
-    std::memcpy(data, v.data(), 3 * K * sizeof(double));
-    nb::capsule owner(data, [](void* q) noexcept { delete[] static_cast<double*>(q); });
-    size_t shape[2] = {K, 3};
-    nb::object arr = nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<2>>(data, 2, shape, owner));
-    static PyObject* k_flags = PyUnicode_InternFromString("flags");
-    static PyObject* k_writeable = PyUnicode_InternFromString("writeable");
-    nb::object flags = nb::steal(PyObject_GetAttr(arr.ptr(), k_flags));
-    if (!flags.is_valid() || PyObject_SetAttr(flags.ptr(), k_writeable, Py_False)) throw nb::python_error();
-    return arr;
-  }
+  nb::object vertex_array() { return readonly_vertex_array(K_.verts()); }
 
   RagagliaKernel K_;
 };
@@ -738,4 +807,16 @@ void bind_human(nb::module_& m) {
            nb::arg("groups"), "The last prediction as six SweptVolume objects.")
       .def("joint_intervals", &RagagliaCore::joint_intervals, nb::arg("p"), nb::arg("pdot"), nb::arg("t_a"),
            nb::arg("t_b"), "Algorithm 1 (or ref. [26]) intervals: lo (12) then hi (12).");
+  nb::class_<JointSpaceCore>(m, "JointSpaceCore",
+                             "Compiled Pereira & Althoff joint-space occupancy (III-C) of one JointSpaceParams; "
+                             "built by safe_traj.human.occupancy.joint_space.")
+      .def(nb::init<const std::vector<double>&, const std::vector<double>&, int, double, double,
+                    const std::vector<double>&, bool>(),
+           nb::arg("joints"), nb::arg("scalars"), nb::arg("hull_threshold"), nb::arg("qhull_slack"),
+           nb::arg("jitter_slack"), nb::arg("jitter"), nb::arg("own_hull") = true)
+      .def("predict", &JointSpaceCore::predict, nb::arg("estimate"), nb::arg("d"), nb::arg("t_a"), nb::arg("t_b"),
+           "One prediction into the owned buffers; returns 0 or a status (as RagagliaCore.predict).")
+      .def_prop_ro("n_parts", &JointSpaceCore::n_parts)
+      .def("volumes", &JointSpaceCore::volumes, nb::arg("sv_type"), nb::arg("parts"), nb::arg("model"),
+           nb::arg("groups"), "The last prediction as SweptVolume objects (6 or 8).");
 }

@@ -329,6 +329,9 @@ class RagagliaKernel {
     for (int i = 0; i < 9; ++i)
       if (!std::isfinite(err[i]) || !std::isfinite(verr[i])) return kRagNonFinite;
     if (C_.base_capsule_tol <= 0.0) return kRagUnsupported;  // exact polygon: 2-D hull path, reference only
+    arc_ = C_.max_arc;
+    sag_ = C_.sagitta_tol;
+    hthr_ = C_.hull_threshold;
     double lo[kDof], hi[kDof];
     joint_intervals(p, pd, ta, tb, lo, hi);
     double dlo[kDof], dhi[kDof];
@@ -519,7 +522,9 @@ class RagagliaKernel {
       }
   }
 
- private:
+ protected:
+  double arc_ = M_PI / 4, sag_ = 0.0;  // max_arc, sagitta_tol of the sweep being built
+  int hthr_ = 400;                      // hull_threshold of the arm chain being built
   static double extreme(double q0, double v0, double t, double acc, double vel_limit) {
     const double sign = acc < 0.0 ? -1.0 : 1.0;
     const double a = std::fabs(acc);
@@ -697,12 +702,12 @@ class RagagliaKernel {
       add(lo, 1.0);
       return 0.0;
     }
-    const int n_tri = std::max(1, static_cast<int>(std::ceil(std::fabs(span) / C_.max_arc - 1e-12)));
+    const int n_tri = std::max(1, static_cast<int>(std::ceil(std::fabs(span) / arc_ - 1e-12)));
     int m = 0;
-    if (C_.sagitta_tol > 0.0)
-      m = r_max <= C_.sagitta_tol
+    if (sag_ > 0.0)
+      m = r_max <= sag_
               ? 1
-              : std::max(1, static_cast<int>(std::ceil(0.5 * span / std::acos(1.0 - C_.sagitta_tol / r_max) - 1e-12)));
+              : std::max(1, static_cast<int>(std::ceil(0.5 * span / std::acos(1.0 - sag_ / r_max) - 1e-12)));
     if (0 < m && m <= 2 * n_tri) {
       const double h = 0.5 * span / m;
       for (int k = 0; k <= m; ++k) add(lo + 2.0 * h * k, 1.0);
@@ -744,7 +749,7 @@ class RagagliaKernel {
     for (int l = 0; l < L; ++l)
       for (int i = 0; i < nw; ++i) apply(&A_[9 * l], &W_[3 * i], &W2_[3 * (l * nw + i)]);
     W_.swap(W2_);
-    if (static_cast<int>(W_.size() / 3) > C_.hull_threshold) {
+    if (static_cast<int>(W_.size() / 3) > hthr_) {
       const double hs = hull(W_, W2_);
       if (hs < 0.0) return false;
       W_.swap(W2_);
@@ -784,7 +789,7 @@ class RagagliaKernel {
       Y_.swap(Y2_);
       ne *= L;
       const int nwr = static_cast<int>(Y_.size() / 3) - ne;
-      if (nwr > C_.hull_threshold) {
+      if (nwr > hthr_) {
         W_.assign(Y_.begin() + 3 * ne, Y_.end());
         const double hs = hull(W_, W2_);
         if (hs < 0.0) return false;
@@ -794,6 +799,31 @@ class RagagliaKernel {
       }
     }
     return true;
+  }
+
+  // ragaglia.arm_chain(wrist=False): the elbow only, into Y_ (levels chosen for the elbow)
+  void elbow_chain(const double* sh, const double* el, const double* ax, const double* dlo, const double* dhi,
+                   double& s_el) {
+    Y_.assign({el[0] - sh[0], el[1] - sh[1], el[2] - sh[2]});
+    s_el = 0.0;
+    for (int k = 1; k >= 0; --k) {
+      const double* u = ax + 3 * k;
+      const int ny = static_cast<int>(Y_.size() / 3);
+      double rr = -INFINITY;
+      for (int i = 0; i < ny; ++i) {
+        const double* y = &Y_[3 * i];
+        const double d = y[0] * u[0] + y[1] * u[1] + y[2] * u[2];
+        rr = std::max(rr, (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]) - d * d);
+      }
+      const double re = std::sqrt(std::max(rr, 0.0));
+      const double f = levels(u, dlo[k], dhi[k], re);
+      s_el += re * f;
+      const int L = static_cast<int>(A_.size() / 9);
+      Y2_.resize(static_cast<size_t>(3) * L * ny);
+      for (int l = 0; l < L; ++l)
+        for (int i = 0; i < ny; ++i) apply(&A_[9 * l], &Y_[3 * i], &Y2_[3 * (l * ny + i)]);
+      Y_.swap(Y2_);
+    }
   }
 
   // sweep.hull_vertices(P, jitter=True) for > 4 points: vertices into out (index order); slack or -1
@@ -879,7 +909,7 @@ class RagagliaKernel {
   std::vector<double> A_, T_, T2_, W_, W2_, Y_, Y2_, P_, X_, V_, hv_, hbuf_, verts_, tmp_, base_, keys_;
   std::vector<double> sets_[kParts];
   std::vector<char> mark_;
-  long off_out_[kParts + 1]{};
+  long off_out_[9]{};  // up to 8 volumes (the joint-space kernel's)
   double radii_[kParts]{};
 };
 

@@ -1,4 +1,5 @@
-"""The compiled Ragaglia kernel (src/human/ragaglia.hpp) against the numpy reference oracle.
+"""The compiled Ragaglia and joint-space kernels (src/human/ragaglia.hpp, joint_space.hpp)
+against the numpy reference oracles.
 
 Independent check of the *sets*: for every volume, the support function
 ``h(d) = max_v d.v + r`` in 200 random unit directions (a convex set ``conv(V) (+) B(r)`` is
@@ -20,6 +21,7 @@ import pytest
 from safe_traj.errors import InputError
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.model import N_DOF, HumanDimensions, HumanModel
+from safe_traj.human.occupancy.joint_space import JointSpaceParams, JointSpacePredictor
 from safe_traj.human.occupancy.ragaglia import COMPILED_AVAILABLE, RagagliaParams, RagagliaPredictor
 from safe_traj.human.state import HumanEstimate
 
@@ -186,3 +188,47 @@ def test_own_hull_equals_qhull_vertex_sets() -> None:
         (vo, oo, ro), (vq, oq, rq) = own.arrays(), qh.arrays()
         assert oo == oq and ro == rq
         np.testing.assert_array_equal(vo, vq)
+
+
+JS = (JointSpacePredictor(backend="compiled"), JointSpacePredictor(backend="reference"))
+
+
+@pytest.mark.parametrize("prm,n,seed", [(None, 200, 11), (JointSpaceParams(hand_radius=0.0, sagitta_tol=0.0), 40, 12),
+                                        (JointSpaceParams(hull_threshold=30, sagitta_rel=0.0), 40, 13)])
+def test_js_compiled_equals_reference_random(prm: JointSpaceParams | None, n: int, seed: int) -> None:
+    comp, ref = JS if prm is None else (JointSpacePredictor(prm, backend="compiled"),
+                                        JointSpacePredictor(prm, backend="reference"))
+    assert comp._core is not None and ref._core is None
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        est = random_estimate(rng, human_id=i % 2)
+        t_a, t_b = _interval(rng)
+        assert_same(comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b))
+
+
+def test_js_errors_pickle_default() -> None:
+    comp = JS[0]
+    assert JointSpacePredictor().backend == "compiled"
+    est = random_estimate(np.random.default_rng(14))
+    with pytest.raises(InputError):
+        comp.predict(est, 0.3, 0.2)
+    again = pickle.loads(pickle.dumps(comp))
+    assert again._core is not None
+    assert_same(again.predict(est, 0.0, 0.377), JS[1].predict(est, 0.0, 0.377))
+
+
+@pytest.mark.skipif(not DATA.exists(), reason="../shared/data/hrc-mocap not present")
+def test_js_compiled_equals_reference_recorded() -> None:
+    from safe_traj.analysis.conformance import joint_estimate, median_dimensions
+    from safe_traj.human.estimation_offline import filter_recording
+    from safe_traj.human.recordings import find_recordings, read_recording
+
+    rec = read_recording(find_recordings([DATA])[0])
+    track = filter_recording(rec)
+    usable = np.flatnonzero(track.frame_usable())
+    model = HumanModel(median_dimensions(track, track.frame_usable()))
+    comp, ref = JS
+    for k in usable[:: max(1, usable.size // 40)]:
+        est = joint_estimate(track, int(k), model)
+        for t_a, t_b in ((0.0, 0.377), (0.1, 0.108)):
+            assert_same(comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b))

@@ -56,6 +56,35 @@ from safe_traj.human.occupancy.ragaglia import arm_chain
 from safe_traj.geometry.sweep import DEFAULT_MAX_ARC, SweptSet
 from safe_traj.human.reachability.joint import pereira_intervals
 from safe_traj.human.state import HumanEstimate
+from safe_traj.geometry import sweep as _sweep
+
+try:  # the compiled extension is optional at import time (a source tree without a build)
+    from safe_traj._core import JointSpaceCore as _JointSpaceCore
+except ImportError:  # pragma: no cover - depends on the build
+    _JointSpaceCore = None
+
+#: backends of :class:`JointSpacePredictor`: the C++ kernel (``src/human/joint_space.hpp``) and
+#: this module's numpy code, its reference oracle
+BACKENDS: tuple[str, ...] = ("compiled", "reference")
+#: whether the compiled backend is importable
+COMPILED_AVAILABLE: bool = _JointSpaceCore is not None
+_FAST = not hasattr(SweptVolume, "__slots__")
+
+
+def default_backend() -> str:
+    """``"compiled"`` when ``safe_traj._core`` is built, else ``"reference"``."""
+    return "compiled" if COMPILED_AVAILABLE else "reference"
+
+
+def _resolve_backend(backend: str | None) -> str:
+    if backend is None:
+        return default_backend()
+    if backend not in BACKENDS:
+        raise ConfigurationError(f"unknown joint-space occupancy backend {backend!r} (compiled, reference)")
+    if backend == "compiled" and not COMPILED_AVAILABLE:
+        raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package: "
+                                 "pip install -e .)")
+    return backend
 
 
 def _default_joint(i: int) -> DofBounds:
@@ -147,13 +176,60 @@ _ARMS = (
 
 
 class JointSpacePredictor:
-    """``Γ_JS`` of Pereira & Althoff III-C over ``[t_a, t_b]`` (module docstring)."""
+    """``Γ_JS`` of Pereira & Althoff III-C over ``[t_a, t_b]`` (module docstring).
+
+    ``backend``: ``"compiled"`` (the C++ kernel of ``safe_traj._core``, ``src/human/joint_space.hpp``:
+    the same operations in the same order, the hulls of :mod:`.ragaglia`'s kernel), ``"reference"``
+    (this numpy code, the oracle) or None (compiled when built). Input the kernel does not take (bad
+    interval, non-finite state, other error-bound shapes, a set no hull accepts) goes to the
+    reference, which validates and raises (``tests/human/test_ragaglia_compiled.py``).
+    """
 
     name = "js"
 
-    def __init__(self, params: JointSpaceParams | None = None) -> None:
+    def __init__(self, params: JointSpaceParams | None = None, backend: str | None = None) -> None:
         self.params = params if params is not None else JointSpaceParams.default()
         self._models: dict[HumanDimensions, HumanModel] = {}
+        self.backend = _resolve_backend(backend)
+        self._group_cache: dict[int, list[str]] = {}
+        self._core = self._make_core() if self.backend == "compiled" else None
+
+    def __getstate__(self) -> dict:
+        """Pickle without the compiled kernel (rebuilt on unpickling) and the model cache
+        (HumanModel does not pickle; rebuilt on demand)."""
+        state = self.__dict__.copy()
+        state.pop("_core", None)
+        state["_group_cache"] = {}
+        state["_models"] = {}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.backend == "compiled" and not COMPILED_AVAILABLE:  # pragma: no cover - unbuilt receiver
+            self.backend = "reference"
+        self._core = self._make_core() if self.backend == "compiled" else None
+
+    def _make_core(self, own_hull: bool = True):
+        prm = self.params
+        a = prm.joint_arrays()
+        joints = np.concatenate([a[k] for k in ("pos_min", "pos_max", "vel_min", "vel_max", "acc_min", "acc_max")])
+        scalars = [prm.joint_position_uncertainty, prm.joint_velocity_uncertainty, prm.shoulder_position_uncertainty,
+                   prm.shoulder_velocity_uncertainty, prm.frame_angle_uncertainty, prm.frame_rate_uncertainty,
+                   prm.shoulder_acc_max, prm.frame_angular_acc_max, prm.arm_radius, prm.hand_radius,
+                   prm.head_radius, prm.thorax_radius, prm.max_arc, prm.sagitta_tol, prm.sagitta_rel]
+        return _JointSpaceCore(joints.tolist(), [float(x) for x in scalars], int(prm.hull_threshold),
+                               _sweep.QHULL_SLACK_M, _sweep.QHULL_SLACK_M + _sweep._JITTER_SLACK_M,
+                               (_sweep.JITTER_M * _sweep._JITTER).ravel().tolist(), bool(own_hull))
+
+    def _parts(self) -> list[str]:
+        arms = ["upper_arm", "forearm"] + (["hand"] if self.params.hand_radius > 0.0 else [])
+        return ["head", "thorax"] + [f"{s}_{a}" for s in ("r", "l") for a in arms]
+
+    def _groups(self, human_id: int) -> list[str]:
+        g = self._group_cache.get(human_id)
+        if g is None:
+            g = self._group_cache[human_id] = [group_name(human_id, part) for part in self._parts()]
+        return g
 
     def _model(self, dims: HumanDimensions) -> HumanModel:
         m = self._models.get(dims)
@@ -196,6 +272,16 @@ class JointSpacePredictor:
                 + r_max * (prm.frame_angle_uncertainty + prm.frame_rate_uncertainty * t_b))
 
     def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
+        """Volumes ``head, thorax`` and per arm ``upper_arm, forearm[, hand]`` over ``[t_a, t_b]``."""
+        core = self._core
+        if core is not None and _FAST:
+            if core.predict(estimate, self._model(estimate.dimensions)._d, t_a, t_b) == 0:
+                hid = int(estimate.human_id)
+                return core.volumes(SweptVolume, self._parts(), self.name, self._groups(hid))
+        return self._predict_reference(estimate, t_a, t_b)
+
+    def _predict_reference(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
+        """:meth:`predict` in numpy (the reference oracle)."""
         t_a, t_b = check_interval(t_a, t_b)
         prm = self.params
         p, pd = estimate.p, estimate.pdot
