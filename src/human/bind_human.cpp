@@ -504,6 +504,7 @@ RagagliaConfig hull_config(double qhull_slack, double jitter_slack, const std::v
   c.jitter_slack = jitter_slack;
   c.jitter = jitter;
   c.own_hull = own_hull;
+  c.dedup_hull = true;
   return c;
 }
 
@@ -521,6 +522,7 @@ class JointSpaceCore {
     return K_.predict_js(P, PD, d.data(), VEL, DY, ta, tb);
   }
   int n_parts() const { return K_.n_parts(); }
+  std::vector<long> hull_stats() const { return std::vector<long>(K_.hull_stats(), K_.hull_stats() + 15); }
   nb::list volumes(nb::handle sv_type, nb::list parts, nb::handle model, nb::list groups) {
     return kernel_volumes(sv_type, K_.verts(), K_.js_offsets(), K_.js_radii(), K_.n_out(), parts, model, groups);
   }
@@ -591,6 +593,8 @@ class RagagliaCore {
   nb::list volumes(nb::handle sv_type, nb::list parts, nb::handle model, nb::list groups) {
     return kernel_volumes(sv_type, K_.verts(), K_.offsets(), K_.radii(), RagagliaKernel::kParts, parts, model, groups);
   }
+
+  std::vector<long> hull_stats() const { return std::vector<long>(K_.hull_stats(), K_.hull_stats() + 15); }
 
   std::vector<double> joint_intervals(In p, In pd, double ta, double tb) {
     if (p.size() != kDof || pd.size() != kDof) throw std::invalid_argument("joint_intervals: p, pd (12,)");
@@ -805,6 +809,8 @@ void bind_human(nb::module_& m) {
       .def("arrays", &RagagliaCore::arrays, "(vertices (K, 3) read-only copy, offsets (7,), radii (6,)) of the last call")
       .def("volumes", &RagagliaCore::volumes, nb::arg("sv_type"), nb::arg("parts"), nb::arg("model"),
            nb::arg("groups"), "The last prediction as six SweptVolume objects.")
+      .def_prop_ro("hull_stats", &RagagliaCore::hull_stats,
+                   "hull calls: own hull exact, own hull uncertain (Qhull used), Qhull refused the jittered copy")
       .def("joint_intervals", &RagagliaCore::joint_intervals, nb::arg("p"), nb::arg("pdot"), nb::arg("t_a"),
            nb::arg("t_b"), "Algorithm 1 (or ref. [26]) intervals: lo (12) then hi (12).");
   nb::class_<JointSpaceCore>(m, "JointSpaceCore",
@@ -817,6 +823,8 @@ void bind_human(nb::module_& m) {
       .def("predict", &JointSpaceCore::predict, nb::arg("estimate"), nb::arg("d"), nb::arg("t_a"), nb::arg("t_b"),
            "One prediction into the owned buffers; returns 0 or a status (as RagagliaCore.predict).")
       .def_prop_ro("n_parts", &JointSpaceCore::n_parts)
+      .def_prop_ro("hull_stats", &JointSpaceCore::hull_stats,
+                   "hull calls: own hull exact, own hull uncertain (Qhull used), Qhull refused the jittered copy")
       .def("volumes", &JointSpaceCore::volumes, nb::arg("sv_type"), nb::arg("parts"), nb::arg("model"),
            nb::arg("groups"), "The last prediction as SweptVolume objects (6 or 8).");
 }

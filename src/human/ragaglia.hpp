@@ -49,6 +49,10 @@ struct RagagliaConfig {
   double qhull_slack = 1e-10, jitter_slack = 1e-10;  // QHULL_SLACK_M, QHULL_SLACK_M + 2 sqrt(3) JITTER_M
   std::vector<double> jitter;                          // JITTER_M * _JITTER, (n_jit, 3)
   bool own_hull = true;  // the incremental hull below first; Qhull when it reports a near-degenerate test
+  // when the own hull is uncertain, retry it on one point per 1e-12 m cell before Qhull (see
+  // run_unique): faster on sets with repeated points, but its vertex set may differ from Qhull's
+  // on coplanar points, and so may the reference's later hull-threshold decisions (js only)
+  bool dedup_hull = false;
 };
 
 // Exact 3-D convex hull of points in general position (incremental, Barber et al.'s beneath-beyond
@@ -62,9 +66,11 @@ struct RagagliaConfig {
 class IncrementalHull {
  public:
   // q (n, 3): marks the hull vertices in mark (size n); false = degenerate / uncertain (no result)
+  int fail_ = 0;  // why the last run gave up (debugging / tests)
   bool run(const double* q, int n, std::vector<char>& mark) {
+    fail_ = 0;
     mark.assign(n, 0);
-    if (n < 4) return false;
+    if (n < 4) { fail_ = 1; return false; }
     double S = 0.0;
     for (int i = 0; i < 3 * n; ++i) S = std::max(S, std::fabs(q[i]));
     S = std::max(S, 1e-300);
@@ -82,7 +88,7 @@ class IncrementalHull {
       const double d = sq(q + 3 * i, q + 3 * i0);
       if (d > best) best = d, i1 = i;
     }
-    if (!(best > 1e-18 * S * S)) return false;
+    if (!(best > 1e-18 * S * S)) { fail_ = 2; return false; }
     int i2 = -1;
     best = -1.0;
     double e[3];
@@ -94,7 +100,7 @@ class IncrementalHull {
       const double d = dot(c, c);
       if (d > best) best = d, i2 = i;
     }
-    if (!(best > 1e-18 * S * S * dot(e, e))) return false;
+    if (!(best > 1e-18 * S * S * dot(e, e))) { fail_ = 3; return false; }
     double nrm[3], f[3];
     sub(q + 3 * i2, q + 3 * i0, f);
     cross(e, f, nrm);
@@ -106,7 +112,7 @@ class IncrementalHull {
       const double d = std::fabs(dot(nrm, w));
       if (d > best) best = d, i3 = i;
     }
-    if (!(best > 1e-9 * S * std::sqrt(dot(nrm, nrm)))) return false;
+    if (!(best > 1e-9 * S * std::sqrt(dot(nrm, nrm)))) { fail_ = 4; return false; }
     {
       double w[3];
       sub(q + 3 * i3, q + 3 * i0, w);
@@ -114,7 +120,7 @@ class IncrementalHull {
     }
     // faces: (i0,i1,i2), (i0,i3,i1), (i1,i3,i2), (i2,i3,i0) -- outward with i3 below the first
     const int F0 = add_face(i0, i1, i2), F1 = add_face(i0, i3, i1), F2 = add_face(i1, i3, i2), F3 = add_face(i2, i3, i0);
-    if (F0 < 0 || F1 < 0 || F2 < 0 || F3 < 0) return false;
+    if (F0 < 0 || F1 < 0 || F2 < 0 || F3 < 0) { fail_ = 5; return false; }
     link_all();
     stamp_.assign(faces_.size(), -1);
     start_.assign(n, -1);
@@ -128,7 +134,7 @@ class IncrementalHull {
     const int init[4] = {F0, F1, F2, F3};
     for (int p = 0; p < n; ++p) {
       if (p == i0 || p == i1 || p == i2 || p == i3) continue;
-      if (!assign(p, init, 4)) return false;
+      if (!assign(p, init, 4)) { fail_ = 6; return false; }
     }
     for (int f : init)
       if (head_[f] >= 0) work_.push_back(f);
@@ -153,7 +159,7 @@ class IncrementalHull {
           const int g = faces_[fi].nb[k];
           if (stamp_[g] == 2 * p + 1 || stamp_[g] == 2 * p) continue;
           const double d = dist(faces_[g], x);
-          if (std::fabs(d) <= faces_[g].tol) return false;
+          if (std::fabs(d) <= faces_[g].tol) { fail_ = 7; return false; }
           if (d > 0.0) {
             stamp_[g] = 2 * p + 1;
             stack_.push_back(g);
@@ -170,7 +176,7 @@ class IncrementalHull {
           if (stamp_[g] == 2 * p + 1) continue;
           const int a = faces_[fi].v[k], b = faces_[fi].v[(k + 1) % 3];
           const int h = add_face(a, b, p);
-          if (h < 0) return false;
+          if (h < 0) { fail_ = 8; return false; }
           faces_[h].nb[0] = g;
           Face& G = faces_[g];
           for (int j = 0; j < 3; ++j)
@@ -189,7 +195,7 @@ class IncrementalHull {
       for (int fi : vis_) {
         for (int r = head_[fi]; r >= 0;) {
           const int nx = nxt_[r];
-          if (r != p && !assign(r, newf_.data(), static_cast<int>(newf_.size()))) return false;
+          if (r != p && !assign(r, newf_.data(), static_cast<int>(newf_.size()))) { fail_ = 9; return false; }
           r = nx;
         }
         head_[fi] = -1;
@@ -267,7 +273,7 @@ class IncrementalHull {
     for (int i = 0; i < nf; ++i) {
       const int f = fs[i];
       const double d = dist(faces_[f], x);
-      if (std::fabs(d) <= faces_[f].tol) return false;
+      if (std::fabs(d) <= faces_[f].tol) { fail_ = 10; return false; }
       if (d > 0.0) {
         nxt_[r] = head_[f];
         head_[f] = r;
@@ -475,6 +481,8 @@ class RagagliaKernel {
   }
 
   const std::vector<double>& verts() const { return verts_; }
+  // hull calls so far: own hull exact, own hull uncertain (-> Qhull), Qhull refused (-> "Qt" / failure)
+  const long* hull_stats() const { return stats_; }
   const long* offsets() const { return off_out_; }
   const double* radii() const { return radii_; }
 
@@ -846,17 +854,63 @@ class RagagliaKernel {
       hbuf_.resize(3 * n);
       for (int i = 0; i < n; ++i)
         for (int c = 0; c < 3; ++c) hbuf_[3 * i + c] = (P[3 * i + c] - P[c]) + C_.jitter[3 * i + c];
-      if ((C_.own_hull && ih_.run(hbuf_.data(), n, mark_)) || qhull(n, "qhull i Qt Q0")) {
+      bool own = C_.own_hull && ih_.run(hbuf_.data(), n, mark_);
+      if (!own && C_.own_hull && C_.dedup_hull) own = run_unique(P, n);
+      ++stats_[own ? 0 : 1];
+      if (!own && C_.own_hull) ++stats_[3 + std::min(ih_.fail_, 11)];
+      if (own || qhull(n, "qhull i Qt Q0")) {
         gather(P, n, out);
         return C_.jitter_slack;
       }
     }
+    ++stats_[2];
     hbuf_.assign(P.begin(), P.end());
     if (qhull(n, "qhull i Qt")) {
       gather(P, n, out);
       return C_.qhull_slack;
     }
     return -1.0;
+  }
+  // The own hull on the jittered copies of one point per 1e-12 m grid cell of P only. Repeated
+  // points (a point on a sweep axis kept by two sweeps, the same point reached by two level-map
+  // products up to rounding, ~1e-16 m apart) make slivers of jitter size that no rounding bound
+  // can decide. A dropped point is within sqrt(3) 1e-12 m of the kept first point of its cell,
+  // so the result stays inside the slack returned (its QHULL_SLACK_M = 1e-10 m part budgets
+  // Qhull's precision, which the exact hull does not need).
+  bool run_unique(const std::vector<double>& P, int n) {
+    keys_.resize(3 * n);
+    for (int i = 0; i < 3 * n; ++i) keys_[i] = std::nearbyint(P[i] * 1e12);
+    order_.resize(n);
+    for (int i = 0; i < n; ++i) order_[i] = i;
+    const double* p = keys_.data();
+    std::sort(order_.begin(), order_.end(), [p](int a, int b) {
+      const double* x = p + 3 * a;
+      const double* y = p + 3 * b;
+      if (x[0] != y[0]) return x[0] < y[0];
+      if (x[1] != y[1]) return x[1] < y[1];
+      if (x[2] != y[2]) return x[2] < y[2];
+      return a < b;
+    });
+    keep_.clear();
+    for (int k = 0; k < n; ++k) {
+      const int i = order_[k];
+      if (k > 0) {
+        const int j = order_[k - 1];
+        if (p[3 * i] == p[3 * j] && p[3 * i + 1] == p[3 * j + 1] && p[3 * i + 2] == p[3 * j + 2]) continue;
+      }
+      keep_.push_back(i);
+    }
+    if (static_cast<int>(keep_.size()) == n) return false;  // no duplicates: nothing to gain
+    std::sort(keep_.begin(), keep_.end());
+    const int m = static_cast<int>(keep_.size());
+    ubuf_.resize(3 * m);
+    for (int k = 0; k < m; ++k)
+      for (int c = 0; c < 3; ++c) ubuf_[3 * k + c] = hbuf_[3 * keep_[k] + c];
+    if (!ih_.run(ubuf_.data(), m, umark_)) return false;
+    mark_.assign(n, 0);
+    for (int k = 0; k < m; ++k) mark_[keep_[k]] = umark_[k];
+    ++stats_[14];
+    return true;
   }
   void gather(const std::vector<double>& P, int n, std::vector<double>& out) const {
     for (int i = 0; i < n; ++i)
@@ -908,8 +962,11 @@ class RagagliaKernel {
   qhT qh_{};
   std::vector<double> A_, T_, T2_, W_, W2_, Y_, Y2_, P_, X_, V_, hv_, hbuf_, verts_, tmp_, base_, keys_;
   std::vector<double> sets_[kParts];
-  std::vector<char> mark_;
-  long off_out_[9]{};  // up to 8 volumes (the joint-space kernel's)
+  std::vector<char> mark_, umark_;
+  std::vector<int> order_, keep_;
+  std::vector<double> ubuf_;
+  long off_out_[9]{};
+  long stats_[15]{};  // up to 8 volumes (the joint-space kernel's)
   double radii_[kParts]{};
 };
 
