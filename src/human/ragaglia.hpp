@@ -25,6 +25,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <vector>
 
@@ -854,8 +855,13 @@ class RagagliaKernel {
       hbuf_.resize(3 * n);
       for (int i = 0; i < n; ++i)
         for (int c = 0; c < 3; ++c) hbuf_[3 * i + c] = (P[3 * i + c] - P[c]) + C_.jitter[3 * i + c];
-      bool own = C_.own_hull && ih_.run(hbuf_.data(), n, mark_);
-      if (!own && C_.own_hull && C_.dedup_hull) own = run_unique(P, n);
+      bool own = false;
+      if (C_.own_hull && C_.dedup_hull) {
+        const int r = run_unique(P, n);  // 1 done, 0 uncertain, -1 no repeated points
+        own = r > 0 || (r < 0 && ih_.run(hbuf_.data(), n, mark_));
+      } else if (C_.own_hull) {
+        own = ih_.run(hbuf_.data(), n, mark_);
+      }
       ++stats_[own ? 0 : 1];
       if (!own && C_.own_hull) ++stats_[3 + std::min(ih_.fail_, 11)];
       if (own || qhull(n, "qhull i Qt Q0")) {
@@ -877,40 +883,47 @@ class RagagliaKernel {
   // can decide. A dropped point is within sqrt(3) 1e-12 m of the kept first point of its cell,
   // so the result stays inside the slack returned (its QHULL_SLACK_M = 1e-10 m part budgets
   // Qhull's precision, which the exact hull does not need).
-  bool run_unique(const std::vector<double>& P, int n) {
+  int run_unique(const std::vector<double>& P, int n) {
     keys_.resize(3 * n);
     for (int i = 0; i < 3 * n; ++i) keys_[i] = std::nearbyint(P[i] * 1e12);
-    order_.resize(n);
-    for (int i = 0; i < n; ++i) order_[i] = i;
-    const double* p = keys_.data();
-    std::sort(order_.begin(), order_.end(), [p](int a, int b) {
-      const double* x = p + 3 * a;
-      const double* y = p + 3 * b;
-      if (x[0] != y[0]) return x[0] < y[0];
-      if (x[1] != y[1]) return x[1] < y[1];
-      if (x[2] != y[2]) return x[2] < y[2];
-      return a < b;
-    });
+    // first point of each cell, in index order (open addressing, table reused between calls)
+    size_t cap = 16;
+    while (cap < 2 * static_cast<size_t>(n)) cap <<= 1;
+    table_.assign(cap, -1);
     keep_.clear();
-    for (int k = 0; k < n; ++k) {
-      const int i = order_[k];
-      if (k > 0) {
-        const int j = order_[k - 1];
-        if (p[3 * i] == p[3 * j] && p[3 * i + 1] == p[3 * j + 1] && p[3 * i + 2] == p[3 * j + 2]) continue;
+    const double* p = keys_.data();
+    for (int i = 0; i < n; ++i) {
+      const double* x = p + 3 * i;
+      uint64_t h = 1469598103934665603ull;
+      for (int c = 0; c < 3; ++c) {
+        int64_t v = static_cast<int64_t>(x[c]);
+        h = (h ^ static_cast<uint64_t>(v)) * 1099511628211ull;
+        h ^= h >> 29;
       }
+      size_t slot = static_cast<size_t>(h) & (cap - 1);
+      bool dup = false;
+      while (table_[slot] >= 0) {
+        const double* y = p + 3 * table_[slot];
+        if (x[0] == y[0] && x[1] == y[1] && x[2] == y[2]) {
+          dup = true;
+          break;
+        }
+        slot = (slot + 1) & (cap - 1);
+      }
+      if (dup) continue;
+      table_[slot] = i;
       keep_.push_back(i);
     }
-    if (static_cast<int>(keep_.size()) == n) return false;  // no duplicates: nothing to gain
-    std::sort(keep_.begin(), keep_.end());
+    if (static_cast<int>(keep_.size()) == n) return -1;  // no repeated points
     const int m = static_cast<int>(keep_.size());
     ubuf_.resize(3 * m);
     for (int k = 0; k < m; ++k)
       for (int c = 0; c < 3; ++c) ubuf_[3 * k + c] = hbuf_[3 * keep_[k] + c];
-    if (!ih_.run(ubuf_.data(), m, umark_)) return false;
+    if (!ih_.run(ubuf_.data(), m, umark_)) return 0;
     mark_.assign(n, 0);
     for (int k = 0; k < m; ++k) mark_[keep_[k]] = umark_[k];
     ++stats_[14];
-    return true;
+    return 1;
   }
   void gather(const std::vector<double>& P, int n, std::vector<double>& out) const {
     for (int i = 0; i < n; ++i)
@@ -963,7 +976,7 @@ class RagagliaKernel {
   std::vector<double> A_, T_, T2_, W_, W2_, Y_, Y2_, P_, X_, V_, hv_, hbuf_, verts_, tmp_, base_, keys_;
   std::vector<double> sets_[kParts];
   std::vector<char> mark_, umark_;
-  std::vector<int> order_, keep_;
+  std::vector<int> order_, keep_, table_;
   std::vector<double> ubuf_;
   long off_out_[9]{};
   long stats_[15]{};  // up to 8 volumes (the joint-space kernel's)
