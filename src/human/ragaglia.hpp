@@ -27,6 +27,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <vector>
 
 extern "C" {
@@ -56,12 +57,12 @@ struct RagagliaConfig {
   bool dedup_hull = false;
 };
 
-// Exact 3-D convex hull of points in general position (incremental, Barber et al.'s beneath-beyond
-// step without merging), for the jittered copies hull_vertices hands to Qhull ("Qt Q0"). Every
-// orientation test is compared with a bound on its own floating-point error (normalised
-// distance to the face plane vs 1e-15 S (|e1||e2|/|n| + 1), S the largest coordinate): when a
-// point is that close to a face plane the answer is not certain and the caller falls back to
-// Qhull. Otherwise every decision is exact, so the vertex set is THE vertex set of the hull of
+// Exact 3-D convex hull of points in general position (Quickhull, Barber et al. 1996, without
+// merging), for the jittered copies hull_vertices hands to Qhull ("Qt Q0"). Every orientation
+// test n.x - off (n = e1 x e2 of the face) is compared with a bound on its own floating-point
+// error, 1e-15 S (|e1|^2 + |e2|^2) (S the largest coordinate; >= 2x the usual bound
+// ~4 eps S (|e1||e2| + |n|)): when a point is that close to a face plane the answer is not
+// certain and the caller falls back to Qhull. Otherwise every decision is exact, so the vertex set is THE vertex set of the hull of
 // the jittered points -- the one Qhull returns for points in general position (tested). Buffers
 // are kept between calls (no allocation once they have grown).
 class IncrementalHull {
@@ -217,7 +218,7 @@ class IncrementalHull {
     int v[3];
     int nb[3];
     double n[3];
-    double off, inv, tol;
+    double off, tol;
     bool alive;
   };
   static double dot(const double* a, const double* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
@@ -233,8 +234,8 @@ class IncrementalHull {
     const double x = a[0] - b[0], y = a[1] - b[1], z = a[2] - b[2];
     return x * x + y * y + z * z;
   }
-  // normalised signed distance of x above the face plane (m)
-  static double dist(const Face& F, const double* x) { return (dot(F.n, x) - F.off) * F.inv; }
+  // signed distance of x above the face plane times |n| (same order for the points of one face)
+  static double dist(const Face& F, const double* x) { return dot(F.n, x) - F.off; }
   int add_face(int a, int b, int c) {
     int id;
     if (!free_.empty()) {
@@ -260,11 +261,11 @@ class IncrementalHull {
     sub(q_ + 3 * b, q_ + 3 * a, e1);
     sub(q_ + 3 * c, q_ + 3 * a, e2);
     cross(e1, e2, F.n);
-    const double nn = std::sqrt(dot(F.n, F.n));
-    if (!(nn > 0.0)) return -1;
+    if (!(dot(F.n, F.n) > 0.0)) return -1;
     F.off = dot(F.n, q_ + 3 * a);
-    F.inv = 1.0 / nn;
-    F.tol = 1e-15 * S_ * (std::sqrt(dot(e1, e1) * dot(e2, e2)) / nn + 1.0);
+    // bound on the rounding error of n.x - off (n unnormalised): 1e-15 S (|e1||e2| + |n|) <=
+    // 1e-15 S (|e1|^2 + |e2|^2) since |n| <= |e1||e2| <= (|e1|^2 + |e2|^2) / 2
+    F.tol = 1e-15 * S_ * (dot(e1, e1) + dot(e2, e2));
     F.alive = true;
     return id;
   }
@@ -894,13 +895,7 @@ class RagagliaKernel {
     const double* p = keys_.data();
     for (int i = 0; i < n; ++i) {
       const double* x = p + 3 * i;
-      uint64_t h = 1469598103934665603ull;
-      for (int c = 0; c < 3; ++c) {
-        int64_t v = static_cast<int64_t>(x[c]);
-        h = (h ^ static_cast<uint64_t>(v)) * 1099511628211ull;
-        h ^= h >> 29;
-      }
-      size_t slot = static_cast<size_t>(h) & (cap - 1);
+      size_t slot = cell_hash(x) & (cap - 1);
       bool dup = false;
       while (table_[slot] >= 0) {
         const double* y = p + 3 * table_[slot];
@@ -957,16 +952,39 @@ class RagagliaKernel {
   // earlier one's (first occurrence kept, order kept); appends to out
   void merge_into(const std::vector<double>& V, std::vector<double>& out) {
     const int n = static_cast<int>(V.size() / 3);
-    const size_t base = out.size();
     keys_.resize(3 * n);
     for (int i = 0; i < 3 * n; ++i) keys_[i] = std::nearbyint(V[i] / 1e-9);
+    size_t cap = 16;
+    while (cap < 2 * static_cast<size_t>(n)) cap <<= 1;
+    table_.assign(cap, -1);
+    const double* p = keys_.data();
     for (int i = 0; i < n; ++i) {
+      const double* x = p + 3 * i;
+      size_t slot = cell_hash(x) & (cap - 1);
       bool dup = false;
-      for (int j = 0; j < i && !dup; ++j)
-        dup = keys_[3 * i] == keys_[3 * j] && keys_[3 * i + 1] == keys_[3 * j + 1] && keys_[3 * i + 2] == keys_[3 * j + 2];
-      if (!dup) out.insert(out.end(), V.begin() + 3 * i, V.begin() + 3 * i + 3);
+      while (table_[slot] >= 0) {
+        const double* y = p + 3 * table_[slot];
+        if (x[0] == y[0] && x[1] == y[1] && x[2] == y[2]) {
+          dup = true;
+          break;
+        }
+        slot = (slot + 1) & (cap - 1);
+      }
+      if (dup) continue;
+      table_[slot] = i;
+      out.insert(out.end(), V.begin() + 3 * i, V.begin() + 3 * i + 3);
     }
-    (void)base;
+  }
+  static size_t cell_hash(const double* x) {
+    uint64_t h = 1469598103934665603ull;
+    for (int c = 0; c < 3; ++c) {
+      const double v = x[c] == 0.0 ? 0.0 : x[c];  // -0 and +0: the same cell
+      uint64_t b;
+      std::memcpy(&b, &v, 8);
+      h = (h ^ b) * 1099511628211ull;
+      h ^= h >> 29;
+    }
+    return static_cast<size_t>(h);
   }
 
   RagagliaConfig C_;
