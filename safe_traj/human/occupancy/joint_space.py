@@ -32,6 +32,16 @@ CPU time): [0, 0.377] s 48 -> ~5 ms median, 2901 -> ~640 vertices per human; [0,
 3.5 -> ~2.5 ms, 189 vertices (unchanged). Command: ``safe-traj bench occupancy --json FILE``
 (``js_single_ms``, interval [0, 0.377]).
 
+Backends (``JointSpacePredictor(params, backend=...)``, default ``"compiled"`` when built): the
+C++ kernel ``src/human/joint_space.hpp`` (same steps and order, the sweeps and exact hull of the
+Ragaglia kernel) measured 0.56-0.75 ms median thread CPU on the same frames and machine
+(reference 4.7-4.9 ms). Its hull first keeps one point per 1e-12 m cell (these sweeps repeat
+points up to rounding, which no rounding bound can order): a dropped point is within
+sqrt(3) 1e-12 m of a kept one, inside the hull slack's 1e-10 m precision budget. Where such a
+point lies on a hull face, which copy Qhull would have kept changes the vertex set, and the
+reference's later hull-threshold decisions with it: radii then differ by a few hull slacks
+(<= 5e-9 m, tested), the sets' support functions within 1e-9 m + that.
+
 Conservative if: each arm joint independently respects its position, velocity and acceleration
 bounds; the true initial joint state is within ``δq, δq̇`` of the estimate; the shoulder (neck)
 point accelerates at most ``shoulder_acc_max``; the torso frame's angular acceleration is at

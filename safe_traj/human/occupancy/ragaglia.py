@@ -43,14 +43,27 @@ Implementation (what makes it fast, each step exact or a proven enlargement):
 - one Qhull call per volume with more than ``output_hull_threshold`` points, on a jittered copy
   without facet merging (:func:`~.sweep.hull_vertices`, proven slack < 1 nm).
 
-Measured cost (``ragaglia`` on [0, 0.377] s, 200 Kalman-filtered frames of the HRC Vicon data,
-shared 2-core machine at load ~2.5, interleaved with the previous implementation): median
-1.5 ms (p99 3.9 ms) vs 2.4 ms (p99 8.0 ms) before, 194 vertices per human (195 before);
-``ragaglia_pos`` 5.7 -> ~2.5x faster, 865 -> 737 vertices. Breakdown: Qhull ~1/3, building the six
+Backends (``RagagliaPredictor(params, backend=...)``, default ``"compiled"`` when
+``safe_traj._core`` is built): the C++ kernel ``src/human/ragaglia.hpp`` runs the same steps in
+the same order (FK, Algorithm 1, walking polygon, level maps, arm chains, tail, base offsets,
+radii incl. both error terms) in one call into buffers it owns, and builds the six
+:class:`SweptVolume` in C++ (one read-only vertex array, views; coincident vertices merged by the
+constructor's rule). Its hull is an exact Quickhull of the same jittered copy
+:func:`~safe_traj.geometry.sweep.hull_vertices` hands to Qhull, deciding every orientation
+against a bound on its own rounding error; when a point is within that bound of a face plane
+it calls Qhull's C library with the same options ("Qt Q0", then "Qt"), and when Qhull refuses
+too the Python reference runs (its SVD path for flat sets). Returned slacks are the reference's
+constants, so the radii agree within 1e-12 m and the vertex sets are identical (tested on
+random and recorded estimates, ``tests/human/test_ragaglia_compiled.py``). Input the kernel does
+not take (bad interval, non-finite state, other error-bound shapes, ``base_capsule_tol = 0``) goes
+to the reference, which raises the package's errors.
+
+Measured cost (``safe-traj bench occupancy --json F``, key ``ragaglia_single_ms``, [0, 0.377] s,
+100 Kalman-filtered frames of the HRC Vicon data, thread CPU time, shared 2-core machine at load
+7-16): compiled median 0.08-0.09 ms, p99 0.54-0.69 ms; reference 1.4-1.9 ms, p99 3.3-4.0 ms
+(under ``reference`` in the same JSON). The p99 comes from frames whose sweeps reach ~2,400
+points before the output hull. The numpy path: Qhull ~1/3, building the six
 :class:`SweptVolume` ~1/8, arm chains ~1/5, Algorithm 1 with the coupled shoulder clip ~1/12.
-The issue's 0.5 ms target is NOT met in numpy/scipy: four Qhull calls and six volume
-constructions alone cost ~0.3 ms. Command: ``safe-traj bench occupancy --json FILE``
-(``ragaglia_single_ms``) or a loop over ``RagagliaPredictor().predict(est, 0.0, 0.377)``.
 
 Conservative if (each assumption is the caller's to guarantee): every DOF's velocity and
 acceleration stay within its own bounds independently (Alg. 1), the walking speeds/rates within
