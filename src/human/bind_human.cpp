@@ -827,4 +827,16 @@ void bind_human(nb::module_& m) {
                    "hull calls: own hull exact, own hull uncertain (Qhull used), Qhull refused the jittered copy")
       .def("volumes", &JointSpaceCore::volumes, nb::arg("sv_type"), nb::arg("parts"), nb::arg("model"),
            nb::arg("groups"), "The last prediction as SweptVolume objects (6 or 8).");
+  nb::class_<HullDistance>(m, "HullDistance",
+                           "max distance of points to the hull of a vertex set (growth metric), within 1e-9 m")
+      .def(nb::init<std::vector<double>>(), nb::arg("jitter"))
+      .def(
+          "max_distance",
+          [](HullDistance& h, In pts, In V) {
+            if (pts.size() % 3 != 0 || V.size() % 3 != 0) return -1.0;
+            return h.max_distance(pts.data(), static_cast<int>(pts.size() / 3), V.data(),
+                                  static_cast<int>(V.size() / 3));
+          },
+          nb::arg("points"), nb::arg("vertices"),
+          "max_i d(points_i, conv(vertices)) (m), or -1 when the compiled hull cannot take the set");
 }

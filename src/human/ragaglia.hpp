@@ -213,6 +213,13 @@ class IncrementalHull {
     return true;
   }
 
+  // the triangles of the last successful run (vertex indices, outward orientation)
+  template <class Fn>
+  void for_each_face(Fn fn) const {
+    for (const Face& F : faces_)
+      if (F.alive) fn(F.v[0], F.v[1], F.v[2]);
+  }
+
  private:
   struct Face {
     int v[3];
@@ -999,6 +1006,102 @@ class RagagliaKernel {
   long off_out_[9]{};
   long stats_[15]{};  // up to 8 volumes (the joint-space kernel's)
   double radii_[kParts]{};
+};
+
+// Ericson's closest point on triangle (a, b, c) to p (Real-Time Collision Detection 5.1.5):
+// the squared distance.
+inline double point_triangle_dist2(const double* p, const double* a, const double* b, const double* c) {
+  double ab[3], ac[3], ap[3], bp[3], cp[3], q[3];
+  for (int k = 0; k < 3; ++k) {
+    ab[k] = b[k] - a[k], ac[k] = c[k] - a[k], ap[k] = p[k] - a[k], bp[k] = p[k] - b[k], cp[k] = p[k] - c[k];
+  }
+  auto dot3 = [](const double* x, const double* y) { return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]; };
+  auto d2 = [&](const double* x) {
+    const double u = p[0] - x[0], v = p[1] - x[1], w = p[2] - x[2];
+    return u * u + v * v + w * w;
+  };
+  const double d1 = dot3(ab, ap), d2_ = dot3(ac, ap);
+  if (d1 <= 0.0 && d2_ <= 0.0) return d2(a);
+  const double d3 = dot3(ab, bp), d4 = dot3(ac, bp);
+  if (d3 >= 0.0 && d4 <= d3) return d2(b);
+  const double vc = d1 * d4 - d3 * d2_;
+  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
+    const double v = d1 / (d1 - d3);
+    for (int k = 0; k < 3; ++k) q[k] = a[k] + v * ab[k];
+    return d2(q);
+  }
+  const double d5 = dot3(ab, cp), d6 = dot3(ac, cp);
+  if (d6 >= 0.0 && d5 <= d6) return d2(c);
+  const double vb = d5 * d2_ - d1 * d6;
+  if (vb <= 0.0 && d2_ >= 0.0 && d6 <= 0.0) {
+    const double w = d2_ / (d2_ - d6);
+    for (int k = 0; k < 3; ++k) q[k] = a[k] + w * ac[k];
+    return d2(q);
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    for (int k = 0; k < 3; ++k) q[k] = b[k] + w * (c[k] - b[k]);
+    return d2(q);
+  }
+  const double den = 1.0 / (va + vb + vc);
+  const double v = vb * den, w = vc * den;
+  for (int k = 0; k < 3; ++k) q[k] = a[k] + ab[k] * v + ac[k] * w;
+  return d2(q);
+}
+
+// max over the points of their distance (m) to conv(V) (0 inside), for the growth metric of
+// safe_traj.human.occupancy.growth: the hull of V's copy moved by the hull jitter (exact Quickhull
+// above), so every distance is within 2 sqrt(3) JITTER_M (< 1e-9 m) of the exact one. Returns
+// -1 when the hull cannot be built (fewer than 4 points, flat or uncertain sets: the caller uses
+// its exact numpy path).
+class HullDistance {
+ public:
+  explicit HullDistance(std::vector<double> jitter) : jit_(std::move(jitter)) {}
+  double max_distance(const double* pts, int m, const double* V, int n) {
+    if (n < 4 || n > static_cast<int>(jit_.size() / 3)) return -1.0;
+    q_.resize(3 * n);
+    for (int i = 0; i < n; ++i)
+      for (int c = 0; c < 3; ++c) q_[3 * i + c] = (V[3 * i + c] - V[c]) + jit_[3 * i + c];
+    if (!ih_.run(q_.data(), n, mark_)) return -1.0;
+    tri_.clear();
+    ih_.for_each_face([&](int a, int b, int c) {
+      const double* A = &q_[3 * a];
+      const double* B = &q_[3 * b];
+      const double* C = &q_[3 * c];
+      double e1[3], e2[3], nn[3];
+      for (int k = 0; k < 3; ++k) e1[k] = B[k] - A[k], e2[k] = C[k] - A[k];
+      nn[0] = e1[1] * e2[2] - e1[2] * e2[1];
+      nn[1] = e1[2] * e2[0] - e1[0] * e2[2];
+      nn[2] = e1[0] * e2[1] - e1[1] * e2[0];
+      const double len = std::sqrt(nn[0] * nn[0] + nn[1] * nn[1] + nn[2] * nn[2]);
+      tri_.insert(tri_.end(), {A[0], A[1], A[2], B[0], B[1], B[2], C[0], C[1], C[2], nn[0] / len, nn[1] / len,
+                               nn[2] / len, (nn[0] * A[0] + nn[1] * A[1] + nn[2] * A[2]) / len});
+    });
+    const size_t T = tri_.size() / 13;
+    double best = 0.0;
+    for (int i = 0; i < m; ++i) {
+      const double x[3] = {pts[3 * i] - V[0], pts[3 * i + 1] - V[1], pts[3 * i + 2] - V[2]};
+      bool inside = true;
+      for (size_t t = 0; t < T && inside; ++t) {
+        const double* f = &tri_[13 * t];
+        inside = f[9] * x[0] + f[10] * x[1] + f[11] * x[2] - f[12] <= 1e-12;
+      }
+      if (inside) continue;
+      double d2 = INFINITY;
+      for (size_t t = 0; t < T; ++t) {
+        const double* f = &tri_[13 * t];
+        d2 = std::min(d2, point_triangle_dist2(x, f, f + 3, f + 6));
+      }
+      best = std::max(best, std::sqrt(d2));
+    }
+    return best;
+  }
+
+ private:
+  std::vector<double> jit_, q_, tri_;
+  std::vector<char> mark_;
+  IncrementalHull ih_;
 };
 
 }  // namespace human

@@ -269,6 +269,31 @@ def test_js_compiled_equals_reference_recorded() -> None:
             assert_same(comp.predict(est, t_a, t_b), ref.predict(est, t_a, t_b), exact=comp.name != "js")
 
 
+def test_compiled_growth_distance() -> None:
+    """The growth metric's compiled max distance equals the exact numpy one within 1e-9 m."""
+    from safe_traj.geometry.exact import point_hull_distance
+    from safe_traj.human.occupancy import growth
+
+    assert growth._HD is not None
+    rng = np.random.default_rng(21)
+    comp = PAIRS["ragaglia"][0]
+    n = 0
+    for _ in range(30):
+        est = random_estimate(rng)
+        a, b = comp.predict(est, 0.0, 0.3), comp.predict(est, 0.05, 0.4)
+        for x, y in zip(b, a):
+            c = growth._HD.max_distance(x.vertices, y.vertices)
+            r = float(np.max(point_hull_distance(x.vertices, y.vertices)))
+            if c >= 0.0:
+                n += 1
+                assert abs(c - r) <= 1e-9, (x.label, c, r)
+    for _ in range(100):
+        V, P = rng.normal(size=(int(rng.integers(4, 40)), 3)), 1.5 * rng.normal(size=(20, 3))
+        c = growth._HD.max_distance(P, V)
+        assert c >= 0.0 and abs(c - float(np.max(point_hull_distance(P, V)))) <= 1e-9
+    assert n >= 150
+
+
 def test_vertex_sets_identical_almost_always() -> None:
     """Run last (file order): over every volume compared above (js included), at most 2 % have
     equal vertex counts but different vertex sets and at least 95 % radii within 1e-12 m."""

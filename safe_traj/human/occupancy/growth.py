@@ -20,10 +20,25 @@ import numpy as np
 from safe_traj.geometry.distance import point_hull_distance
 from safe_traj.geometry.volume import SweptVolume
 
+try:  # compiled max point-hull distance (src/human/ragaglia.hpp HullDistance), optional
+    from safe_traj._core import HullDistance as _HullDistance
+    from safe_traj.geometry import sweep as _sweep
+
+    _HD = _HullDistance((_sweep.JITTER_M * _sweep._JITTER).ravel().tolist())
+except ImportError:  # pragma: no cover - depends on the build
+    _HD = None
+
 
 def volume_growth(new: SweptVolume, old: SweptVolume) -> float:
-    """Largest distance (m) from a point of ``new`` to ``old`` (module docstring), >= 0."""
-    d = float(np.max(point_hull_distance(new.vertices, old.vertices)))
+    """Largest distance (m) from a point of ``new`` to ``old`` (module docstring), >= 0.
+
+    With ``safe_traj._core`` built the max distance comes from the compiled hull of ``old``'s
+    vertices moved by the hull jitter (within 2 sqrt(3) 2e-10 m < 1e-9 m of the exact value,
+    ~30x faster: it runs at every prediction of the loop); sets it does not take (fewer than 4
+    vertices, flat) use the exact numpy path."""
+    d = _HD.max_distance(new.vertices, old.vertices) if _HD is not None else -1.0
+    if d < 0.0:
+        d = float(np.max(point_hull_distance(new.vertices, old.vertices)))
     return max(0.0, d + float(new.radius) - float(old.radius))
 
 
