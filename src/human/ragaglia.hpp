@@ -1052,12 +1052,19 @@ inline double point_triangle_dist2(const double* p, const double* a, const doubl
 
 // max over the points of their distance (m) to conv(V) (0 inside), for the growth metric of
 // safe_traj.human.occupancy.growth: the hull of V's copy moved by the hull jitter (exact Quickhull
-// above), so every distance is within 2 sqrt(3) JITTER_M (< 1e-9 m) of the exact one. Returns
+// above), points within 2 sqrt(3) JITTER_M of it counted inside, so every distance is within
+// 2 sqrt(3) JITTER_M (< 1e-9 m) of the exact one. Returns
 // -1 when the hull cannot be built (fewer than 4 points, flat or uncertain sets: the caller uses
 // its exact numpy path).
 class HullDistance {
  public:
-  explicit HullDistance(std::vector<double> jitter) : jit_(std::move(jitter)) {}
+  explicit HullDistance(std::vector<double> jitter) : jit_(std::move(jitter)) {
+    double m = 0.0;
+    for (double x : jit_) m = std::max(m, std::fabs(x));
+    // every vertex is within sqrt(3) m of the moved hull: such points count as inside (a set's
+    // growth over itself is 0), as the reference's 1e-12 m tolerance does for its exact hull
+    inside_tol_ = 2.0 * std::sqrt(3.0) * m + 1e-12;
+  }
   double max_distance(const double* pts, int m, const double* V, int n) {
     if (n < 4 || n > static_cast<int>(jit_.size() / 3)) return -1.0;
     q_.resize(3 * n);
@@ -1085,7 +1092,7 @@ class HullDistance {
       bool inside = true;
       for (size_t t = 0; t < T && inside; ++t) {
         const double* f = &tri_[13 * t];
-        inside = f[9] * x[0] + f[10] * x[1] + f[11] * x[2] - f[12] <= 1e-12;
+        inside = f[9] * x[0] + f[10] * x[1] + f[11] * x[2] - f[12] <= inside_tol_;
       }
       if (inside) continue;
       double d2 = INFINITY;
@@ -1102,6 +1109,7 @@ class HullDistance {
   std::vector<double> jit_, q_, tri_;
   std::vector<char> mark_;
   IncrementalHull ih_;
+  double inside_tol_ = 1e-12;
 };
 
 }  // namespace human
