@@ -838,5 +838,6 @@ void bind_human(nb::module_& m) {
                                   static_cast<int>(V.size() / 3));
           },
           nb::arg("points"), nb::arg("vertices"),
-          "max_i d(points_i, conv(vertices)) (m), or -1 when the compiled hull cannot take the set");
+          "max_i d(points_i, conv(vertices)) (m), or -1 when the compiled hull cannot take the set")
+      .def_prop_ro("qhull_calls", &HullDistance::qhull_calls, "sets handed to Qhull (own hull uncertain)");
 }

@@ -982,6 +982,7 @@ class RagagliaKernel {
       out.insert(out.end(), V.begin() + 3 * i, V.begin() + 3 * i + 3);
     }
   }
+ public:
   static size_t cell_hash(const double* x) {
     uint64_t h = 1469598103934665603ull;
     for (int c = 0; c < 3; ++c) {
@@ -993,6 +994,8 @@ class RagagliaKernel {
     }
     return static_cast<size_t>(h);
   }
+
+ protected:
 
   RagagliaConfig C_;
   FILE* errfile_ = nullptr;
@@ -1051,13 +1054,18 @@ inline double point_triangle_dist2(const double* p, const double* a, const doubl
 }
 
 // max over the points of their distance (m) to conv(V) (0 inside), for the growth metric of
-// safe_traj.human.occupancy.growth: the hull of V's copy moved by the hull jitter (exact Quickhull
-// above), points within 2 sqrt(3) JITTER_M of it counted inside, so every distance is within
-// 2 sqrt(3) JITTER_M (< 1e-9 m) of the exact one. Returns
+// safe_traj.human.occupancy.growth: the hull of V's copy (one vertex per 1e-12 m cell) moved by
+// the hull jitter (exact Quickhull above), points within 2 sqrt(3) JITTER_M of it counted inside,
+// so every distance is within 2 sqrt(3) JITTER_M + 2e-12 (< 1e-9 m) of the exact one. Returns
 // -1 when the hull cannot be built (fewer than 4 points, flat or uncertain sets: the caller uses
 // its exact numpy path).
 class HullDistance {
  public:
+  ~HullDistance() {
+    if (errfile_) std::fclose(errfile_);
+  }
+  HullDistance(const HullDistance&) = delete;
+  HullDistance& operator=(const HullDistance&) = delete;
   explicit HullDistance(std::vector<double> jitter) : jit_(std::move(jitter)) {
     double m = 0.0;
     for (double x : jit_) m = std::max(m, std::fabs(x));
@@ -1067,12 +1075,36 @@ class HullDistance {
   }
   double max_distance(const double* pts, int m, const double* V, int n) {
     if (n < 4 || n > static_cast<int>(jit_.size() / 3)) return -1.0;
-    q_.resize(3 * n);
-    for (int i = 0; i < n; ++i)
-      for (int c = 0; c < 3; ++c) q_[3 * i + c] = (V[3 * i + c] - V[c]) + jit_[3 * i + c];
-    if (!ih_.run(q_.data(), n, mark_)) return -1.0;
+    // one vertex per 1e-12 m cell (repeated vertices make undecidable slivers), then jitter
+    keys_.resize(3 * n);
+    for (int i = 0; i < 3 * n; ++i) keys_[i] = std::nearbyint(V[i] * 1e12);
+    size_t cap = 16;
+    while (cap < 2 * static_cast<size_t>(n)) cap <<= 1;
+    table_.assign(cap, -1);
+    q_.clear();
+    for (int i = 0; i < n; ++i) {
+      const double* x = &keys_[3 * i];
+      size_t slot = RagagliaKernel::cell_hash(x) & (cap - 1);
+      bool dup = false;
+      while (table_[slot] >= 0) {
+        const double* y = &keys_[3 * table_[slot]];
+        if (x[0] == y[0] && x[1] == y[1] && x[2] == y[2]) {
+          dup = true;
+          break;
+        }
+        slot = (slot + 1) & (cap - 1);
+      }
+      if (dup) continue;
+      table_[slot] = i;
+      for (int c = 0; c < 3; ++c) q_.push_back((V[3 * i + c] - V[c]) + jit_[3 * i + c]);
+    }
+    const int nu = static_cast<int>(q_.size() / 3);
+    if (nu < 4) return -1.0;
     tri_.clear();
-    ih_.for_each_face([&](int a, int b, int c) {
+    if (!ih_.run(q_.data(), nu, mark_)) {  // uncertain: Qhull's facets of the same moved copy
+      ++qhull_calls_;
+      if (!qhull_triangles(nu, "qhull Qt Q0") && !qhull_triangles(nu, "qhull Qt")) return -1.0;
+    } else ih_.for_each_face([&](int a, int b, int c) {
       const double* A = &q_[3 * a];
       const double* B = &q_[3 * b];
       const double* C = &q_[3 * c];
@@ -1086,6 +1118,7 @@ class HullDistance {
                                nn[2] / len, (nn[0] * A[0] + nn[1] * A[1] + nn[2] * A[2]) / len});
     });
     const size_t T = tri_.size() / 13;
+    if (T == 0) return -1.0;
     double best = 0.0;
     for (int i = 0; i < m; ++i) {
       const double x[3] = {pts[3 * i] - V[0], pts[3 * i + 1] - V[1], pts[3 * i + 2] - V[2]};
@@ -1106,7 +1139,49 @@ class HullDistance {
   }
 
  private:
-  std::vector<double> jit_, q_, tri_;
+ public:
+  long qhull_calls() const { return qhull_calls_; }
+
+ private:
+  // Qhull's triangulated facets of q_ (nu, 3) into tri_ (as the own hull's: a, b, c, unit normal,
+  // offset); false when Qhull refuses the set
+  bool qhull_triangles(int nu, const char* opts) {
+    qhT* qh = &qh_;
+    if (!errfile_) errfile_ = std::fopen("/dev/null", "w");
+    qh_zero(qh, errfile_);
+    char cmd[32];
+    std::snprintf(cmd, sizeof cmd, "%s", opts);
+    hbuf_.assign(q_.begin(), q_.end());
+    const int code = qh_new_qhull(qh, 3, nu, hbuf_.data(), False, cmd, nullptr, errfile_);
+    if (code == 0) {
+      facetT* facet;
+      vertexT *vertex, **vertexp;
+      FORALLfacets {
+        double abc[9];
+        int k = 0;
+        FOREACHvertex_(facet->vertices) {
+          if (k < 3) {
+            const int id = qh_pointid(qh, vertex->point);
+            for (int c = 0; c < 3; ++c) abc[3 * k + c] = q_[3 * id + c];
+          }
+          ++k;
+        }
+        if (k != 3) continue;  // "Qt" triangulates: every facet is a triangle
+        tri_.insert(tri_.end(), abc, abc + 9);
+        tri_.insert(tri_.end(), {facet->normal[0], facet->normal[1], facet->normal[2], -facet->offset});
+      }
+    }
+    qh_freeqhull(qh, !qh_ALL);
+    int curlong = 0, totlong = 0;
+    qh_memfreeshort(qh, &curlong, &totlong);
+    return code == 0 && !tri_.empty();
+  }
+
+  std::vector<double> jit_, q_, tri_, keys_, hbuf_;
+  std::vector<int> table_;
+  qhT qh_{};
+  FILE* errfile_ = nullptr;
+  long qhull_calls_ = 0;
   std::vector<char> mark_;
   IncrementalHull ih_;
   double inside_tol_ = 1e-12;
