@@ -53,6 +53,11 @@ NB_MODULE(_core, m) {
   bind_human(m);  // human-side kernels (src/human/bind_human.cpp)
   m.attr("proxsuite_version") = PROXSUITE_VERSION;
   m.attr("DIAG_COUNT") = static_cast<int>(safe_traj::D_COUNT);
+  m.def("qp_iteration_caps",
+        [](const safe_traj::Params& p, int capacity) {
+          return nb::make_tuple(safe_traj::outer_iterations(p, capacity), safe_traj::inner_iterations(p, capacity));
+        },
+        nb::arg("params"), nb::arg("capacity"), "ProxQP (outer, inner) iteration caps of a row-capacity tier (the reference computes the same).");
   m.def("frame_position", &frame_position, nb::arg("urdf"), nb::arg("frame"), nb::arg("q"),
         "World position (m) of a URDF frame at q (loads the URDF; a build/link smoke test).");
 
@@ -74,6 +79,9 @@ NB_MODULE(_core, m) {
       .def_rw("preprocess", &safe_traj::Params::preprocess)
       .def_rw("qp_eps_abs", &safe_traj::Params::qp_eps_abs)
       .def_rw("qp_max_iter", &safe_traj::Params::qp_max_iter)
+      .def_rw("qp_max_iter_in", &safe_traj::Params::qp_max_iter_in)
+      .def_rw("qp_work_budget", &safe_traj::Params::qp_work_budget)
+      .def_rw("weight_joint_velocity", &safe_traj::Params::weight_joint_velocity)
       .def_rw("verify_tolerance", &safe_traj::Params::verify_tolerance)
       .def_rw("max_safety_rows", &safe_traj::Params::max_safety_rows)
       .def_rw("solver", &safe_traj::Params::solver);
@@ -105,6 +113,60 @@ NB_MODULE(_core, m) {
           nb::arg("q"), nb::arg("qdot"), nb::arg("ref_position"), nb::arg("ref_velocity"), nb::arg("ref_rotation"),
           nb::arg("ref_angular_velocity"), nb::arg("vertices"), nb::arg("counts"), nb::arg("radii"), nb::arg("groups"),
           "One control tick (no Python inside). Returns the status code; outputs in the views.")
+      .def("set_verifier", &Tick::set_verifier, nb::arg("reach"), nb::arg("support"), nb::arg("chunk_ticks"),
+           nb::arg("margin"), nb::arg("limit_tolerance"),
+           "Configure stop verification: per moving link its axis reach (m) and joint support (L, n).")
+      .def(
+          "link_endpoints",
+          [](Tick& t, In q) {
+            if (numel(q) != static_cast<size_t>(t.nq())) throw std::invalid_argument("q has the wrong size");
+            if (!t.verifier_ready()) throw std::invalid_argument("set_verifier was not called");
+            const int L = t.n_moving();
+            safe_traj::RowMat A(L, 3), B(L, 3);
+            t.link_endpoints(q.data(), A.data(), B.data());
+            return nb::make_tuple(A, B);
+          },
+          nb::arg("q"), "World end points (m) of the moving links at q (verification kinematics).")
+      .def(
+          "verify_stop",
+          [](Tick& t, In q, In qd, In u, In Q, In V, In U, In edges, InI sptr, InI sidx, In verts, InI counts,
+             In radii) {
+            const size_t n = static_cast<size_t>(t.nq());
+            if (!t.verifier_ready()) throw std::invalid_argument("set_verifier was not called");
+            if (numel(q) != n || numel(qd) != n || (numel(u) != 0 && numel(u) != n))
+              throw std::invalid_argument("verify_stop: q, qdot (n,) and u (n,) or empty expected");
+            const size_t Kp1 = numel(Q) / std::max<size_t>(n, 1);
+            if (Kp1 < 1 || numel(Q) != Kp1 * n || numel(V) != Kp1 * n || numel(U) != (Kp1 - 1) * n)
+              throw std::invalid_argument("verify_stop: plan Q, V (K+1, n) and U (K, n) expected");
+            const size_t S = numel(edges) >= 2 ? numel(edges) - 1 : 0;
+            if (S < 1 || sptr.size() != S + 1 || sptr.data()[0] != 0 ||
+                sptr.data()[S] != static_cast<int64_t>(sidx.size()))
+              throw std::invalid_argument("verify_stop: edges (S+1,) and slice pointers (S+1,) expected");
+            const size_t nvol = counts.size();
+            if (radii.size() != nvol) throw std::invalid_argument("verify_stop: counts and radii disagree");
+            for (size_t s = 0; s < S; ++s)
+              if (sptr.data()[s + 1] < sptr.data()[s]) throw std::invalid_argument("verify_stop: slice pointers decrease");
+            int64_t total = 0;
+            for (size_t j = 0; j < nvol; ++j) {
+              if (counts.data()[j] < 1 || counts.data()[j] > 32)
+                throw std::invalid_argument("verify_stop: every volume needs 1..32 vertices");
+              total += counts.data()[j];
+            }
+            if (numel(verts) != static_cast<size_t>(total) * 3)
+              throw std::invalid_argument("verify_stop: vertices do not match the counts");
+            for (size_t a = 0; a < sidx.size(); ++a)
+              if (sidx.data()[a] < 0 || sidx.data()[a] >= static_cast<int64_t>(nvol))
+                throw std::invalid_argument("verify_stop: slice member out of range");
+            const safe_traj::VerifyResult r = t.verify_stop(
+                q.data(), qd.data(), numel(u) ? u.data() : nullptr, Q.data(), V.data(), U.data(),
+                static_cast<int>(Kp1 - 1), edges.data(), static_cast<int>(S), sptr.data(), sidx.data(), verts.data(),
+                counts.data(), radii.data(), static_cast<int>(nvol));
+            return nb::make_tuple(r.verified != 0, r.min_separation, r.duration, r.chunks, r.queries, r.code, r.joint,
+                                  r.chunk, r.link, r.volume, r.t0, r.t1);
+          },
+          nb::arg("q"), nb::arg("qdot"), nb::arg("u"), nb::arg("Q"), nb::arg("V"), nb::arg("U"), nb::arg("edges"),
+          nb::arg("slice_ptr"), nb::arg("slice_idx"), nb::arg("vertices"), nb::arg("counts"), nb::arg("radii"),
+          "Verify [one tick of u] + the stop plan against the occupancy slices (src/verify.cpp).")
       .def("reset", &Tick::reset)
       .def_prop_ro("nq", &Tick::nq)
       .def_prop_ro("reason", [](const Tick& t) { return std::string(t.reason); })

@@ -17,6 +17,7 @@
 
 extern "C" {
 #include "api.h"
+#include "utils.h"
 }
 
 namespace safe_traj {
@@ -189,6 +190,26 @@ Tick::Tick(const std::string& urdf, const std::string& tcp_frame, const std::vec
   reset();
 }
 
+int inner_iterations(const Params& p, int capacity) { return std::max(1, p.qp_max_iter_in); }
+
+int outer_iterations(const Params& p, int capacity) {
+  const double per = static_cast<double>(capacity) + 36.0;
+  const int outer = static_cast<int>(p.qp_work_budget / (per * (inner_iterations(p, capacity) + 1)));
+  return std::max(2, std::min(p.qp_max_iter, outer));
+}
+
+// ProxQP settings of a tier (qp.py _Tier): tolerances, and the iteration caps sized to its capacity
+void Tick::configure(Tier& t) {
+  auto& s = t.qp->settings;
+  s.eps_abs = p_.qp_eps_abs;
+  s.eps_rel = 0.0;
+  s.max_iter = outer_iterations(p_, t.capacity);
+  s.max_iter_in = inner_iterations(p_, t.capacity);
+  s.eps_primal_inf = 1e-12;
+  s.verbose = false;
+  s.initial_guess = proxsuite::proxqp::InitialGuessStatus::NO_INITIAL_GUESS;
+}
+
 void Tick::reset() {
   tiers_.clear();
   last_tier_ = -1;
@@ -200,13 +221,7 @@ void Tick::reset() {
   t.l = Vec::Constant(128, -kBig);
   t.u = Vec::Constant(128, kBig);
   t.qp = std::make_unique<proxsuite::proxqp::dense::QP<double>>(n_, 0, 128, true);
-  auto& s = t.qp->settings;
-  s.eps_abs = p_.qp_eps_abs;
-  s.eps_rel = 0.0;
-  s.max_iter = p_.qp_max_iter;
-  s.eps_primal_inf = 1e-12;
-  s.verbose = false;
-  s.initial_guess = proxsuite::proxqp::InitialGuessStatus::NO_INITIAL_GUESS;
+  configure(t);
 }
 
 // ----------------------------------------------------------------------------- kinematics (model.py forward)
@@ -284,8 +299,14 @@ coal::Transform3s Tick::segment_transform(const double* a, const double* b, doub
 
 const coal::CollisionGeometry* Tick::volume_shape(int j, const double* verts, int64_t start, int64_t k, double radius,
                                                   const coal::Transform3s*& tf) {
-  grow(slots_, static_cast<size_t>(j) + 1);
-  VolumeSlot& s = slots_[j];
+  return volume_shape_in(slots_, j, verts, start, k, radius, tf);
+}
+
+const coal::CollisionGeometry* Tick::volume_shape_in(std::vector<VolumeSlot>& slots, int j, const double* verts,
+                                                     int64_t start, int64_t k, double radius,
+                                                     const coal::Transform3s*& tf) {
+  grow(slots, static_cast<size_t>(j) + 1);
+  VolumeSlot& s = slots[j];
   const double* v = verts + 3 * start;
   const size_t keylen = 1 + 3 * static_cast<size_t>(k);
   bool same = s.key.size() == keylen && s.key[0] == radius &&
@@ -730,6 +751,13 @@ void Tick::assemble_cost(const double* ref_pos, const double* ref_vel, const dou
   for (int i = 0; i < n_; ++i) H_(i, i) += p_.regularisation;
   g_.noalias() = A_ls_.transpose() * b_ls_;
   g_ *= -1.0;
+  // joint damping 1/2 W_q |qdot + dt u|^2 / dt^2 = 1/2 W_q |u + qdot/dt|^2 (+ const)
+  const double wq = p_.weight_joint_velocity;
+  if (wq > 0.0)
+    for (int i = 0; i < n_; ++i) {
+      H_(i, i) += wq;
+      g_[i] += (wq * v_[i]) / dt;
+    }
 }
 
 // ----------------------------------------------------------------------------- QP (qp.py DenseQP.solve)
@@ -746,13 +774,7 @@ int Tick::solve(int m, bool& retried, int& iterations, int& status) {
     t.l = Vec::Constant(cap, -kBig);
     t.u = Vec::Constant(cap, kBig);
     t.qp = std::make_unique<proxsuite::proxqp::dense::QP<double>>(n_, 0, cap, true);
-    auto& s = t.qp->settings;
-    s.eps_abs = p_.qp_eps_abs;
-    s.eps_rel = 0.0;
-    s.max_iter = p_.qp_max_iter;
-    s.eps_primal_inf = 1e-12;
-    s.verbose = false;
-    s.initial_guess = InitialGuessStatus::NO_INITIAL_GUESS;
+    configure(t);
     it = tiers_.find(cap);
   }
   Tier& t = it->second;
@@ -778,17 +800,15 @@ int Tick::solve(int m, bool& retried, int& iterations, int& status) {
   qp.settings.initial_guess = warm ? InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT : InitialGuessStatus::NO_INITIAL_GUESS;
   qp.solve();
   retried = false;
-  if (qp.results.info.status != QPSolverOutput::PROXQP_SOLVED && warm) {
+  // cold retry only after a warm start that ended in a (possibly false) infeasibility verdict; an
+  // attempt that ran out of its budget goes straight to DAQP
+  if (qp.results.info.status != QPSolverOutput::PROXQP_SOLVED && warm &&
+      qp.results.info.status != QPSolverOutput::PROXQP_MAX_ITER_REACHED) {
     retried = true;
     qp.settings.initial_guess = InitialGuessStatus::NO_INITIAL_GUESS;
     qp.solve();
   }
-  if (qp.results.info.status != QPSolverOutput::PROXQP_SOLVED) {
-    retried = true;
-    qp.update(H_, g_, A0n, b0, t.C, t.l, t.u, box_lo, box_hi, true);
-    qp.settings.initial_guess = InitialGuessStatus::NO_INITIAL_GUESS;
-    qp.solve();
-  }
+  // (no third attempt with a recomputed preconditioner: DAQP solves what ProxQP does not)
   const bool solved = qp.results.info.status == QPSolverOutput::PROXQP_SOLVED;
   t.has_result = solved;
   last_tier_ = cap;
@@ -799,84 +819,129 @@ int Tick::solve(int m, bool& retried, int& iterations, int& status) {
   return solved ? 1 : 0;
 }
 
-// DAQP problem data from this tick's QP (box first, then the rows); least_norm: H = I, f = 0
-int Tick::fill_daqp(int m, bool least_norm) {
+// One DAQP workspace per row-capacity tier, set up once (DAQP allocates in its setup) and then
+// updated in place every call: a failed tick (certificate, fallback solve) allocates nothing.
+// Rows beyond this tick's are zero with infinite bounds (never active).
+struct DaqpSlot {
+  int n = 0, cap = 0, used = 0;
+  std::vector<double> H, f, A, bu, bl, x, lam;
+  std::vector<int> sense;
+  DAQPProblem qp;
+  DAQPWorkspace work;
+  DAQPSettings settings;
+  bool ready = false;
+  DaqpSlot(int n_, int cap_) : n(n_), cap(cap_) {
+    const int mt = n + cap;
+    H.assign(static_cast<size_t>(n) * n, 0.0);
+    for (int i = 0; i < n; ++i) H[i * n + i] = 1.0;
+    f.assign(n, 0.0);
+    A.assign(static_cast<size_t>(cap) * n, 0.0);
+    bu.assign(mt, DAQP_INF);
+    bl.assign(mt, -DAQP_INF);
+    for (int i = 0; i < n; ++i) {
+      bu[i] = 1.0;
+      bl[i] = -1.0;
+    }
+    x.assign(n, 0.0);
+    lam.assign(mt, 0.0);
+    sense.assign(mt, 0);
+    std::memset(&qp, 0, sizeof(qp));
+    qp.n = n;
+    qp.m = mt;
+    qp.ms = n;
+    qp.H = H.data();
+    qp.f = f.data();
+    qp.A = A.data();
+    qp.bupper = bu.data();
+    qp.blower = bl.data();
+    qp.sense = sense.data();
+    qp.break_points = nullptr;
+    qp.nh = 0;
+    qp.problem_type = 0;
+    std::memset(&work, 0, sizeof(work));
+    daqp_default_settings(&settings);
+    work.settings = &settings;
+    ready = setup_daqp(&qp, &work, nullptr) >= 0;
+  }
+  ~DaqpSlot() {
+    if (!ready) return;
+    work.settings = nullptr;
+    free_daqp_workspace(&work);
+    free_daqp_ldp(&work);
+  }
+  DaqpSlot(const DaqpSlot&) = delete;
+  DaqpSlot& operator=(const DaqpSlot&) = delete;
+};
+
+Tick::~Tick() = default;
+
+// DAQP on this tick's QP (box first, then the rows); least_norm: H = I, f = 0 (feasibility only).
+// Returns DAQP's exit flag (>= 1 solved: x in cert_x_; -1 infeasible, certified).
+int Tick::run_daqp(int m, bool least_norm, int& iters) {
   const int n = n_;
-  const int mt = n + m;
-  grow(cert_A_, static_cast<size_t>(m) * n);
-  grow(cert_bu_, mt);
-  grow(cert_bl_, mt);
-  grow(cert_H_, static_cast<size_t>(n) * n);
-  grow(cert_f_, n);
-  grow(cert_x_, n);
-  grow(cert_lam_, mt);
-  grow(cert_sense_, mt);
+  int cap = kMinTier;
+  while (cap < m) cap *= 2;
+  auto it = daqp_.find(cap);
+  if (it == daqp_.end()) it = daqp_.emplace(cap, std::make_unique<DaqpSlot>(n, cap)).first;  // once per tier
+  DaqpSlot& d = *it->second;
+  if (!d.ready) return DAQP_EXIT_UNSUPPORTED;
   for (int i = 0; i < n; ++i) {
-    cert_bu_[i] = box_hi[i];
-    cert_bl_[i] = box_lo[i];
-    cert_f_[i] = least_norm ? 0.0 : g_[i];
-    for (int j = 0; j < n; ++j) cert_H_[i * n + j] = least_norm ? (i == j ? 1.0 : 0.0) : H_(i, j);
+    d.bu[i] = box_hi[i];
+    d.bl[i] = box_lo[i];
+    d.f[i] = least_norm ? 0.0 : g_[i];
+    for (int j = 0; j < n; ++j) d.H[i * n + j] = least_norm ? (i == j ? 1.0 : 0.0) : H_(i, j);
   }
   for (int r = 0; r < m; ++r) {
-    for (int c = 0; c < n; ++c) cert_A_[static_cast<size_t>(r) * n + c] = C_(r, c);
-    cert_bu_[n + r] = ub_[r];
-    cert_bl_[n + r] = lb_[r] > -1e19 ? lb_[r] : -DAQP_INF;
+    for (int c = 0; c < n; ++c) d.A[static_cast<size_t>(r) * n + c] = C_(r, c);
+    d.bu[n + r] = ub_[r];
+    d.bl[n + r] = lb_[r] > -1e19 ? lb_[r] : -DAQP_INF;
   }
-  std::fill(cert_sense_.begin(), cert_sense_.begin() + mt, 0);
-  return mt;
-}
-
-static int run_daqp(int n, int mt, std::vector<double>& H, std::vector<double>& f, std::vector<double>& A,
-                    std::vector<double>& bu, std::vector<double>& bl, std::vector<int>& sense, std::vector<double>& x,
-                    std::vector<double>& lam, int& iters) {
-  DAQPProblem qp;
-  std::memset(&qp, 0, sizeof(qp));
-  qp.n = n;
-  qp.m = mt;
-  qp.ms = n;
-  qp.H = H.data();
-  qp.f = f.data();
-  qp.A = A.data();
-  qp.bupper = bu.data();
-  qp.blower = bl.data();
-  qp.sense = sense.data();
-  qp.break_points = nullptr;
-  qp.nh = 0;
-  qp.problem_type = 0;
+  for (int r = m; r < d.used; ++r) {  // clear what an earlier call left beyond this call's rows
+    for (int c = 0; c < n; ++c) d.A[static_cast<size_t>(r) * n + c] = 0.0;
+    d.bu[n + r] = DAQP_INF;
+    d.bl[n + r] = -DAQP_INF;
+  }
+  d.used = m;
+  std::fill(d.sense.begin(), d.sense.end(), 0);
+  reset_daqp_workspace(&d.work);  // cold start, as a one-shot daqp_quadprog
+  const int mask = DAQP_UPDATE_Rinv | DAQP_UPDATE_M | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense |
+                   DAQP_UPDATE_unconstrained;
+  int flag = daqp_update_ldp(mask, &d.work, &d.qp);
+  if (flag < 0) {
+    reset_daqp_workspace(&d.work);
+    return flag;
+  }
   DAQPResult res;
   std::memset(&res, 0, sizeof(res));
-  res.x = x.data();
-  res.lam = lam.data();
-  DAQPSettings settings;
-  daqp_default_settings(&settings);
-  daqp_quadprog(&res, &qp, &settings);
+  res.x = d.x.data();
+  res.lam = d.lam.data();
+  daqp_solve(&res, &d.work);
   iters += res.iter;
+  if (res.exitflag >= 1)
+    for (int i = 0; i < n; ++i) cert_x_[i] = d.x[i];
   return res.exitflag;
 }
 
+int Tick::fill_daqp(int m, bool least_norm) { return n_ + m; }  // kept for the header; data live in DaqpSlot
+
 // DAQP (exact dual active set): 1 feasible, 0 infeasible, -1 undecided. Feasibility does not
-// depend on the cost: the least-norm problem (H = I, f = 0) is the best conditioned question;
-// the tick's own cost is the second opinion if DAQP cycles on it.
+// depend on the cost: the least-norm problem (H = I, f = 0) is the best conditioned question.
 int Tick::certify(int m) {
   int iters = 0;
-  int mt = fill_daqp(m, true);
-  int flag = run_daqp(n_, mt, cert_H_, cert_f_, cert_A_, cert_bu_, cert_bl_, cert_sense_, cert_x_, cert_lam_, iters);
-  if (flag != DAQP_EXIT_INFEASIBLE && flag < 1) {
-    mt = fill_daqp(m, false);
-    flag = run_daqp(n_, mt, cert_H_, cert_f_, cert_A_, cert_bu_, cert_bl_, cert_sense_, cert_x_, cert_lam_, iters);
-  }
-  diag[D_CERT_ITERATIONS] = iters;
+  grow(cert_x_, n_);
+  const int flag = run_daqp(m, true, iters);
+  diag[D_CERT_ITERATIONS] += iters;
   diag[D_CERT_EXITFLAG] = flag;
   if (flag == DAQP_EXIT_INFEASIBLE) return 0;
   if (flag >= 1) return 1;
   return -1;
 }
 
-// The tick's QP solved by DAQP instead of ProxQP (selectable; allocates its workspace per call)
+// The tick's QP solved by DAQP (the selectable solver, and ProxQP's fallback); no allocation
 int Tick::solve_daqp(int m, int& iterations, int& status) {
   iterations = 0;
-  const int mt = fill_daqp(m, false);
-  status = run_daqp(n_, mt, cert_H_, cert_f_, cert_A_, cert_bu_, cert_bl_, cert_sense_, cert_x_, cert_lam_, iterations);
+  grow(cert_x_, n_);
+  status = run_daqp(m, false, iterations);
   diag[D_CERT_EXITFLAG] = status;
   if (status >= 1) {
     for (int i = 0; i < n_; ++i) x_[i] = cert_x_[i];
@@ -1078,14 +1143,29 @@ int Tick::step(const double* q, const double* v, const double* ref_pos, const do
   } else {
     qp_status_name = proxqp_status_name(qst);
   }
-  if (!ok) {
-    const int feasible = (p_.solver == 1 && qst == DAQP_EXIT_INFEASIBLE) ? 0 : certify(m);
+  int ok2 = ok;
+  int dflag = 1;
+  if (!ok && p_.solver == 0) {
+    // ProxQP failed within its iteration budget: the same QP by DAQP (exact, microseconds, no
+    // allocation); its solution is verified below like ProxQP's
+    int diters = 0, dst = 0;
+    ok2 = solve_daqp(m, diters, dst);
+    dflag = dst;
+    diag[D_CERT_ITERATIONS] = diters;
+    if (ok2) diag[D_FALLBACK] = 1;
+  } else if (!ok) {
+    dflag = qst;
+  }
+  if (!ok2) {
+    // DAQP's infeasibility verdict on the tick's own QP is a certificate; anything else: ask the
+    // least-norm feasibility question
+    const int feasible = dflag == DAQP_EXIT_INFEASIBLE ? 0 : certify(m);
     const bool infeasible = feasible == 0;
     std::snprintf(reason, sizeof(reason), "QP %s after %s: %s", qp_status_name.c_str(),
                   retried ? "cold retry" : "first solve",
-                  // same text as the reference (whose certificate is a SciPy LP); here DAQP's
-                  infeasible ? "infeasible problem (LP certificate)"
-                             : (feasible == 1 ? "feasible problem" : "feasibility undecided (DAQP did not converge)"));
+                  dflag == DAQP_EXIT_INFEASIBLE ? "infeasible problem (DAQP certificate)"
+                  : infeasible ? "infeasible problem (LP certificate)"
+                               : (feasible == 1 ? "feasible problem" : "feasibility undecided (DAQP did not converge)"));
     diag[D_STAGES_SET] = stages;
     const int st = brake(q, v, infeasible ? BRAKE_INFEASIBLE : BRAKE_SOLVER_FAILURE);
     finish_time();

@@ -22,6 +22,8 @@
 #include <string>
 #include <vector>
 
+#include "verify.hpp"
+
 namespace safe_traj {
 
 using Mat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic>;  // column-major (ProxQP)
@@ -66,6 +68,7 @@ enum Diag : int {
   D_TIER,
   D_CERT_ITERATIONS,
   D_CERT_EXITFLAG,
+  D_FALLBACK,  // 1: ProxQP failed within its budget and DAQP's solution of the same QP was used
   D_COUNT
 };
 
@@ -82,7 +85,10 @@ struct Params {
   bool position_lookahead = true;
   bool preprocess = true;
   double qp_eps_abs = 1e-9;
-  int qp_max_iter = 100;
+  int qp_max_iter = 100;      // ProxQP outer iterations, upper cap (the budget below sizes it per tier)
+  int qp_max_iter_in = 2;     // ProxQP inner (semi-smooth Newton) iterations per outer iteration
+  double qp_work_budget = 4000.0;  // ProxQP work per attempt, in iterations x (row capacity + 36)
+  double weight_joint_velocity = 1e-3;  // W_q on |qdot_{k+1}|^2 (joint damping)
   double verify_tolerance = 1e-6;
   int max_safety_rows = 2048;
   int solver = 0;  // 0: ProxQP dense (the design's solver), 1: DAQP (dual active set, selectable)
@@ -115,12 +121,20 @@ struct Tier {
   std::unique_ptr<proxsuite::proxqp::dense::QP<double>> qp;
 };
 
+struct DaqpSlot;  // one persistent DAQP workspace per row-capacity tier (tick.cpp)
+
+// ProxQP outer-iteration cap of a tier: total work per attempt <= qp_work_budget (iterations x
+// (capacity + 36), the measured per-iteration cost model), at least 1, at most qp_max_iter
+int outer_iterations(const Params& p, int capacity);
+int inner_iterations(const Params& p, int capacity);
+
 class Tick {
  public:
   Tick(const std::string& urdf, const std::string& tcp_frame, const std::vector<int>& point_parent,
        const RowMat& point_local, const RowMat& support, const Vec& radii, const Vec& lengths,
        const std::vector<int>& moving, const Vec& qmin, const Vec& qmax, const Vec& vmax, const Vec& amax,
        const Params& params);
+  ~Tick();
   Tick(const Tick&) = delete;
   Tick& operator=(const Tick&) = delete;
 
@@ -154,6 +168,19 @@ class Tick {
   Eigen::Matrix<double, 6, 1> tcp_velocity, tcp_drift;
   Vec box_lo, box_hi;
 
+  // ---- stop verification (src/verify.cpp; the oracle is verification.py StopVerifier)
+  // once: per moving link the axis reach R_l (m) and joint support (L, n); chunking; margin (m)
+  void set_verifier(const Vec& reach, const RowMat& support, int chunk_ticks, double margin, double limit_tol);
+  bool verifier_ready() const { return verifier_ready_; }
+  int n_moving() const { return static_cast<int>(moving_.size()); }
+  void link_endpoints(const double* q, double* A, double* B);  // moving links' ends at q (positions only)
+  // plan: Q, V (K+1, n), U (K, n) row-major; u may be null; occupancy: edges (S+1), slices as
+  // CSR (slice_ptr (S+1) into slice_idx) of packed volumes (vertices, counts, radii)
+  VerifyResult verify_stop(const double* q, const double* qd, const double* u, const double* Q, const double* V,
+                           const double* U, int K, const double* edges, int S, const int64_t* slice_ptr,
+                           const int64_t* slice_idx, const double* verts, const int64_t* counts,
+                           const double* radii, int nvol);
+
   // solver settings
   bool record_qp = false;
   // exposed for the verification of the feasibility certificate
@@ -170,10 +197,14 @@ class Tick {
   int solve(int m, bool& retried, int& iterations, int& status);
   int solve_daqp(int m, int& iterations, int& status);
   int fill_daqp(int m, bool least_norm);
+  int run_daqp(int m, bool least_norm, int& iters);
+  void configure(Tier& t);
   int brake(const double* q, const double* v, int status);
   void finish(const double* q, const double* v);
   const coal::CollisionGeometry* volume_shape(int j, const double* verts, int64_t start, int64_t k, double radius,
                                               const coal::Transform3s*& tf);
+  const coal::CollisionGeometry* volume_shape_in(std::vector<VolumeSlot>& slots, int j, const double* verts,
+                                                 int64_t start, int64_t k, double radius, const coal::Transform3s*& tf);
   coal::Transform3s segment_transform(const double* a, const double* b, double* length) const;
 
   Params p_;
@@ -201,6 +232,7 @@ class Tick {
   Vec lb_, ub_, Cu_, norms_;
   Vec x_;
   std::map<int, Tier> tiers_;
+  std::map<int, std::unique_ptr<DaqpSlot>> daqp_;
   int last_tier_ = -1;
   // per-tick work buffers (grown to the high-water mark, never shrunk)
   std::vector<double> R1_, R2_, worst1_, worst2_, f_row_, sep_, sep_lb_, f_lb_, f_pair_, centres_, core_r_, lo_v_;
@@ -211,6 +243,22 @@ class Tick {
   std::vector<coal::Transform3s> link_tf_;
   std::vector<uint8_t> link_tf_set_;
   std::vector<VolumeSlot> slots_;
+  // stop verification state (allocated once, grown to the high-water mark)
+  bool verifier_ready_ = false;
+  pinocchio::Data vdata_;
+  Vec vq_, v_reach_;
+  RowMat v_support_;
+  int v_chunk_ = 8;
+  double v_margin_ = 0.0, v_limit_tol_ = 1e-6;
+  std::vector<VolumeSlot> vslots_;
+  std::shared_ptr<ReusableConvex> v_robot_;
+  coal::Sphere v_robot_sphere_{0.0};
+  coal::Capsule v_robot_capsule_{0.0, 0.0};
+  std::vector<int> v_b_;
+  std::vector<double> v_vel_, v_acc_, v_t_, v_A_, v_B_, v_lb_, v_rc_, v_rr_, v_rad_, v_hc_, v_hr_;
+  std::vector<const double*> v_states_;
+  std::vector<uint8_t> v_mask_, v_any_;
+  std::vector<int64_t> v_start_;
   // DAQP certificate buffers
   std::vector<double> cert_A_, cert_bu_, cert_bl_, cert_H_, cert_f_, cert_x_, cert_lam_;
   std::vector<int> cert_sense_;

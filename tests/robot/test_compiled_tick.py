@@ -216,6 +216,27 @@ def test_parameter_variants_match(irb140, preprocess, distance_backend):
         compare(cc, rc, q, v, _random_volumes(rng, data, irb140), ref, where=f"variant tick {k}")
 
 
+@pytest.mark.parametrize("weight", [0.0, 1e-3, 0.3])
+def test_joint_damping_matches_and_acts(irb140, weight):
+    """Both backends put the same W_q ‖q̇_{k+1}‖² term in the cost (same commands); a larger W_q
+    gives a smaller next joint velocity on the same tick (the term is there in the core too)."""
+    from dataclasses import replace
+
+    p = replace(ControllerParameters(), weight_joint_velocity=weight)
+    cc, rc = CompiledController(irb140, p), CompiledController(irb140, p, backend="reference")
+    lo = CompiledController(irb140, replace(p, weight_joint_velocity=0.0))
+    rng = np.random.default_rng(21)
+    data = irb140.create_data()
+    for k in range(40):
+        q, v = _random_state(rng, irb140)
+        irb140.forward(data, q, v)
+        ref = TaskReference.hold(data.tcp_position + rng.normal(size=3) * 0.01, data.tcp_rotation.copy())
+        b = compare(cc, rc, q, v, [], ref, where=f"damping tick {k}")
+        a0 = lo.step(q, v, [], ref)
+        if weight >= 0.3 and b.diagnostics.status == "solved" and a0.diagnostics.status == "solved":
+            assert np.linalg.norm(b.qdot_next) <= np.linalg.norm(a0.qdot_next) + 1e-9, k
+
+
 @pytest.mark.parametrize(
     "case",
     ["nan_q", "nan_v", "inf_v", "short_q", "long_v", "list_q", "q_out_of_limits", "nan_reference", "bad_reference_shape",
@@ -305,18 +326,28 @@ def test_bad_volume_arrays_brake(irb140):
 
 
 def test_solver_failure_and_infeasibility_match(irb140):
-    """A one-iteration ProxQP fails on a feasible tick (solver failure, certified feasible); an
-    obstacle on a fast arm is infeasible (certified by DAQP in the core, by the LP in the reference)."""
+    """ProxQP capped at 2 outer iterations fails on a feasible tick; both backends then solve the
+    same QP with DAQP (the fallback) and agree; an obstacle on a fast arm is infeasible
+    (certified by DAQP in both)."""
     from dataclasses import replace
 
+    pytest.importorskip("daqp")
     path = irb140_demo_path()
     q = initial_configuration(irb140, path)
     v = np.array([0.5, -0.5, 0.5, 0.0, 0.3, 0.0])
     ref = path.sample(0.5)
-    p = replace(ControllerParameters(), qp_max_iter=1, qp_eps_abs=1e-14)
+    p = replace(ControllerParameters(), qp_max_iter=1, qp_max_iter_in=1, qp_eps_abs=1e-14)
     cc, rc = CompiledController(irb140, p), CompiledController(irb140, p, backend="reference")
-    b = compare(cc, rc, q, v, [SweptVolume.ball([0.9, 0.0, 0.4], 0.1)], ref, where="one iteration")
-    assert b.diagnostics.status == "brake_solver_failure" and "feasible problem" in b.diagnostics.reason
+    a = cc.step(q, v, [SweptVolume.ball([0.9, 0.0, 0.4], 0.1)], ref)
+    b = compare(cc, rc, q, v, [SweptVolume.ball([0.9, 0.0, 0.4], 0.1)], ref, where="capped ProxQP")
+    assert b.diagnostics.status == "solved" and b.diagnostics.solver_fallback, b.diagnostics
+    assert a.diagnostics.solver_fallback
+    # the fallback's command is the QP's optimum: ProxQP run to convergence finds the same
+    full = CompiledController(irb140, replace(ControllerParameters(), qp_max_iter=10_000, qp_max_iter_in=1500,
+                                              qp_work_budget=1e12))
+    c = full.step(q, v, [SweptVolume.ball([0.9, 0.0, 0.4], 0.1)], ref)
+    assert c.diagnostics.status == "solved" and not c.diagnostics.solver_fallback
+    np.testing.assert_allclose(b.u, c.u, atol=1e-6)
     data = irb140.create_data()
     irb140.forward(data, q, v)
     # not exactly on a link end point: there a row is exactly zero in one backend and 1e-17 in the

@@ -196,16 +196,26 @@ def test_brake_is_minimum_time_and_within_limits(irb140, rng):
 
 
 def test_forced_solver_failure_and_infeasibility_brake(irb140, monkeypatch):
+    from safe_traj.robot.controller import controller as ctrl_module
     from safe_traj.robot.controller import qp as qp_module
 
     path = irb140_demo_path()
     q = initial_configuration(irb140, path)
     v = np.array([0.5, -0.5, 0.5, 0.0, 0.3, 0.0])
     ref = path.sample(0.5)
-    # a solver that never converges on a feasible problem
-    ctrl = QPController(irb140)
+    vols = [SweptVolume.ball([0.9, 0.0, 0.4], 0.1)]
+    solved = QPController(irb140).step(q, v, vols, ref)
+    assert solved.diagnostics.status == "solved" and not solved.diagnostics.solver_fallback
+    # ProxQP never converges on a feasible problem: DAQP (the fallback) solves the same QP
     monkeypatch.setattr(qp_module.DenseQP, "solve", lambda self, *a, **k: qp_module.QPOutcome(False, True, "PROXQP_MAX_ITER_REACHED", 100, False))
-    res = ctrl.step(q, v, [SweptVolume.ball([0.9, 0.0, 0.4], 0.1)], ref)
+    if ctrl_module._daqp_solve(np.eye(1), np.zeros(1), np.zeros((0, 1)), np.zeros(0), np.zeros(0), -np.ones(1),
+                               np.ones(1))[0] != ctrl_module._DAQP_MISSING:
+        res = QPController(irb140).step(q, v, vols, ref)
+        assert res.diagnostics.status == "solved" and res.diagnostics.solver_fallback, res.diagnostics
+        np.testing.assert_allclose(res.u, solved.u, atol=1e-6)
+    # ... and neither does DAQP: brake, labelled by the LP
+    monkeypatch.setattr(ctrl_module, "_daqp_solve", lambda *a: (-4, None))
+    res = QPController(irb140).step(q, v, vols, ref)
     assert res.diagnostics.brake and res.diagnostics.status == "brake_solver_failure", res.diagnostics
     assert "feasible problem" in res.diagnostics.reason
     np.testing.assert_allclose(res.u, brake_command(v, irb140.limits.accel_max, 0.004))
@@ -217,8 +227,43 @@ def test_forced_solver_failure_and_infeasibility_brake(irb140, monkeypatch):
     touching = SweptVolume.ball(data.r_b[3], 0.05)
     res = ctrl.step(q, v * 3, [touching], ref)
     assert res.diagnostics.brake and res.diagnostics.status == "brake_infeasible", res.diagnostics
-    assert "LP certificate" in res.diagnostics.reason
+    assert "certificate" in res.diagnostics.reason
     np.testing.assert_allclose(res.u, brake_command(v * 3, irb140.limits.accel_max, 0.004))
+
+
+def test_joint_damping_term_is_in_the_cost(irb140):
+    """The QP objective contains ½ W_q ‖q̇_{k+1}‖²/Δt² (q̇_{k+1} = q̇ + Δt u), evaluated by hand:
+    the objective difference between two commands changes with W_q by exactly that term's."""
+    from dataclasses import replace
+
+    path = irb140_demo_path()
+    q = initial_configuration(irb140, path)
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=6) * 0.4
+    ref = path.sample(0.5)
+    dt = 0.004
+    objs = {}
+    for w in (0.0, 0.05):
+        c = QPController(irb140, replace(ControllerParameters(), weight_joint_velocity=w))
+        c.record_qp = True
+        c.step(q, v, [], ref)
+        H, g = c.last_qp[0], c.last_qp[1]
+        objs[w] = lambda u, H=H, g=g: 0.5 * u @ H @ u + g @ u
+    for _ in range(20):
+        u1, u2 = rng.normal(size=6) * 5, rng.normal(size=6) * 5
+        by_hand = 0.5 * 0.05 * (np.sum((v + dt * u1) ** 2) - np.sum((v + dt * u2) ** 2)) / dt**2
+        got = (objs[0.05](u1) - objs[0.05](u2)) - (objs[0.0](u1) - objs[0.0](u2))
+        assert got == pytest.approx(by_hand, rel=1e-9, abs=1e-9)
+
+
+def test_joint_damping_weight_is_validated():
+    from safe_traj.errors import ConfigurationError
+
+    for bad in (-1e-3, float("nan"), float("inf")):
+        with pytest.raises(ConfigurationError, match="weight_joint_velocity"):
+            ControllerParameters(weight_joint_velocity=bad)
+    with pytest.raises(ConfigurationError, match="qp_max_iter_in"):
+        ControllerParameters(qp_max_iter_in=0)
 
 
 def test_joint_lookahead_never_empties_the_box(irb140):

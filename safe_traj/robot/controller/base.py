@@ -88,6 +88,8 @@ class TickDiagnostics:
     status: str = Status.SOLVED
     brake: bool = False
     retried: bool = False
+    #: ProxQP failed within its iteration budget and DAQP's solution of the same QP was used
+    solver_fallback: bool = False
     reason: str = ""
     qp_status: str = ""
     qp_iterations: int = 0

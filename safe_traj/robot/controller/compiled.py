@@ -25,7 +25,9 @@ Differences from the reference, each on the safe side:
   an infeasibility certificate directly. The core asks it the cost-free question (least-norm
   point, H = I, f = 0: feasibility does not depend on the cost, and that problem is the best
   conditioned) and the tick's own QP as a second opinion if DAQP reports cycling;
-  ``daqp_quadprog`` allocates its workspace, so a failed tick allocates (a solved one does not);
+  DAQP's workspace is set up once per row-capacity tier and updated in place, so a failed tick
+  allocates nothing (ProxQP's budget-capped failures are solved by the same DAQP, as in the
+  reference, which calls the ``daqp`` package);
 - a volume with more than 32 vertices needs a hull with faces (coal's hill-climbing support);
   such a tick is run by the reference implementation (counted in :attr:`fallback_ticks`).
 
@@ -75,7 +77,7 @@ _STATUS = {
 (D_ROWS_BEFORE, D_ROWS_AFTER, D_PAIRS_TOTAL, D_PAIRS_SKIPPED, D_DISTANCE_QUERIES, D_MIN_DISTANCE,
  D_MIN_DISTANCE_LINK, D_MIN_DISTANCE_VOLUME, D_MAX_VIOLATION, D_QP_ITERATIONS, D_RETRIED, D_ACTIVE_ROWS,
  D_QP_STATUS, D_T_KINEMATICS, D_T_DISTANCES, D_T_CONSTRAINTS, D_T_ASSEMBLY, D_T_SOLVE, D_T_TOTAL, D_STAGES_SET,
- D_INVALID_WHAT, D_INVALID_INDEX, D_TIER, D_CERT_ITERATIONS, D_CERT_EXITFLAG) = range(25)
+ D_INVALID_WHAT, D_INVALID_INDEX, D_TIER, D_CERT_ITERATIONS, D_CERT_EXITFLAG, D_FALLBACK) = range(26)
 _STAGES = (("kinematics", D_T_KINEMATICS, 1), ("distances", D_T_DISTANCES, 2), ("constraints", D_T_CONSTRAINTS, 4),
            ("assembly", D_T_ASSEMBLY, 8), ("solve", D_T_SOLVE, 16))
 _INVALID_TOO_MANY_VERTICES = 10
@@ -139,11 +141,54 @@ class VolumeArrays:
 _EMPTY = VolumeArrays(np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64))
 
 
+def make_core_tick(model: RobotModel, p: ControllerParameters, solver: str = "proxqp"):
+    """The compiled tick (``safe_traj._core.Tick``) for ``model`` and ``p``, and the safety-row
+    builder whose link lengths it uses; raises :class:`ConfigurationError` / :class:`ModelError`."""
+    core = load_core()
+    if model.urdf_path is None:
+        raise ConfigurationError(f"{model.name}: the compiled backend needs a model loaded from a URDF file")
+    cp = core.Params()
+    cp.dt = p.dt
+    cp.braking_time = p.safety.braking_time
+    cp.safety_margin = p.safety.safety_margin
+    cp.coal_for_all = p.safety.distance_backend == "coal"
+    cp.tcp_velocity_max = p.cartesian.velocity_max
+    cp.tcp_acceleration_max = p.cartesian.acceleration_max
+    cp.weight_velocity = p.weight_velocity
+    cp.weight_position = p.weight_position
+    cp.weight_orientation = p.weight_orientation
+    cp.position_gain = p.position_gain
+    cp.orientation_gain = p.orientation_gain
+    cp.regularisation = p.regularisation
+    cp.position_lookahead = p.position_lookahead
+    cp.preprocess = p.preprocess
+    cp.qp_eps_abs = p.qp_eps_abs
+    cp.qp_max_iter = p.qp_max_iter
+    cp.qp_max_iter_in = p.qp_max_iter_in
+    cp.qp_work_budget = p.qp_work_budget
+    cp.weight_joint_velocity = p.weight_joint_velocity
+    cp.verify_tolerance = p.verify_tolerance
+    cp.max_safety_rows = p.max_safety_rows
+    cp.solver = SOLVERS.index(solver)
+    builder = SafetyConstraintBuilder(model, p.safety)
+    lim = model.limits
+    try:
+        tick = core.Tick(
+            str(model.urdf_path), model.tcp_frame, [int(j) for j in model._point_parent],
+            np.ascontiguousarray(model._point_local, dtype=float), np.ascontiguousarray(model._support_f, dtype=float),
+            np.asarray(model.capsule_radii, dtype=float), np.asarray(builder._lengths, dtype=float),
+            [int(i) for i in model.moving_capsules], np.asarray(lim.position_min, float),
+            np.asarray(lim.position_max, float), np.asarray(lim.velocity_max, float), np.asarray(lim.accel_max, float), cp)
+    except (ValueError, RuntimeError) as exc:  # pinocchio's URDF parser / the core's own checks
+        raise ModelError(f"{model.name}: the compiled tick cannot load {str(model.urdf_path)!r}: {exc}") from exc
+    return tick, builder
+
+
 class CompiledController:
     """The controller tick of eq. (66)/(67); ``backend="compiled"`` (default) or ``"reference"``.
 
     ``solver="daqp"`` (compiled backend only) solves the tick's QP with DAQP instead of ProxQP
-    (same rows, same verification and brake; it allocates DAQP's workspace per tick).
+    (same rows, same verification and brake; DAQP's workspace is set up once per row-capacity tier).
 
     Same constructor and :meth:`step` as the numpy controller. ``model`` must come from a URDF
     (``RobotModel.from_urdf``/``from_files``): the core loads the same file with Pinocchio's C++
@@ -174,41 +219,7 @@ class CompiledController:
             self._reference = ReferenceTick(model, self.params)
             self._core = None
             return
-        core = load_core()
-        if model.urdf_path is None:
-            raise ConfigurationError(f"{model.name}: the compiled backend needs a model loaded from a URDF file")
-        p = self.params
-        cp = core.Params()
-        cp.dt = p.dt
-        cp.braking_time = p.safety.braking_time
-        cp.safety_margin = p.safety.safety_margin
-        cp.coal_for_all = p.safety.distance_backend == "coal"
-        cp.tcp_velocity_max = p.cartesian.velocity_max
-        cp.tcp_acceleration_max = p.cartesian.acceleration_max
-        cp.weight_velocity = p.weight_velocity
-        cp.weight_position = p.weight_position
-        cp.weight_orientation = p.weight_orientation
-        cp.position_gain = p.position_gain
-        cp.orientation_gain = p.orientation_gain
-        cp.regularisation = p.regularisation
-        cp.position_lookahead = p.position_lookahead
-        cp.preprocess = p.preprocess
-        cp.qp_eps_abs = p.qp_eps_abs
-        cp.qp_max_iter = p.qp_max_iter
-        cp.verify_tolerance = p.verify_tolerance
-        cp.max_safety_rows = p.max_safety_rows
-        cp.solver = SOLVERS.index(solver)
-        self.builder = builder = SafetyConstraintBuilder(model, p.safety)
-        lim = model.limits
-        try:
-            self._core = core.Tick(
-                str(model.urdf_path), model.tcp_frame, [int(j) for j in model._point_parent],
-                np.ascontiguousarray(model._point_local, dtype=float), np.ascontiguousarray(model._support_f, dtype=float),
-                np.asarray(model.capsule_radii, dtype=float), np.asarray(builder._lengths, dtype=float),
-                [int(i) for i in model.moving_capsules], np.asarray(lim.position_min, float),
-                np.asarray(lim.position_max, float), np.asarray(lim.velocity_max, float), np.asarray(lim.accel_max, float), cp)
-        except (ValueError, RuntimeError) as exc:  # pinocchio's URDF parser / the core's own checks
-            raise ModelError(f"{model.name}: the compiled tick cannot load {str(model.urdf_path)!r}: {exc}") from exc
+        self._core, self.builder = make_core_tick(model, self.params, solver)
         (self._u, self._q_next, self._qdot_next, self._diag, self._last_q, self._last_v,
          self._lo, self._hi) = self._core.views()
         self._py_last: tuple[np.ndarray, np.ndarray] | None = None
@@ -298,6 +309,7 @@ class CompiledController:
         diag.brake = code != 0
         diag.reason = self._core.reason if code != 0 else ""
         diag.retried = bool(d[D_RETRIED])
+        diag.solver_fallback = bool(d[D_FALLBACK])
         diag.qp_status = self._core.qp_status
         diag.qp_iterations = int(d[D_QP_ITERATIONS])
         diag.rows_before = int(d[D_ROWS_BEFORE])

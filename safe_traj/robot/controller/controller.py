@@ -29,7 +29,19 @@ diagnostics.
   that; ``position_gain = 0`` recovers the paper's cost exactly (the Q_p term is kept as is);
 - TCP orientation: angular velocity tracking of ``ω_ref + K_o log(R_ref Rᵀ)``, weight Q_o
   (a pick-and-place tool must keep pointing down; the paper tracks position only);
-- ``regularisation ‖u‖²`` so the Hessian stays positive definite near singularities.
+- ``regularisation ‖u‖²`` so the Hessian stays positive definite near singularities;
+- joint damping ``W_q ‖q̇_{k+1}‖²`` (``weight_joint_velocity``), with q̇_{k+1} = q̇_k + Δt u: the
+  tracking terms see only the TCP, so on a redundant arm (the Panda, 7 joints for a 6-D task)
+  the null-space velocity is otherwise free and drifts (only the tiny λ‖u‖² resists changing
+  it, not keeping it). In acceleration units the term is ``½ W_q ‖u + q̇_k/Δt‖²``:
+  ``H += W_q I``, ``g += W_q q̇_k/Δt``. It only changes which admissible command is chosen
+  (cost, not constraints), so every safety argument is unchanged.
+
+**Solver budget and fallback.** ProxQP's work per tick is capped (:func:`.qp.iteration_caps`);
+a tick it does not solve within that is solved by DAQP (exact dual active set, the
+``daqp`` package; the compiled core vendors the same solver), whose solution is verified like
+ProxQP's. DAQP's infeasibility verdict is a certificate (brake ``infeasible``); if DAQP is not
+installed or undecided, the SciPy LP decides the label, as before.
 """
 
 from __future__ import annotations
@@ -80,7 +92,12 @@ class ControllerParameters:
     regularisation: λ on ‖u‖², (m/s²)² per (rad/s²)².
     position_lookahead: strengthen (66d) so the robot can always brake before a joint limit.
     preprocess: drop provably inactive safety rows (exact; False only for tests/benchmarks).
-    qp_eps_abs: ProxQP absolute tolerance; qp_max_iter: iteration cap.
+    weight_joint_velocity: W_q, on the joint-velocity residual q̇_{k+1} (rad/s), in the cost units of
+        Q_v per (m/s)² (so m²/rad²); damps the redundant joints' null-space drift (default 1e-3:
+        a 1 rad/s null-space velocity costs as much as a 3 cm/s TCP velocity error).
+    qp_eps_abs: ProxQP absolute tolerance; qp_max_iter: cap on ProxQP's outer iterations;
+    qp_max_iter_in: cap on its inner iterations per outer one; qp_work_budget: ProxQP work per
+        attempt in iterations × (row capacity + 36) (:func:`.qp.iteration_caps`).
     verify_tolerance: largest constraint violation accepted from the solver (constraint units).
     max_safety_rows: a tick with more safety rows (after pre-processing) brakes instead of solving.
     """
@@ -94,16 +111,20 @@ class ControllerParameters:
     position_gain: float = 8.0
     orientation_gain: float = 8.0
     regularisation: float = 1e-4
+    weight_joint_velocity: float = 1e-3
     position_lookahead: bool = True
     preprocess: bool = True
     qp_eps_abs: float = 1e-9
     qp_max_iter: int = 100
+    qp_max_iter_in: int = 2
+    qp_work_budget: float = 4000.0
     verify_tolerance: float = 1e-6
     max_safety_rows: int = 2048
 
     def __post_init__(self) -> None:
-        positive = ("dt", "regularisation", "qp_eps_abs", "verify_tolerance")
-        nonneg = ("weight_velocity", "weight_position", "weight_orientation", "position_gain", "orientation_gain")
+        positive = ("dt", "regularisation", "qp_eps_abs", "verify_tolerance", "qp_work_budget")
+        nonneg = ("weight_velocity", "weight_position", "weight_orientation", "position_gain", "orientation_gain",
+                  "weight_joint_velocity")
         for name in positive:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -114,8 +135,10 @@ class ControllerParameters:
                 raise ConfigurationError(f"ControllerParameters.{name} must be finite and >= 0, got {v!r}")
         if not (isinstance(self.max_safety_rows, int) and self.max_safety_rows >= 1):
             raise ConfigurationError(f"ControllerParameters.max_safety_rows must be an int >= 1, got {self.max_safety_rows!r}")
-        if not (isinstance(self.qp_max_iter, int) and self.qp_max_iter >= 1):
-            raise ConfigurationError(f"ControllerParameters.qp_max_iter must be an int >= 1, got {self.qp_max_iter!r}")
+        for name in ("qp_max_iter", "qp_max_iter_in"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ConfigurationError(f"ControllerParameters.{name} must be an int >= 1, got {v!r}")
 
 
 class QPController:
@@ -139,7 +162,7 @@ class QPController:
         self.data = model.create_data()
         self._ws = self.builder.create_workspace()
         self._links = self.builder.link_shapes()
-        self._qp = DenseQP(n, capacity=128, eps_abs=self.params.qp_eps_abs, max_iter=self.params.qp_max_iter)
+        self._qp = self._new_qp(128)
         self._lo = np.empty(n)
         self._hi = np.empty(n)
         self._H = np.empty((n, n))
@@ -169,8 +192,7 @@ class QPController:
 
     def reset(self) -> None:
         """Forget the warm start and the last commanded state."""
-        self._qp = DenseQP(self.model.nq, capacity=self._qp.capacity, eps_abs=self.params.qp_eps_abs,
-                           max_iter=self.params.qp_max_iter)
+        self._qp = self._new_qp(self._qp.capacity)
         self._last_q = self._last_v = None
 
     def step(self, q: np.ndarray, qdot: np.ndarray, occupancy: Occupancy,
@@ -193,6 +215,11 @@ class QPController:
         return result
 
     # ------------------------------------------------------------------ internals
+    def _new_qp(self, capacity: int) -> DenseQP:
+        p = self.params
+        return DenseQP(self.model.nq, capacity=capacity, eps_abs=p.qp_eps_abs, max_iter=p.qp_max_iter,
+                       max_iter_in=p.qp_max_iter_in, work_budget=p.qp_work_budget)
+
     def _step(self, q, qdot, volumes, reference: TaskReference, diag: TickDiagnostics) -> StepResult:
         p = self.params
         model = self.model
@@ -245,7 +272,7 @@ class QPController:
                                f"{rows.n_rows} safety rows after pre-processing exceed max_safety_rows={p.max_safety_rows}")
 
         # 4. QP assembly
-        self._assemble_cost(reference)
+        self._assemble_cost(reference, qdot)
         J = d.tcp_jacobian
         tcp_rows(J[:3], d.tcp_drift[:3], d.tcp_velocity[:3], dt, p.cartesian, self._tcpC, self._tcpl, self._tcpu)
         m = rows.n_rows
@@ -276,16 +303,26 @@ class QPController:
         diag.retried = outcome.retried
         diag.qp_status = outcome.status
         diag.qp_iterations = outcome.iterations
+        solution = self._qp.x
         if not outcome.solved:
-            # ProxQP cannot certify infeasibility of these (often degenerate) row sets quickly, so
-            # the label comes from an exact LP feasibility check, run only on failed ticks.
-            feasible = _feasible(C, lb, ub, lo, hi)
-            kind = BRAKE_SOLVER_FAILURE if feasible else BRAKE_INFEASIBLE
-            what = "feasible problem" if feasible else "infeasible problem (LP certificate)"
-            return self._brake(q, qdot, diag, kind,
-                               f"QP {outcome.status} after {'cold retry' if outcome.retried else 'first solve'}: {what}")
+            # ProxQP did not finish within its budget: the same QP by DAQP (exact dual active set)
+            flag, x = _daqp_solve(self._H, self._g, C, lb, ub, lo, hi)
+            if flag >= 1:
+                diag.solver_fallback = True
+                solution = x
+            else:
+                if flag == _DAQP_INFEASIBLE:
+                    feasible, what = False, "infeasible problem (DAQP certificate)"
+                else:
+                    # ProxQP cannot certify infeasibility of these (often degenerate) row sets
+                    # quickly, so the label comes from an exact LP feasibility check (failed ticks only)
+                    feasible = _feasible(C, lb, ub, lo, hi)
+                    what = "feasible problem" if feasible else "infeasible problem (LP certificate)"
+                kind = BRAKE_SOLVER_FAILURE if feasible else BRAKE_INFEASIBLE
+                return self._brake(q, qdot, diag, kind,
+                                   f"QP {outcome.status} after {'cold retry' if outcome.retried else 'first solve'}: {what}")
         u = self._u
-        u[:] = self._qp.x
+        u[:] = solution
         if not np.all(np.isfinite(u)):
             return self._brake(q, qdot, diag, BRAKE_NONFINITE, "QP returned a non-finite command")
         # 5. verification against every constraint the QP was given (the box is enforced exactly)
@@ -299,8 +336,9 @@ class QPController:
         diag.active_safety_rows = int(np.count_nonzero(slack <= 1e-7 * np.maximum(1.0, np.abs(ub[6:]))))
         return self._finish(q, qdot, u.copy(), diag)
 
-    def _assemble_cost(self, ref: TaskReference) -> None:
-        """H, g of ½uᵀHu + gᵀu for the tracking cost (module docstring), in acceleration units."""
+    def _assemble_cost(self, ref: TaskReference, qdot: np.ndarray) -> None:
+        """H, g of ½uᵀHu + gᵀu for the tracking cost and the joint damping (module docstring),
+        in acceleration units."""
         p, d, dt = self.params, self.data, self.params.dt
         J = d.tcp_jacobian
         Jl, Ja = J[:3], J[3:]
@@ -332,6 +370,10 @@ class QPController:
         self._H.flat[:: self._H.shape[0] + 1] += p.regularisation
         np.matmul(Aall.T, ball, out=self._g)
         self._g *= -1.0
+        wq = p.weight_joint_velocity
+        if wq > 0.0:  # ½ W_q ‖u + q̇/Δt‖²
+            self._H.flat[:: self._H.shape[0] + 1] += wq
+            self._g += wq * qdot / dt
 
     def _finish(self, q: np.ndarray, qdot: np.ndarray, u: np.ndarray, diag: TickDiagnostics) -> StepResult:
         dt = self.params.dt
@@ -381,6 +423,26 @@ def _as_vector(x, n: int) -> np.ndarray | None:
 
 #: kept for importers of the old private name; the public one is :func:`.base.volumes_problem`
 _volumes_problem = volumes_problem
+
+
+_DAQP_INFEASIBLE = -1  # DAQP's exit flag for a certified infeasible problem
+_DAQP_MISSING = -100
+
+
+def _daqp_solve(H, g, C, lb, ub, lo, hi) -> tuple[int, np.ndarray | None]:
+    """DAQP on the tick's QP (box first, then the rows): (exit flag, x); flag >= 1 solved,
+    -1 infeasible (certified); ``_DAQP_MISSING`` when the ``daqp`` package is not installed."""
+    try:
+        import daqp
+    except ImportError:
+        return _DAQP_MISSING, None
+    n = H.shape[0]
+    bu = np.concatenate([hi, ub])
+    bl = np.concatenate([lo, np.where(lb > -1e19, lb, -1e30)])
+    x, _fval, flag, _info = daqp.solve(np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(g, dtype=float),
+                                        np.ascontiguousarray(C, dtype=float), bu, bl, np.zeros(n + C.shape[0], dtype=np.intc))
+    flag = int(flag)
+    return flag, (np.asarray(x, dtype=float).copy() if flag >= 1 else None)
 
 
 def _feasible(C: np.ndarray, lb: np.ndarray, ub: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:

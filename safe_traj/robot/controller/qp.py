@@ -10,14 +10,26 @@ allocation in the steady state, and a 30-row tick does not pay for a 500-row one
 Warm start from the previous tick's solution when the tier did not change (never before the
 tier's first successful solve: ProxQP 0.8 segfaults when asked to warm-start without a previous
 result). ProxQP 0.8 has been seen to report false primal infeasibility on warm starts (about 4 in
-1,000 ticks of a feasible problem), so on any status other than solved the tick retries once from
-a cold start, and then once more with a freshly computed preconditioner, before declaring failure.
+1,000 ticks of a feasible problem), so a warm start ending in such a verdict is retried once from a
+cold start before failure is declared (the controller then asks DAQP, see below).
 
 Two more ProxQP 0.8 quirks handled here: passing ``A=None`` with zero equality constraints
 crashes ``init`` (we pass a 0 x n matrix), and the default primal-infeasibility threshold
 (1e-4) fires on feasible but degenerate safety-row sets (many rows through one point when
 f = 0, robot at rest; DAQP, quadprog and an LP all find them feasible), so it is tightened to
-1e-12: a truly infeasible tick then ends at ``max_iter`` and brakes all the same.
+1e-12: a truly infeasible tick then ends at ``max_iter`` and DAQP certifies it.
+
+**Bounded work per tick.** ProxQP's ``max_iter`` caps its outer iterations only; each outer
+iteration may run up to ``max_iter_in`` (default 1500) semi-smooth Newton steps, and one measured
+tick spent 3,043 iterations (77 ms). Each tier therefore gets caps sized to its capacity
+(:func:`iteration_caps`): ``max_iter_in`` (default 2) inner steps per outer iteration and
+``max_iter = work_budget / ((capacity + 36)(max_iter_in + 1))`` outer ones (at least 2), so one
+attempt costs at most ~``work_budget / (capacity + 36)`` iterations (the measured per-iteration
+cost grows like capacity + 36 rows): 25 outer iterations at 16 rows, 4 at 256 (default budget
+4,000). A warm attempt that ends in an infeasibility verdict is retried cold (see above); what ProxQP does not solve within that goes to
+DAQP in the controller (exact, microseconds; it replaced the earlier third attempt with a
+recomputed preconditioner). The compiled core (src/tick.cpp ``outer_iterations``) uses the same
+formula, so both backends take the same path.
 """
 
 from __future__ import annotations
@@ -28,10 +40,18 @@ import numpy as np
 import proxsuite
 
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+_MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _WARM = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
 _COLD = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
 _BIG = 1e20
 _MIN_TIER = 16
+
+
+def iteration_caps(capacity: int, max_iter: int, max_iter_in: int, work_budget: float) -> tuple[int, int]:
+    """(outer, inner) ProxQP iteration caps of a tier with ``capacity`` rows (module docstring)."""
+    inner = max(1, int(max_iter_in))
+    outer = int(work_budget / ((float(capacity) + 36.0) * (inner + 1)))
+    return max(2, min(int(max_iter), outer)), inner
 
 
 @dataclass
@@ -47,7 +67,8 @@ class QPOutcome:
 class _Tier:
     """One ProxQP dense solver with a fixed row capacity and its padded buffers."""
 
-    def __init__(self, n: int, capacity: int, eps_abs: float, max_iter: int) -> None:
+    def __init__(self, n: int, capacity: int, eps_abs: float, max_iter: int, max_iter_in: int = 2,
+                 work_budget: float = 4000.0) -> None:
         self.capacity = capacity
         self.C = np.zeros((capacity, n))
         self.l = np.full(capacity, -_BIG)
@@ -59,7 +80,7 @@ class _Tier:
         s = self.qp.settings
         s.eps_abs = eps_abs
         s.eps_rel = 0.0
-        s.max_iter = max_iter
+        s.max_iter, s.max_iter_in = iteration_caps(capacity, max_iter, max_iter_in, work_budget)
         s.eps_primal_inf = 1e-12
         s.verbose = False
         s.initial_guess = _COLD
@@ -68,10 +89,13 @@ class _Tier:
 class DenseQP:
     """Reusable ProxQP dense problems with ``n`` variables, box constraints and padded rows."""
 
-    def __init__(self, n: int, capacity: int = 64, eps_abs: float = 1e-9, max_iter: int = 200) -> None:
+    def __init__(self, n: int, capacity: int = 64, eps_abs: float = 1e-9, max_iter: int = 200,
+                 max_iter_in: int = 2, work_budget: float = 4000.0) -> None:
         self.n = n
         self.eps_abs = eps_abs
         self.max_iter = max_iter
+        self.max_iter_in = max_iter_in
+        self.work_budget = work_budget
         self._A0 = np.zeros((0, n))
         self._b0 = np.zeros(0)
         self._tiers: dict[int, _Tier] = {}
@@ -89,7 +113,7 @@ class DenseQP:
             cap *= 2
         tier = self._tiers.get(cap)
         if tier is None:
-            tier = self._tiers[cap] = _Tier(self.n, cap, self.eps_abs, self.max_iter)
+            tier = self._tiers[cap] = _Tier(self.n, cap, self.eps_abs, self.max_iter, self.max_iter_in, self.work_budget)
             return tier, True
         return tier, False
 
@@ -121,18 +145,10 @@ class DenseQP:
         qp.solve()
         info = qp.results.info
         retried = False
-        if info.status != _SOLVED and warm:
+        # cold retry only after a warm start that ended in a (possibly false) infeasibility
+        # verdict; an attempt that ran out of its budget goes straight to DAQP (the controller)
+        if info.status != _SOLVED and warm and info.status != _MAX_ITER:
             retried = True
-            qp.settings.initial_guess = _COLD
-            qp.solve()
-            info = qp.results.info
-        if info.status != _SOLVED:
-            # last attempt: the tier keeps its first preconditioner for speed, which can be badly
-            # suited to this tick's rows (seen: "infeasible" after one iteration on a feasible
-            # problem); recompute it and solve cold
-            retried = True
-            qp.update(H=H, g=g, A=self._A0, b=self._b0, C=tier.C, l=tier.l, u=tier.u, l_box=lo, u_box=hi,
-                      update_preconditioner=True)
             qp.settings.initial_guess = _COLD
             qp.solve()
             info = qp.results.info
