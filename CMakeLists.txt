@@ -49,7 +49,7 @@ find_wheel_lib(LIB_URDF_MODEL urdfdom_model)
 file(GLOB DAQP_SOURCES "${CMAKE_CURRENT_SOURCE_DIR}/src/daqp/src/*.c")
 set_source_files_properties(${DAQP_SOURCES} PROPERTIES COMPILE_OPTIONS "-w")
 
-nanobind_add_module(_core NB_STATIC NOMINSIZE src/core.cpp src/tick.cpp ${DAQP_SOURCES})
+nanobind_add_module(_core NB_STATIC NOMINSIZE src/core.cpp src/tick.cpp src/verify.cpp ${DAQP_SOURCES})
 target_include_directories(_core SYSTEM PRIVATE ${CORE_INCLUDES})
 target_include_directories(_core PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src" "${CMAKE_CURRENT_SOURCE_DIR}/src/daqp/include")
 # the definitions the wheels' CMake targets export (pinocchio_parsers, coal)

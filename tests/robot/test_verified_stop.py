@@ -42,6 +42,30 @@ from safe_traj.robot.controller.scaling import ScalingController
 DT = 0.004
 
 
+@pytest.fixture(autouse=True, params=["compiled", "reference"])
+def verifier_backend(request, monkeypatch):
+    """Every claim of this module holds for both stop verifiers: the compiled core
+    (src/verify.cpp, the default) and the Python oracle (verification.py)."""
+    import safe_traj.robot.controller.verified as verified_module
+
+    if request.param == "compiled":
+        cv = pytest.importorskip("safe_traj.robot.controller.compiled_verification")
+        from safe_traj.robot.controller import compiled
+
+        try:
+            compiled.load_core()
+        except compiled.ConfigurationError as exc:  # pragma: no cover - the build failed
+            pytest.skip(str(exc))
+        monkeypatch.setitem(globals(), "StopVerifier", cv.CompiledStopVerifier)
+    init = verified_module.VerifiedStop.__init__
+
+    def forced(self, inner, stop_params=None, verifier_backend=request.param):
+        init(self, inner, stop_params, request.param)
+
+    monkeypatch.setattr(verified_module.VerifiedStop, "__init__", forced)
+    return request.param
+
+
 # ------------------------------------------------------------------ independent geometry
 def _clearance_to_balls(model, data, q, centres, radii) -> float:
     """Smallest exact separation (m) between the moving link capsules at q and balls."""

@@ -97,6 +97,10 @@ class VerifiedStopParameters:
             raise ConfigurationError(f"VerifiedStopParameters.state_tolerance must be finite and >= 0, got {self.state_tolerance!r}")
 
 
+#: stop verifiers: the compiled core (default) or the Python oracle (:class:`~.verification.StopVerifier`)
+VERIFIER_BACKENDS = ("compiled", "reference")
+
+
 class VerifiedStop:
     """Any controller behind a verified stop (module docstring).
 
@@ -107,11 +111,29 @@ class VerifiedStop:
     :attr:`last_verification` is the check that decided the last tick.
     """
 
-    def __init__(self, inner: Controller, stop_params: VerifiedStopParameters | None = None) -> None:
+    def __init__(self, inner: Controller, stop_params: VerifiedStopParameters | None = None,
+                 verifier_backend: str = "compiled") -> None:
+        if verifier_backend not in VERIFIER_BACKENDS:
+            raise ConfigurationError(f"VerifiedStop verifier_backend must be one of {VERIFIER_BACKENDS}, "
+                                     f"got {verifier_backend!r}")
         self.inner = inner
         self.model: RobotModel = inner.model
         self.stop_params = stop_params or VerifiedStopParameters()
-        self.verifier = StopVerifier(self.model, inner.dt, self.stop_params.verification)
+        #: why the reference verifier runs although the compiled one was asked for ("" if it does not)
+        self.verifier_note = ""
+        verifier: StopVerifier | None = None
+        if verifier_backend == "compiled":
+            try:
+                from safe_traj.robot.controller.compiled_verification import CompiledStopVerifier
+
+                verifier = CompiledStopVerifier(self.model, inner.dt, self.stop_params.verification)
+            except (ConfigurationError, ModelError) as exc:
+                # no compiled core, or a model edited in memory after loading its URDF: the Python
+                # verifier, identical by test
+                self.verifier_note = str(exc)
+        self.verifier = verifier or StopVerifier(self.model, inner.dt, self.stop_params.verification)
+        #: which verifier checks the stops: "compiled" (safe_traj._core) or "reference" (Python)
+        self.verifier_backend = "reference" if type(self.verifier) is StopVerifier else "compiled"
         self._amax = self.model.limits.accel_max
         self._plan: StopPlan | None = None
         self._k = 0
@@ -286,11 +308,14 @@ class SafeTrajectoryController(VerifiedStop):
 
     ``SafeTrajectoryController(RobotModel.irb140())`` verifies every executed command's stop
     (:mod:`.verified`); the unshielded QP is :class:`~.controller.QPController`.
-    ``params`` are the QP's, ``stop_params`` the verification's.
+    ``params`` are the QP's, ``stop_params`` the verification's; ``backend`` selects the QP tick
+    and ``verifier_backend`` the stop verifier (``"compiled"`` default, ``"reference"`` the Python
+    oracle).
     """
 
     def __init__(self, model: RobotModel, params: ControllerParameters | None = None,
-                 stop_params: VerifiedStopParameters | None = None, backend: str = "compiled") -> None:
+                 stop_params: VerifiedStopParameters | None = None, backend: str = "compiled",
+                 verifier_backend: str = "compiled") -> None:
         # the QP tick: compiled (safe_traj._core, the default) or the numpy reference oracle
         if backend not in ("compiled", "reference"):
             raise ConfigurationError(f"SafeTrajectoryController backend must be 'compiled' or 'reference', got {backend!r}")
@@ -309,7 +334,7 @@ class SafeTrajectoryController(VerifiedStop):
         if inner is None:
             inner = QPController(model, params)
         self.backend = "reference" if isinstance(inner, QPController) else "compiled"
-        super().__init__(inner, stop_params)
+        super().__init__(inner, stop_params, verifier_backend)
 
     @property
     def qp(self) -> Controller:
