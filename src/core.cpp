@@ -53,6 +53,7 @@ NB_MODULE(_core, m) {
   bind_human(m);  // human-side kernels (src/human/bind_human.cpp)
   m.attr("proxsuite_version") = PROXSUITE_VERSION;
   m.attr("DIAG_COUNT") = static_cast<int>(safe_traj::D_COUNT);
+  m.attr("MAX_CORE_VERTICES") = safe_traj::kMaxCoreVertices;
   m.def("qp_iteration_caps",
         [](const safe_traj::Params& p, int capacity) {
           return nb::make_tuple(safe_traj::outer_iterations(p, capacity), safe_traj::inner_iterations(p, capacity));
@@ -148,8 +149,8 @@ NB_MODULE(_core, m) {
               if (sptr.data()[s + 1] < sptr.data()[s]) throw std::invalid_argument("verify_stop: slice pointers decrease");
             int64_t total = 0;
             for (size_t j = 0; j < nvol; ++j) {
-              if (counts.data()[j] < 1 || counts.data()[j] > 32)
-                throw std::invalid_argument("verify_stop: every volume needs 1..32 vertices");
+              if (counts.data()[j] < 1 || counts.data()[j] > safe_traj::kMaxCoreVertices)
+                throw std::invalid_argument("verify_stop: every volume needs 1..255 vertices");
               total += counts.data()[j];
             }
             if (numel(verts) != static_cast<size_t>(total) * 3)

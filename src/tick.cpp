@@ -129,6 +129,16 @@ void ReusableConvex::assign(const double* pts, int k) {
   neighbors->assign(static_cast<size_t>(k), Neighbors());
   support_warm_starts.points.clear();
   support_warm_starts.indices.clear();
+  if (k > static_cast<int>(num_vertices_large_convex_threshold)) {
+    // complete neighbour graph (one shared index list), then coal's own support warm starts
+    nneighbors_->resize(static_cast<size_t>(k));
+    for (int i = 0; i < k; ++i) (*nneighbors_)[i] = static_cast<unsigned int>(i);
+    for (int i = 0; i < k; ++i) {
+      (*neighbors)[i].count_ = static_cast<unsigned char>(k);
+      (*neighbors)[i].n_ = nneighbors_->data();
+    }
+    buildSupportWarmStart();
+  }
 }
 
 // ----------------------------------------------------------------------------- construction
@@ -1027,7 +1037,7 @@ int Tick::step(const double* q, const double* v, const double* ref_pos, const do
     }
     if (total != K) return invalid(8, 0);
     for (int j = 0; j < nvol; ++j)
-      if (counts[j] > 32) return invalid(10, j);  // needs a hull with faces: the wrapper uses the reference
+      if (counts[j] > kMaxCoreVertices) return invalid(10, j);  // too many: the wrapper uses the reference
     for (int j = 0, k = 0; j < nvol; ++j)
       for (int64_t i = 0; i < counts[j]; ++i, ++k)
         for (int a = 0; a < 3; ++a)

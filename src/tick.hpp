@@ -94,11 +94,18 @@ struct Params {
   int solver = 0;  // 0: ProxQP dense (the design's solver), 1: DAQP (dual active set, selectable)
 };
 
-// One reusable coal convex set of <= 32 points (no faces: GJK uses the brute-force support).
+// Most vertices of a volume the core takes (above: the Python reference runs the tick/check)
+constexpr int kMaxCoreVertices = 255;
+
+// One reusable coal convex set of k <= kMaxCoreVertices points, no faces. k <= 32: coal's
+// brute-force support (as coal.Convex(points, []) from Python). k > 32: coal hill-climbs along
+// vertex neighbours; every vertex is given ALL vertices as neighbours, so one climbing step
+// reaches the global maximum of <d, p> over the points: the exact support of conv(points), the
+// same point as the reference's hull with faces (which climbs along the hull's edges).
 class ReusableConvex : public coal::Convex<coal::Triangle> {
  public:
   ReusableConvex();
-  // points in local coordinates; rebuilds like coal.Convex(points, []) from Python
+  // points in local coordinates
   void assign(const double* pts, int k);
 };
 

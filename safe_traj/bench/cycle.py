@@ -9,6 +9,10 @@ CPU time (``time.thread_time``) and wall time (``time.perf_counter``); the cycle
 work that must fit in the tick's period (4 ms). ``tick_total_cpu_ms`` adds the simulation's own
 bookkeeping (ground truth, metrics, records), which a real cell does not run.
 Construction and the sensors' warm-up happen before the first timed tick.
+
+Both modes run twice: with the compiled stop verifier (the default, under ``truth``/``fusion``)
+and with the Python one (``reference_verifier``); ``verify_cpu_ms`` is the verification's share
+of the controller stage (``stages_ms["verify_cpu"]`` of the verified stop, per tick).
 """
 
 from __future__ import annotations
@@ -45,8 +49,51 @@ def _stats(x: Any) -> dict[str, float | None]:
             "max": float(np.max(a)), "mean": float(np.mean(a))}
 
 
-def run_mode(mode: str, duration_s: float, seed: int = 0) -> dict[str, Any]:
-    """One closed-loop run of the default scenario with ``[sensing].mode = mode``, timed per tick."""
+class _VerifierProbe:
+    """Selects the stop verifier of every VerifiedStop built while active and records, per
+    verified tick, the verification's thread CPU and wall time (``stages_ms["verify_cpu"/"verify"]``)."""
+
+    def __init__(self, backend: str) -> None:
+        self.backend = backend
+        self.cpu: list[float] = []
+        self.wall: list[float] = []
+
+    def __enter__(self) -> "_VerifierProbe":
+        from safe_traj.robot.controller import verified
+
+        self._cls = cls = verified.VerifiedStop
+        self._init, self._step = cls.__init__, cls.step
+        probe, init, step = self, cls.__init__, cls.step
+
+        def __init__(self, inner, stop_params=None, verifier_backend="compiled"):
+            init(self, inner, stop_params, probe.backend)
+
+        def stepper(self, *a, **k):
+            res = step(self, *a, **k)
+            st = res.diagnostics.stages_ms
+            probe.cpu.append(st.get("verify_cpu", float("nan")))
+            probe.wall.append(st.get("verify", float("nan")))
+            return res
+
+        cls.__init__, cls.step = __init__, stepper
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._cls.__init__, self._cls.step = self._init, self._step
+
+
+def run_mode(mode: str, duration_s: float, seed: int = 0, verifier: str = "compiled") -> dict[str, Any]:
+    """One closed-loop run of the default scenario with ``[sensing].mode = mode``, timed per tick;
+    ``verifier`` selects the stop verifier (compiled core or the Python reference)."""
+    with _VerifierProbe(verifier) as probe:
+        out = _run_mode(mode, duration_s, seed)
+    out["verifier"] = verifier
+    out["verify_cpu_ms"] = _stats(probe.cpu)
+    out["verify_wall_ms"] = _stats(probe.wall)
+    return out
+
+
+def _run_mode(mode: str, duration_s: float, seed: int = 0) -> dict[str, Any]:
     from safe_traj.sim.loop import ClosedLoop
     from safe_traj.sim.scenario import default_scenario
 
@@ -128,6 +175,13 @@ def run(args: argparse.Namespace) -> int:
     }
     for mode in ("truth", "fusion"):
         out[mode] = run_mode(mode, args.duration, args.seed)
+    # the same runs with the Python stop verifier (the oracle), for the verifier's cost
+    keep = ("cycle_cpu_ms", "cycle_wall_ms", "ticks_over_4ms_cpu", "stages_cpu_ms", "verify_cpu_ms", "verify_wall_ms",
+            "pieces_placed", "brake_ticks")
+    out["reference_verifier"] = {}
+    for mode in ("truth", "fusion"):
+        r = run_mode(mode, args.duration, args.seed, verifier="reference")
+        out["reference_verifier"][mode] = {k: r[k] for k in keep}
     out["bench_wall_s"] = time.perf_counter() - wall0
     out["machine"] = {"python": platform.python_version(), "cpu_count": os.cpu_count(), "platform": platform.platform(),
                       "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
@@ -166,3 +220,11 @@ def _print_table(out: dict[str, Any]) -> None:
               f"on prediction ticks, {r['ticks_over_4ms_cpu_braking']} braking)   stages cpu median/p99: " +
               "  ".join(f"{s} {_fmt(r['stages_cpu_ms'][s]['median'])}/{_fmt(r['stages_cpu_ms'][s]['p99'])}"
                         for s in STAGES))
+        ref = out.get("reference_verifier", {}).get(mode)
+        vc = r["verify_cpu_ms"]
+        line = f"  {'':<7} stop verification cpu ({r['verifier']}) median {_fmt(vc['median'])} ms  p99 {_fmt(vc['p99'])}"
+        if ref:
+            rv, rc = ref["verify_cpu_ms"], ref["cycle_cpu_ms"]
+            line += (f"   | reference verifier: median {_fmt(rv['median'])}  p99 {_fmt(rv['p99'])}; cycle cpu median "
+                     f"{_fmt(rc['median'])}  p99 {_fmt(rc['p99'])}  max {_fmt(rc['max'])}, over 4 ms {ref['ticks_over_4ms_cpu']}")
+        print(line)

@@ -358,14 +358,28 @@ def test_solver_failure_and_infeasibility_match(irb140):
     assert b.diagnostics.status == "brake_infeasible" and "certificate" in b.diagnostics.reason
 
 
-def test_large_volumes_fall_back_to_the_reference(irb140):
-    """> 32 vertices need a hull with faces (coal's hill climbing): that tick runs the reference."""
+def test_large_volumes_match_and_huge_ones_fall_back_to_the_reference(irb140):
+    """33-255 vertices: the core's complete-neighbour convex (exact support) equals the reference's
+    qhull hull on random ticks; > 255 vertices: that tick runs the reference."""
     path = irb140_demo_path()
-    q = initial_configuration(irb140, path)
-    v = np.full(6, 0.1)
-    big = SweptVolume(np.random.default_rng(0).normal(size=(60, 3)) * 0.1 + [0.9, 0.1, 0.4], 0.05)
+    q0 = initial_configuration(irb140, path)
+    rng = np.random.default_rng(4)
     cc, rc = CompiledController(irb140), CompiledController(irb140, backend="reference")
-    compare(cc, rc, q, v, [big], path.sample(0.004), where="large hull")
+    data = irb140.create_data()
+    for k in range(40):
+        q = q0 + rng.normal(size=6) * 0.2
+        v = rng.normal(size=6) * 0.3
+        irb140.forward(data, q, v)
+        vols = []
+        for _ in range(3):
+            li = int(rng.integers(len(irb140.capsules)))
+            c = data.r_b[li] + rng.normal(size=3) * 0.25
+            nv = int(rng.integers(33, 120))
+            vols.append(SweptVolume(c + rng.normal(size=(nv, 3)) * rng.uniform(0.03, 0.15), float(rng.uniform(0, 0.05))))
+        compare(cc, rc, q, v, vols, path.sample(0.004), where=f"large hull tick {k}")
+    assert cc.fallback_ticks == 0
+    big = SweptVolume(rng.normal(size=(300, 3)) * 0.1 + [0.9, 0.1, 0.4], 0.05)
+    compare(cc, rc, q0, np.full(6, 0.1), [big], path.sample(0.004), where="huge hull")
     assert cc.fallback_ticks == 1
 
 

@@ -2,10 +2,11 @@
 
 Claim: for the same motion (state, optional command tick, stop plan) and occupancy, the
 compiled verifier returns the reference's verdict and reason, its number of chunks, coal queries
-and duration, and a separation within 1e-9 m, on >= 1,000 random cases: both manoeuvres, with and
+and duration, and a separation within 1e-9 m (a penetration depth of a rejected motion: within
+coal's EPA tolerance, 1e-6 m), on >= 1,000 random cases: both manoeuvres, with and
 without a command tick, at rest, near contact (volumes placed on a link's swept path), several
 time slices with shared and distinct volumes, horizons shorter than the stop, joint limits,
-volumes of 1, 2 and up to 32 vertices. An ε = 0 mutant (no inflation between chunk ends) fails
+volumes of 1, 2 and up to 90 vertices (> 32: coal's hill-climbing support). An ε = 0 mutant (no inflation between chunk ends) fails
 the independent inflation check of test_verified_stop.py and differs from the oracle here.
 """
 
@@ -30,6 +31,7 @@ except compiled.ConfigurationError as exc:  # pragma: no cover - the build faile
 
 DT = 0.004
 SEP_TOL = 1e-9
+EPA_TOL = 1e-6  # coal's default EPA tolerance, for penetration depths only
 
 
 def _same(a, b) -> None:
@@ -39,6 +41,10 @@ def _same(a, b) -> None:
     assert a.duration == pytest.approx(b.duration, abs=1e-15)
     if math.isinf(b.min_separation) or math.isinf(a.min_separation):
         assert a.min_separation == b.min_separation, (a, b)
+    elif b.min_separation < 0.0 and not b.verified:
+        # a penetration depth (coal's EPA, tolerance 1e-6): the support of a > 32-vertex set comes
+        # from a different (equally exact) neighbour graph, so EPA may stop elsewhere within it
+        assert abs(a.min_separation - b.min_separation) <= EPA_TOL, (a.min_separation, b.min_separation)
     else:
         assert abs(a.min_separation - b.min_separation) <= SEP_TOL, (a.min_separation, b.min_separation)
 
@@ -50,7 +56,7 @@ def _volume(rng, centre, label):
         return SweptVolume.ball(centre, r, part=label, model="t")
     if kind == "capsule":
         return SweptVolume.capsule(centre, centre + rng.normal(size=3) * 0.2, r, part=label, model="t")
-    k = int(rng.integers(3, 33))
+    k = int(rng.integers(3, 33)) if rng.random() < 0.7 else int(rng.integers(33, 90))
     return SweptVolume(centre + rng.normal(size=(k, 3)) * rng.uniform(0.01, 0.15), r, part=label, model="t")
 
 
@@ -133,7 +139,7 @@ def test_large_volumes_use_the_reference(irb140):
     lim = irb140.limits
     q = np.zeros(6)
     v = 0.3 * lim.velocity_max
-    big = SweptVolume(np.random.default_rng(0).normal(size=(60, 3)) * 0.1 + [0.8, 0, 0.6], 0.02)
+    big = SweptVolume(np.random.default_rng(0).normal(size=(300, 3)) * 0.1 + [0.8, 0, 0.6], 0.02)
     plan = eq67_stop(q, v, lim.accel_max, DT)
     occ = TimedOccupancy.single([big])
     _same(comp.verify(q, v, None, plan, occ), StopVerifier(irb140, DT).verify(q, v, None, plan, occ))
@@ -170,3 +176,27 @@ def test_default_controller_verifies_in_the_core_and_backends_are_validated(irb1
     assert SafeTrajectoryController(irb140, verifier_backend="reference").verifier_backend == "reference"
     with pytest.raises(ConfigurationError, match="verifier_backend"):
         SafeTrajectoryController(irb140, verifier_backend="bogus")
+
+
+def test_aged_occupancies_reuse_the_packed_arrays_and_match(irb140):
+    """An occupancy aged tick by tick (TimedOccupancy.aged) is checked on the arrays packed from
+    the prediction; every check equals the oracle's on the aged occupancy."""
+    rng = np.random.default_rng(9)
+    ref = StopVerifier(irb140, DT)
+    comp = cv.CompiledStopVerifier(irb140, DT)
+    data = irb140.create_data()
+    lim = irb140.limits
+    for trial in range(20):
+        q, v, u, plan, _ = _random_case(rng, irb140, data)
+        a0, b0 = irb140.capsule_endpoints(data, plan.Q[0])
+        edges = np.linspace(0.0, 0.6, 16)
+        slices = tuple(tuple(_volume(rng, a0[l] + rng.normal(size=3) * 0.15, f"t{trial}s{s}l{l}")
+                             for l in rng.choice(irb140.moving_capsules, 2)) for s in range(15))
+        occ = TimedOccupancy(tuple(x for s in slices for x in s), edges, slices)
+        for k in range(0, 60, 7):
+            aged = occ.aged(k * DT)
+            if aged is None:
+                break
+            plan = eq67_stop(q, v, lim.accel_max, DT)
+            _same(comp.verify(q, v, None, plan, aged), ref.verify(q, v, None, plan, aged))
+    assert comp._packed is not None and comp._view is not None

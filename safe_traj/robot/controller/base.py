@@ -82,7 +82,7 @@ class TickDiagnostics:
     - ``min_stop_separation``: smallest separation (m) found between the robot's swept stop
       volumes and the occupancy in the verification (a lower bound; nan if not evaluated);
     - ``proposal_status``: the inner controller's own status for this tick;
-    - ``stages_ms["verify"]``: time spent in verification.
+    - ``stages_ms["verify"]``: time spent in verification (wall; ``"verify_cpu"``: thread CPU).
     """
 
     status: str = Status.SOLVED

@@ -28,8 +28,11 @@ Differences from the reference, each on the safe side:
   DAQP's workspace is set up once per row-capacity tier and updated in place, so a failed tick
   allocates nothing (ProxQP's budget-capped failures are solved by the same DAQP, as in the
   reference, which calls the ``daqp`` package);
-- a volume with more than 32 vertices needs a hull with faces (coal's hill-climbing support);
-  such a tick is run by the reference implementation (counted in :attr:`fallback_ticks`).
+- a volume of more than 32 vertices is a coal convex set whose support coal finds by hill
+  climbing along vertex neighbours; the core gives every vertex all vertices as neighbours (the
+  exact support of conv(points), no hull needed; the reference builds the hull with qhull).
+  Above 255 vertices (coal's neighbour count is a byte) the tick is run by the reference
+  implementation (counted in :attr:`fallback_ticks`).
 
 Volumes cross the boundary as arrays (:class:`VolumeArrays`: stacked vertices, per-volume
 vertex counts, radii, alternatives-group ids), never as one Python object per volume.
@@ -207,7 +210,7 @@ class CompiledController:
         self.params = params or ControllerParameters()
         check_braking_time(model.limits, self.params.safety.braking_time, "ControllerParameters.safety.braking_time")
         self.backend = backend
-        #: ticks the compiled backend handed to the reference (volumes with > 32 vertices)
+        #: ticks the compiled backend handed to the reference (volumes with > 255 vertices)
         self.fallback_ticks = 0
         #: the compiled backend does not keep copies of its QPs (``record_qp`` is the reference's tool)
         self.record_qp = False

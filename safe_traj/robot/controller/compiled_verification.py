@@ -10,10 +10,12 @@ the separation and the reason are the reference's). The Python verifier stays th
 (tests compare both on thousands of random motions) and is selectable:
 ``VerifiedStop(inner, verifier_backend="reference")``.
 
-The occupancy crosses as arrays, packed once per :class:`TimedOccupancy` object (a tick's
-several checks share them): the distinct volumes of all slices in order of first appearance
-(stacked vertices, counts, radii) and each slice's members (CSR). An occupancy with a volume of
-more than 32 vertices (which needs a hull with faces) is checked by the reference (counted in
+The occupancy crosses as arrays, packed once per prediction: the distinct volumes of all slices
+in order of first appearance (stacked vertices, counts, radii) and each slice's members (CSR); a
+tick's several checks share them, and an aged occupancy (:meth:`TimedOccupancy.aged`, the same
+slice objects minus the elapsed ones) reuses them with its own edges and a suffix of the CSR. Volumes of more than 32 vertices
+are handled as in the compiled tick (:mod:`.compiled`: complete neighbour graph, exact support);
+an occupancy with a volume of more than 255 vertices is checked by the reference (counted in
 :attr:`CompiledStopVerifier.fallback_checks`).
 """
 
@@ -33,14 +35,14 @@ from safe_traj.robot.controller.verification import (JOINT_LIMIT_TOLERANCE, Stop
 from safe_traj.robot.model import RobotModel
 
 #: largest vertex count of a volume the core's brute-force convex support handles
-_MAX_CORE_VERTICES = 32
+_MAX_CORE_VERTICES = 255
 
 # codes of safe_traj::VerifyResult (src/verify.hpp)
 _OK, _JOINT_LIMIT, _HORIZON, _CONTACT = 0, 1, 2, 3
 
 
 class _Packed:
-    __slots__ = ("vols", "edges", "ptr", "idx", "verts", "counts", "radii", "core_ok")
+    __slots__ = ("vols", "edges", "ptr", "idx", "verts", "counts", "radii", "core_ok", "shared")
 
     def __init__(self, occ: TimedOccupancy) -> None:
         uniq: dict[int, int] = {}
@@ -64,6 +66,8 @@ class _Packed:
         self.verts = np.concatenate([v.vertices for v in vols]) if vols else np.zeros((0, 3))
         self.verts = np.ascontiguousarray(self.verts, dtype=float)
         self.core_ok = bool(np.all(self.counts <= _MAX_CORE_VERTICES))
+        #: a volume object in several slices (then a suffix's first-appearance order may differ)
+        self.shared = len(idx) != len(vols)
 
 
 class CompiledStopVerifier(StopVerifier):
@@ -82,9 +86,26 @@ class CompiledStopVerifier(StopVerifier):
         self._check_same_model()
         self._packed_occ: TimedOccupancy | None = None
         self._packed: _Packed | None = None
+        self._packed_slices: tuple | None = None  # the slices the arrays were packed from
+        self._view: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._no_u = np.zeros(0)
-        #: checks handed to the reference (an occupancy volume with more than 32 vertices)
+        #: checks handed to the reference (an occupancy volume with more than 255 vertices)
         self.fallback_checks = 0
+
+    def _aged_view(self, occ: TimedOccupancy):
+        """(edges, slice_ptr, slice_idx) of ``occ`` over the arrays already packed, when ``occ``
+        is the packed occupancy aged (:meth:`TimedOccupancy.aged`: a suffix of the same slice
+        objects with shifted edges); None otherwise (pack anew)."""
+        base = self._packed_slices
+        if base is None or self._packed is None or self._packed.shared:
+            return None  # shared volumes: the reference numbers them by first appearance in the suffix
+        s, S = occ.slices, len(occ.slices)
+        off = len(base) - S
+        if off < 0 or any(s[i] is not base[off + i] for i in range(S)):
+            return None
+        pk = self._packed
+        lo = int(pk.ptr[off])
+        return (np.ascontiguousarray(occ.edges, dtype=float), pk.ptr[off:] - lo, pk.idx[lo:])
 
     def _check_same_model(self) -> None:
         """The core's link end points (parsed from the URDF) must be the Python model's."""
@@ -106,8 +127,13 @@ class CompiledStopVerifier(StopVerifier):
                occupancy: TimedOccupancy) -> Verification:
         """Is ``[one Δt of u from (q, qdot)] + plan`` clear of ``occupancy``? (:meth:`StopVerifier.verify`)"""
         if occupancy is not self._packed_occ:
-            self._packed_occ, self._packed = occupancy, _Packed(occupancy)
+            self._packed_occ = occupancy
+            self._view = self._aged_view(occupancy)
+            if self._view is None:
+                self._packed, self._packed_slices = _Packed(occupancy), occupancy.slices
+                self._view = (self._packed.edges, self._packed.ptr, self._packed.idx)
         pk = self._packed
+        edges, ptr, idx = self._view
         if not pk.core_ok:
             self.fallback_checks += 1
             return super().verify(q, qdot, u, plan, occupancy)
@@ -115,7 +141,7 @@ class CompiledStopVerifier(StopVerifier):
         r = self._tick.verify_stop(f(q, dtype=float), f(qdot, dtype=float),
                                    self._no_u if u is None else f(u, dtype=float),
                                    f(plan.Q, dtype=float), f(plan.V, dtype=float), f(plan.U, dtype=float),
-                                   pk.edges, pk.ptr, pk.idx, pk.verts, pk.counts, pk.radii)
+                                   edges, ptr, idx, pk.verts, pk.counts, pk.radii)
         verified, min_sep, duration, chunks, queries, code, joint, chunk, link, volume, t0, t1 = r
         if verified:
             return Verification(True, float(min_sep), float(duration), int(chunks), int(queries))

@@ -172,7 +172,7 @@ class VerifiedStop:
         diag = res.diagnostics
         diag.proposal_status = str(diag.status)
         self.ticks += 1
-        tv = time.perf_counter()
+        tv, cv = time.perf_counter(), time.thread_time()
         try:
             out = self._decide(q, qdot, occupancy, res, diag)
         # The tick boundary of the verification (the inner controller's step has its own and
@@ -180,6 +180,7 @@ class VerifiedStop:
         except Exception as exc:  # noqa: BLE001 - the tick must never raise: continue the stop in force
             out = self._continue_unchecked(q, qdot, res, diag, f"verification error {type(exc).__name__}: {exc}")
         diag.stages_ms["verify"] = (time.perf_counter() - tv) * 1e3
+        diag.stages_ms["verify_cpu"] = (time.thread_time() - cv) * 1e3  # this thread's CPU time
         diag.total_ms = (time.perf_counter() - t0) * 1e3
         return out
 
