@@ -70,7 +70,7 @@ def _stats(x: np.ndarray) -> dict[str, float | None]:
 
 
 def _run_backend(backend: str, args: argparse.Namespace, prepacked: bool = False,
-                 solver: str = "proxqp") -> tuple[dict, list]:
+                 solver: str = "proxqp", verifier: str | None = None) -> tuple[dict, list]:
     """Closed loop over the obstacle field with one backend; per-tick thread CPU and wall time."""
     from safe_traj.demo import initial_configuration
     from safe_traj.sim.path import ProgressClock, irb140_demo_path
@@ -80,8 +80,15 @@ def _run_backend(backend: str, args: argparse.Namespace, prepacked: bool = False
     rng = np.random.default_rng(args.seed)
     model = RobotModel.irb140()
     params = ControllerParameters()
-    ctrl = CompiledController(model, params, backend=backend, solver=solver)
-    reference = ctrl._reference if backend == "reference" else None
+    if verifier is None:
+        ctrl = CompiledController(model, params, backend=backend, solver=solver)
+        reference = ctrl._reference if backend == "reference" else None
+    else:  # the library default: the compiled tick behind a verified stop, with the given verifier
+        from safe_traj.robot.controller.verified import SafeTrajectoryController
+
+        ctrl = SafeTrajectoryController(model, params, backend=backend, verifier_backend=verifier)
+        reference = None
+    verify_cpu = []
     if reference is not None:
         reference.record_qp = True
     field = _ObstacleField(rng)
@@ -122,6 +129,8 @@ def _run_backend(backend: str, args: argparse.Namespace, prepacked: bool = False
         statuses[d.status] = statuses.get(d.status, 0) + 1
         if d.brake:
             brake_cpu.append(cpu[k])
+        if "verify_cpu" in d.stages_ms:
+            verify_cpu.append(d.stages_ms["verify_cpu"])
         if reference is not None and not d.brake and k % args.record_every == 0 and reference.last_qp is not None:
             recorded.append(reference.last_qp)
         q, v = res.q_next, res.qdot_next
@@ -136,8 +145,12 @@ def _run_backend(backend: str, args: argparse.Namespace, prepacked: bool = False
         "brake_tick_cpu_ms": _stats(np.array(brake_cpu)) if brake_cpu else None,
         "retries": int(retries),
         "statuses": statuses,
-        "fallback_ticks": int(ctrl.fallback_ticks),
+        "fallback_ticks": int(getattr(getattr(ctrl, "inner", ctrl), "fallback_ticks", 0)),
     }
+    if verifier is not None:
+        out["verifier"] = verifier
+        out["verify_cpu_ms"] = _stats(np.array(verify_cpu))
+        out["overrides"] = int(ctrl.overrides)
     if not brake_cpu:
         out["brake_tick_cpu_ms_reason"] = "no brake tick in this run"
     return out, recorded
@@ -162,6 +175,9 @@ def run(args: argparse.Namespace) -> int:
         backends["compiled"], _ = _run_backend("compiled", args)
         backends["compiled_prepacked_volumes"], _ = _run_backend("compiled", args, prepacked=True)
         backends["compiled_daqp"], _ = _run_backend("compiled", args, solver="daqp")
+        # the default controller: the compiled tick behind the verified stop, both stop verifiers
+        backends["verified_compiled_verifier"], _ = _run_backend("compiled", args, verifier="compiled")
+        backends["verified_reference_verifier"], _ = _run_backend("compiled", args, verifier="reference")
     else:
         backends["compiled"] = None
     backends["reference"], recorded = _run_backend("reference", args)
@@ -178,7 +194,9 @@ def run(args: argparse.Namespace) -> int:
         "timing": "tick_cpu_ms: time.thread_time around CompiledController.step (the thread's CPU); tick_wall_ms: "
                   "time.perf_counter; 'compiled' packs the SweptVolume list into arrays inside the timed call, "
                   "'compiled_prepacked_volumes' receives the arrays (packing outside the timer); 'compiled_daqp' "
-                  "solves the same QP with DAQP instead of ProxQP",
+                  "solves the same QP with DAQP instead of ProxQP; 'verified_*' run SafeTrajectoryController "
+                  "(compiled tick + verified stop against the volumes as a static occupancy) with the compiled or the "
+                  "Python stop verifier, verify_cpu_ms = the verification's thread CPU per tick",
         "backends": backends,
         "speedup_cpu_median_reference_over_compiled": ratio,
         "solvers_ms": solvers,
@@ -239,6 +257,10 @@ def _print_table(out: dict) -> None:
         r = b["rows"]
         print("  " + " " * 27 + f" rows {r['before']:.0f} before, {r['after']:.1f} after (max {r['after_max']});  "
               f"brake ticks {b['brake_ticks']}  retries {b['retries']}")
+        if "verify_cpu_ms" in b:
+            vc = b["verify_cpu_ms"]
+            print("  " + " " * 27 + f" stop verification cpu ({b['verifier']}) median {_fmt(vc['median'])} ms  "
+                  f"p99 {_fmt(vc['p99'])}  max {_fmt(vc['max'])};  overrides {b['overrides']}")
     if out["speedup_cpu_median_reference_over_compiled"]:
         print(f"  reference / compiled (CPU median): {out['speedup_cpu_median_reference_over_compiled']:.1f}x")
     print("  solvers (ms)    " + "   ".join(f"{k} {_fmt(v)}" for k, v in out["solvers_ms"].items()))
