@@ -200,3 +200,22 @@ def test_aged_occupancies_reuse_the_packed_arrays_and_match(irb140):
             plan = eq67_stop(q, v, lim.accel_max, DT)
             _same(comp.verify(q, v, None, plan, aged), ref.verify(q, v, None, plan, aged))
     assert comp._packed is not None and comp._view is not None
+
+
+def test_a_robot_whose_tcp_frame_is_added_in_memory_verifies_in_the_core():
+    """The UR5 preset's TCP frame is not in its URDF (the compiled tick cannot load it); the
+    verifier needs no TCP and runs in the core, equal to the oracle."""
+    from safe_traj.robot.presets import load_robot
+
+    ur5 = load_robot("ur5").model
+    ref = StopVerifier(ur5, DT)
+    comp = cv.CompiledStopVerifier(ur5, DT)
+    rng = np.random.default_rng(13)
+    data = ur5.create_data()
+    for k in range(150):
+        q, v, u, plan, occ = _random_case(rng, ur5, data)
+        a, b = comp.verify(q, v, u, plan, occ), ref.verify(q, v, u, plan, occ)
+        try:
+            _same(a, b)
+        except AssertionError as exc:
+            raise AssertionError(f"ur5 case {k}: {exc}") from exc

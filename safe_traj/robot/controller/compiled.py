@@ -144,9 +144,13 @@ class VolumeArrays:
 _EMPTY = VolumeArrays(np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64))
 
 
-def make_core_tick(model: RobotModel, p: ControllerParameters, solver: str = "proxqp"):
+def make_core_tick(model: RobotModel, p: ControllerParameters, solver: str = "proxqp", tcp_frame: str | None = None):
     """The compiled tick (``safe_traj._core.Tick``) for ``model`` and ``p``, and the safety-row
-    builder whose link lengths it uses; raises :class:`ConfigurationError` / :class:`ModelError`."""
+    builder whose link lengths it uses; raises :class:`ConfigurationError` / :class:`ModelError`.
+
+    ``tcp_frame`` (default the model's) must exist in the URDF; the stop verifier, which needs no
+    TCP, passes ``"universe"`` (a TCP frame added in memory, as for the UR5 and the Panda, is not
+    in the file)."""
     core = load_core()
     if model.urdf_path is None:
         raise ConfigurationError(f"{model.name}: the compiled backend needs a model loaded from a URDF file")
@@ -177,7 +181,7 @@ def make_core_tick(model: RobotModel, p: ControllerParameters, solver: str = "pr
     lim = model.limits
     try:
         tick = core.Tick(
-            str(model.urdf_path), model.tcp_frame, [int(j) for j in model._point_parent],
+            str(model.urdf_path), tcp_frame or model.tcp_frame, [int(j) for j in model._point_parent],
             np.ascontiguousarray(model._point_local, dtype=float), np.ascontiguousarray(model._support_f, dtype=float),
             np.asarray(model.capsule_radii, dtype=float), np.asarray(builder._lengths, dtype=float),
             [int(i) for i in model.moving_capsules], np.asarray(lim.position_min, float),

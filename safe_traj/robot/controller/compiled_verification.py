@@ -79,7 +79,8 @@ class CompiledStopVerifier(StopVerifier):
 
     def __init__(self, model: RobotModel, dt: float, params: VerificationParameters | None = None) -> None:
         super().__init__(model, dt, params)
-        self._tick, _ = make_core_tick(model, ControllerParameters(dt=self.dt))
+        # no TCP needed: the root frame, so a TCP frame added in memory (UR5, Panda) does not matter
+        self._tick, _ = make_core_tick(model, ControllerParameters(dt=self.dt), tcp_frame="universe")
         self._tick.set_verifier(np.ascontiguousarray(self._reach, dtype=float),
                                 np.ascontiguousarray(self._support, dtype=float),
                                 int(self.params.chunk_ticks), float(self.params.margin), JOINT_LIMIT_TOLERANCE)
