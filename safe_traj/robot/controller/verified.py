@@ -97,6 +97,10 @@ class VerifiedStopParameters:
             raise ConfigurationError(f"VerifiedStopParameters.state_tolerance must be finite and >= 0, got {self.state_tolerance!r}")
 
 
+#: stop verifiers: the compiled core (default) or the Python oracle (:class:`~.verification.StopVerifier`)
+VERIFIER_BACKENDS = ("compiled", "reference")
+
+
 class VerifiedStop:
     """Any controller behind a verified stop (module docstring).
 
@@ -107,11 +111,29 @@ class VerifiedStop:
     :attr:`last_verification` is the check that decided the last tick.
     """
 
-    def __init__(self, inner: Controller, stop_params: VerifiedStopParameters | None = None) -> None:
+    def __init__(self, inner: Controller, stop_params: VerifiedStopParameters | None = None,
+                 verifier_backend: str = "compiled") -> None:
+        if verifier_backend not in VERIFIER_BACKENDS:
+            raise ConfigurationError(f"VerifiedStop verifier_backend must be one of {VERIFIER_BACKENDS}, "
+                                     f"got {verifier_backend!r}")
         self.inner = inner
         self.model: RobotModel = inner.model
         self.stop_params = stop_params or VerifiedStopParameters()
-        self.verifier = StopVerifier(self.model, inner.dt, self.stop_params.verification)
+        #: why the reference verifier runs although the compiled one was asked for ("" if it does not)
+        self.verifier_note = ""
+        verifier: StopVerifier | None = None
+        if verifier_backend == "compiled":
+            try:
+                from safe_traj.robot.controller.compiled_verification import CompiledStopVerifier
+
+                verifier = CompiledStopVerifier(self.model, inner.dt, self.stop_params.verification)
+            except (ConfigurationError, ModelError) as exc:
+                # no compiled core, or a model edited in memory after loading its URDF: the Python
+                # verifier, identical by test
+                self.verifier_note = str(exc)
+        self.verifier = verifier or StopVerifier(self.model, inner.dt, self.stop_params.verification)
+        #: which verifier checks the stops: "compiled" (safe_traj._core) or "reference" (Python)
+        self.verifier_backend = "reference" if type(self.verifier) is StopVerifier else "compiled"
         self._amax = self.model.limits.accel_max
         self._plan: StopPlan | None = None
         self._k = 0
@@ -150,7 +172,7 @@ class VerifiedStop:
         diag = res.diagnostics
         diag.proposal_status = str(diag.status)
         self.ticks += 1
-        tv = time.perf_counter()
+        tv, cv = time.perf_counter(), time.thread_time()
         try:
             out = self._decide(q, qdot, occupancy, res, diag)
         # The tick boundary of the verification (the inner controller's step has its own and
@@ -158,6 +180,7 @@ class VerifiedStop:
         except Exception as exc:  # noqa: BLE001 - the tick must never raise: continue the stop in force
             out = self._continue_unchecked(q, qdot, res, diag, f"verification error {type(exc).__name__}: {exc}")
         diag.stages_ms["verify"] = (time.perf_counter() - tv) * 1e3
+        diag.stages_ms["verify_cpu"] = (time.thread_time() - cv) * 1e3  # this thread's CPU time
         diag.total_ms = (time.perf_counter() - t0) * 1e3
         return out
 
@@ -286,11 +309,14 @@ class SafeTrajectoryController(VerifiedStop):
 
     ``SafeTrajectoryController(RobotModel.irb140())`` verifies every executed command's stop
     (:mod:`.verified`); the unshielded QP is :class:`~.controller.QPController`.
-    ``params`` are the QP's, ``stop_params`` the verification's.
+    ``params`` are the QP's, ``stop_params`` the verification's; ``backend`` selects the QP tick
+    and ``verifier_backend`` the stop verifier (``"compiled"`` default, ``"reference"`` the Python
+    oracle).
     """
 
     def __init__(self, model: RobotModel, params: ControllerParameters | None = None,
-                 stop_params: VerifiedStopParameters | None = None, backend: str = "compiled") -> None:
+                 stop_params: VerifiedStopParameters | None = None, backend: str = "compiled",
+                 verifier_backend: str = "compiled") -> None:
         # the QP tick: compiled (safe_traj._core, the default) or the numpy reference oracle
         if backend not in ("compiled", "reference"):
             raise ConfigurationError(f"SafeTrajectoryController backend must be 'compiled' or 'reference', got {backend!r}")
@@ -309,7 +335,7 @@ class SafeTrajectoryController(VerifiedStop):
         if inner is None:
             inner = QPController(model, params)
         self.backend = "reference" if isinstance(inner, QPController) else "compiled"
-        super().__init__(inner, stop_params)
+        super().__init__(inner, stop_params, verifier_backend)
 
     @property
     def qp(self) -> Controller:
