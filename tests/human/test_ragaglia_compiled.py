@@ -302,3 +302,24 @@ def test_vertex_sets_identical_almost_always() -> None:
     print("vertex-set / radius agreement:", STATS)
     assert STATS["differ"] <= 0.02 * STATS["volumes"], STATS
     assert STATS["radius_exact"] >= 0.95 * STATS["volumes"], STATS
+
+
+def test_bench_occupancy_reports_both_backends(tmp_path) -> None:
+    """`bench occupancy --json`: ragaglia_single_ms / js_single_ms report the compiled default
+    (wall and thread CPU, median/p99), the reference under ``reference`` (keys only)."""
+    import json
+
+    from safe_traj.cli import main
+    from tests.human.test_recordings import smooth_motion, write_vicon
+
+    rec = tmp_path / "r.csv"
+    write_vicon(rec, smooth_motion(120, 100.0))
+    out = tmp_path / "b.json"
+    assert main(["bench", "occupancy", "--recording", str(rec), "--frames", "5", "--expensive-frames", "3",
+                 "--batch-repeats", "1", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    for name in ("ragaglia", "js"):
+        assert res[f"{name}_backend"] == "compiled" and res[f"{name}_speedup_cpu"] > 0
+        for r in (res, res["reference"]):
+            for key in (f"{name}_single_ms", f"{name}_single_cpu_ms"):
+                assert {"median", "p99"} <= set(r[key]) and r[key]["n"] == 3
