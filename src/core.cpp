@@ -56,9 +56,10 @@ NB_MODULE(_core, m) {
   m.attr("MAX_CORE_VERTICES") = safe_traj::kMaxCoreVertices;
   m.def("qp_iteration_caps",
         [](const safe_traj::Params& p, int capacity) {
-          return nb::make_tuple(safe_traj::outer_iterations(p, capacity), safe_traj::inner_iterations(p, capacity));
+          return nb::make_tuple(safe_traj::outer_iterations(p, capacity), safe_traj::inner_iterations(p, capacity),
+                                safe_traj::proxqp_runs(p, capacity));
         },
-        nb::arg("params"), nb::arg("capacity"), "ProxQP (outer, inner) iteration caps of a row-capacity tier (the reference computes the same).");
+        nb::arg("params"), nb::arg("capacity"), "ProxQP (outer, inner) iteration caps of a row-capacity tier and whether ProxQP runs there (as the reference).");
   m.def("frame_position", &frame_position, nb::arg("urdf"), nb::arg("frame"), nb::arg("q"),
         "World position (m) of a URDF frame at q (loads the URDF; a build/link smoke test).");
 

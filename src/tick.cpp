@@ -202,11 +202,16 @@ Tick::Tick(const std::string& urdf, const std::string& tcp_frame, const std::vec
 
 int inner_iterations(const Params& p, int capacity) { return std::max(1, p.qp_max_iter_in); }
 
-int outer_iterations(const Params& p, int capacity) {
+static int budget_outer(const Params& p, int capacity) {
   const double per = static_cast<double>(capacity) + 36.0;
-  const int outer = static_cast<int>(p.qp_work_budget / (per * (inner_iterations(p, capacity) + 1)));
-  return std::max(2, std::min(p.qp_max_iter, outer));
+  return static_cast<int>(p.qp_work_budget / (per * (inner_iterations(p, capacity) + 1)));
 }
+
+int outer_iterations(const Params& p, int capacity) {
+  return std::max(2, std::min(p.qp_max_iter, budget_outer(p, capacity)));
+}
+
+bool proxqp_runs(const Params& p, int capacity) { return budget_outer(p, capacity) >= kMinProxqpOuter; }
 
 // ProxQP settings of a tier (qp.py _Tier): tolerances, and the iteration caps sized to its capacity
 void Tick::configure(Tier& t) {
@@ -776,6 +781,14 @@ int Tick::solve(int m, bool& retried, int& iterations, int& status) {
   using proxsuite::proxqp::QPSolverOutput;
   int cap = kMinTier;
   while (cap < m) cap *= 2;
+  retried = false;
+  if (!proxqp_runs(p_, cap)) {  // the budget leaves ProxQP too few iterations here: DAQP solves
+    last_tier_ = cap;
+    iterations = 0;
+    status = static_cast<int>(QPSolverOutput::PROXQP_NOT_RUN);
+    diag[D_TIER] = cap;
+    return 0;
+  }
   auto it = tiers_.find(cap);
   if (it == tiers_.end()) {
     Tier& t = tiers_[cap];

@@ -134,6 +134,10 @@ struct DaqpSlot;  // one persistent DAQP workspace per row-capacity tier (tick.c
 // (capacity + 36), the measured per-iteration cost model), at least 1, at most qp_max_iter
 int outer_iterations(const Params& p, int capacity);
 int inner_iterations(const Params& p, int capacity);
+// ProxQP runs on a tier only if its budget allows >= kMinProxqpOuter outer iterations (fewer never
+// converged in the measurements: every 256/512-row tick fell back); otherwise DAQP solves directly
+constexpr int kMinProxqpOuter = 8;
+bool proxqp_runs(const Params& p, int capacity);
 
 class Tick {
  public:

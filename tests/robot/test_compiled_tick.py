@@ -31,6 +31,14 @@ VolumeArrays = compiled.VolumeArrays
 U_TOL = 1e-9
 
 
+def _have_daqp() -> bool:
+    try:
+        import daqp  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def _same_float(a: float, b: float, tol: float = 1e-12) -> bool:
     if np.isnan(a) or np.isnan(b):
         return bool(np.isnan(a) and np.isnan(b))
@@ -133,7 +141,7 @@ def test_thousands_of_random_ticks_match_the_reference(irb140, pair):
 
 
 def test_obstacle_field_stream_matches_the_reference(irb140, pair):
-    """The bench's moving field (6 hulls x 30 vertices + 8 capsules), closed loop, 800 ticks."""
+    """The bench's moving field (6 hulls x 30 vertices + 8 capsules), closed loop, 1,200 ticks."""
     from safe_traj.bench.tick import _ObstacleField
 
     cc, rc = pair
@@ -144,14 +152,20 @@ def test_obstacle_field_stream_matches_the_reference(irb140, pair):
     data = irb140.create_data()
     irb140.forward(data, q, v)
     clock = ProgressClock(path)
-    rows = 0
-    for k in range(800):
+    rows = daqp_direct = 0
+    for k in range(1200):
         ref = clock.reference(0.004, data.tcp_position)
         b = compare(cc, rc, q, v, field.volumes(k * 0.004), ref, where=f"field tick {k}")
-        rows += b.diagnostics.rows_after
+        d = b.diagnostics
+        rows += d.rows_after
+        if d.qp_status == "PROXQP_NOT_RUN" and d.status == "solved":
+            assert d.solver_fallback and d.qp_iterations == 0 and d.max_violation <= 1e-6
+            daqp_direct += 1
         q, v = b.q_next, b.qdot_next
         irb140.forward(data, q, v)
     assert rows > 0
+    if _have_daqp():  # ticks of >= 256 rows: no ProxQP under the default budget, DAQP solved them in both
+        assert daqp_direct > 0
 
 
 def test_recorded_simulation_ticks_match_the_reference(irb140, monkeypatch):
@@ -386,3 +400,19 @@ def test_large_volumes_match_and_huge_ones_fall_back_to_the_reference(irb140):
 def test_unknown_backend_is_a_configuration_error(irb140):
     with pytest.raises(compiled.ConfigurationError, match="backend"):
         CompiledController(irb140, backend="numba")
+
+
+def test_iteration_caps_and_solver_choice_equal_the_reference():
+    """Both backends size ProxQP's caps per tier and skip it (DAQP solves) by the same formula."""
+    from safe_traj.robot.controller.qp import iteration_caps, proxqp_runs
+
+    core = compiled.load_core()
+    for budget in (500.0, 4000.0, 1e5):
+        for inner in (1, 2, 10):
+            for max_iter in (3, 100):
+                p = core.Params()
+                p.qp_work_budget, p.qp_max_iter_in, p.qp_max_iter = budget, inner, max_iter
+                for cap in (16, 32, 64, 128, 256, 512, 1024, 2048, 4096):
+                    assert tuple(core.qp_iteration_caps(p, cap)) == (*iteration_caps(cap, max_iter, inner, budget),
+                                                                      proxqp_runs(cap, inner, budget)), (budget, inner, cap)
+    assert proxqp_runs(128, 2, 4000.0) and not proxqp_runs(256, 2, 4000.0)

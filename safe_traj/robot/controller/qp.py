@@ -20,16 +20,20 @@ f = 0, robot at rest; DAQP, quadprog and an LP all find them feasible), so it is
 1e-12: a truly infeasible tick then ends at ``max_iter`` and DAQP certifies it.
 
 **Bounded work per tick.** ProxQP's ``max_iter`` caps its outer iterations only; each outer
-iteration may run up to ``max_iter_in`` (default 1500) semi-smooth Newton steps, and one measured
+iteration may run up to ``max_iter_in`` (ProxQP's default 1500) semi-smooth Newton steps, and one measured
 tick spent 3,043 iterations (77 ms). Each tier therefore gets caps sized to its capacity
 (:func:`iteration_caps`): ``max_iter_in`` (default 2) inner steps per outer iteration and
 ``max_iter = work_budget / ((capacity + 36)(max_iter_in + 1))`` outer ones (at least 2), so one
 attempt costs at most ~``work_budget / (capacity + 36)`` iterations (the measured per-iteration
 cost grows like capacity + 36 rows): 25 outer iterations at 16 rows, 4 at 256 (default budget
-4,000). A warm attempt that ends in an infeasibility verdict is retried cold (see above); what ProxQP does not solve within that goes to
-DAQP in the controller (exact, microseconds; it replaced the earlier third attempt with a
-recomputed preconditioner). The compiled core (src/tick.cpp ``outer_iterations``) uses the same
-formula, so both backends take the same path.
+4,000). A warm attempt that ends in an infeasibility verdict is retried cold (see above); what
+ProxQP does not solve within that goes to DAQP in the controller (exact, microseconds; it
+replaced the earlier third attempt with a recomputed preconditioner). On tiers where the budget
+leaves fewer than :data:`MIN_PROXQP_OUTER` = 8 outer iterations (256 rows and up by default)
+ProxQP is not run at all (``PROXQP_NOT_RUN``) and DAQP solves directly: measured on
+``bench tick``, ProxQP with 2-4 outer iterations solved none of 2,446 such ticks, so running it
+only added 0.3-0.4 ms before the same DAQP solve. The compiled core (src/tick.cpp
+``outer_iterations``, ``proxqp_runs``) uses the same formulas, so both backends take the same path.
 """
 
 from __future__ import annotations
@@ -47,11 +51,23 @@ _BIG = 1e20
 _MIN_TIER = 16
 
 
+#: ProxQP runs on a tier only if its budget allows this many outer iterations (module docstring)
+MIN_PROXQP_OUTER = 8
+
+
+def _budget_outer(capacity: int, max_iter_in: int, work_budget: float) -> int:
+    inner = max(1, int(max_iter_in))
+    return int(work_budget / ((float(capacity) + 36.0) * (inner + 1)))
+
+
 def iteration_caps(capacity: int, max_iter: int, max_iter_in: int, work_budget: float) -> tuple[int, int]:
     """(outer, inner) ProxQP iteration caps of a tier with ``capacity`` rows (module docstring)."""
-    inner = max(1, int(max_iter_in))
-    outer = int(work_budget / ((float(capacity) + 36.0) * (inner + 1)))
-    return max(2, min(int(max_iter), outer)), inner
+    return max(2, min(int(max_iter), _budget_outer(capacity, max_iter_in, work_budget))), max(1, int(max_iter_in))
+
+
+def proxqp_runs(capacity: int, max_iter_in: int, work_budget: float) -> bool:
+    """Whether the budget leaves ProxQP enough outer iterations on this tier (else DAQP solves)."""
+    return _budget_outer(capacity, max_iter_in, work_budget) >= MIN_PROXQP_OUTER
 
 
 @dataclass
@@ -121,6 +137,12 @@ class DenseQP:
               lo: np.ndarray, hi: np.ndarray, force_cold: bool = False) -> QPOutcome:
         """Solve; the solution is in :attr:`x` (only meaningful when ``solved``)."""
         m = C.shape[0]
+        cap = _MIN_TIER
+        while cap < m:
+            cap *= 2
+        if not proxqp_runs(cap, self.max_iter_in, self.work_budget):
+            self._last_tier = cap  # (src/tick.cpp does the same)
+            return QPOutcome(False, False, "PROXQP_NOT_RUN", 0, False, cap)
         tier, created = self._tier_for(m)
         tier.C[:m] = C
         tier.l[:m] = l
