@@ -100,10 +100,11 @@ def test_bounds_are_per_point_and_grow_with_covariance():
     assert dy.shape == dv.shape == (9,)
     assert np.ptp(dy) > 0 and np.ptp(dv) > 0  # per point, not one scalar
     assert np.all(dy >= fm.model_error) and np.all(dv >= fm.params.velocity_model_error_mps)
-    # the bound uses the noise-only covariance Pn of the default "limits" model
-    data.Pn[:, 1, 1] += 0.01
+    # the bound uses the correlated noise-only covariance Nf of the default "limits" model
+    n = data.Nf.shape[0] // 2
+    data.Nf[n:, n:] += 0.01 * np.eye(n)
     dy, dv = error_bounds(fm, data, J, A)
-    data.Pn *= 4.0
+    data.Nf *= 4.0
     dy2, dv2 = error_bounds(fm, data, J, A)
     assert np.all(dy2 > dy) and np.all(dv2 > dv)
     # and the deterministic (motion) part adds linearly

@@ -68,7 +68,7 @@ from __future__ import annotations
 import numpy as np
 
 from safe_traj.errors import ConfigurationError, InputError
-from safe_traj.human.fusion.kalman import N_DOF, FusionModel, TrackData, deterministic_bounds, make_dimensions
+from safe_traj.human.fusion.kalman import N_CHANNELS, N_DOF, FusionModel, TrackData, deterministic_bounds, make_dimensions
 from safe_traj.human.model import HumanModel
 from safe_traj.human.state import HumanEstimate
 
@@ -173,22 +173,28 @@ def sound_error_bounds(model: FusionModel, data: TrackData, J: np.ndarray, A: np
     part alone; the motion part is a worst case, not a probability.
     """
     prm = model.params
-    P = data.Pn
-    J2 = squared_jacobian(J)
-    var_p = J2 @ P[:N_DOF, 0, 0] + float(P[N_DOF:, 0, 0].sum())
+    Nf = data.Nf
+    n = N_CHANNELS
+    # noise part with the channels' correlations (kalman._noise_update): point error J e_p + (the
+    # lengths' share, each length moving a point at most one-for-one: Minkowski on the std)
+    Npp = Nf[:N_DOF, :N_DOF]
+    Nvv = Nf[n:n + N_DOF, n:n + N_DOF]
+    Nvp = Nf[n:n + N_DOF, :N_DOF]
+    len_sd = float(np.sqrt(np.maximum(np.diagonal(Nf)[N_DOF:n], 0.0)).sum())
+    var_pj = np.maximum(np.einsum("pcd,de,pce->p", J, Npp, J), 0.0)
+    sd_p = np.sqrt(var_pj) + len_sd
     bp, bv = deterministic_bounds(model, data)
     # deterministic part: the point error J e_p with |e_pd| <= bp_d independently per DOF is the
     # 3-D zonotope with generators J_jd bp_d; its largest norm (zonotope_norm_bound) is at most
     # the triangle sum |J_jd| bp_d and usually well below (the columns of J point different ways)
     Gp = np.swapaxes(J, 1, 2) * bp[None, :N_DOF, None]  # (9, 12, 3)
     Gv = np.concatenate([np.swapaxes(J, 1, 2) * bv[None, :N_DOF, None], np.swapaxes(A, 1, 2) * bp[None, :N_DOF, None]], axis=1)
-    dy = prm.bound_sigma * np.sqrt(prm.covariance_inflation * np.maximum(var_p, 0.0)) + zonotope_norm_bound(Gp)
+    dy = prm.bound_sigma * np.sqrt(prm.covariance_inflation) * sd_p + zonotope_norm_bound(Gp)
     dy += float(bp[N_DOF:].sum()) + model.model_error
-    jj = np.einsum("pcd,pcd->pd", J, J)
-    ja = np.einsum("pcd,pcd->pd", J, A)
-    aa = np.einsum("pcd,pcd->pd", A, A)
-    var_v = np.maximum(jj @ P[:N_DOF, 1, 1] + 2.0 * (ja @ P[:N_DOF, 0, 1]) + aa @ P[:N_DOF, 0, 0], 0.0)
-    dv = prm.bound_sigma * np.sqrt(prm.covariance_inflation * var_v) + zonotope_norm_bound(Gv)
+    # point velocity noise J e_v + A e_p: tr(J Nvv J^T) + 2 tr(J Nvp A^T) + tr(A Npp A^T)
+    var_v = (np.einsum("pcd,de,pce->p", J, Nvv, J) + 2.0 * np.einsum("pcd,de,pce->p", J, Nvp, A)
+             + np.einsum("pcd,de,pce->p", A, Npp, A))
+    dv = prm.bound_sigma * np.sqrt(prm.covariance_inflation * np.maximum(var_v, 0.0)) + zonotope_norm_bound(Gv)
     return dy, dv + prm.velocity_model_error_mps
 
 

@@ -64,6 +64,43 @@ def run_ik(model: HumanModel, points: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return np.asarray(p, dtype=float), np.asarray(dims.as_vector(), dtype=float)
 
 
+#: step (m) of the forward differences of :func:`ik_noise_covariance`
+IK_NOISE_STEP_M = 1e-5
+
+
+def ik_noise_covariance(points: np.ndarray, sigma: float, eps: float = IK_NOISE_STEP_M) -> np.ndarray:
+    """(18, 18) covariance of the IK outputs (12 joint values, 6 lengths) when every coordinate
+    of every point carries independent noise of standard deviation ``sigma`` (m): to first order
+    ``sigma^2 J J^T`` with J = d IK / d points (18, 27), by forward differences at ``points``
+    (angle differences wrapped). This is the per-channel noise *and* its correlation across the
+    channels: all channels of a frame are read from the same points (e.g. alpha1 and alpha3 of a
+    raised arm nearly share an axis, so their noises are large and opposite while the arm's
+    points barely move). Raises one of :data:`IK_ERRORS` where the IK does."""
+    P = np.asarray(points, dtype=float)
+    q0, d0 = _ik_fast(P)
+    out0 = np.concatenate([q0, d0])
+    J = np.empty((N_DOF + 6, N_POINTS * 3))
+    for j in range(N_POINTS):
+        for a in range(3):
+            pp = P.copy()
+            pp[j, a] += eps
+            q1, d1 = _ik_fast(pp)
+            diff = np.concatenate([q1, d1]) - out0
+            diff[2:N_DOF] = (diff[2:N_DOF] + np.pi) % (2 * np.pi) - np.pi
+            J[:, 3 * j + a] = diff / eps
+    if not np.all(np.isfinite(J)):
+        raise InputError("IK noise covariance: non-finite IK derivative (singular skeleton)")
+    return (sigma * sigma) * (J @ J.T)
+
+
+def _ik_fast(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`run_ik` on the compiled kinematics when built (the same closed form, ~10x faster)."""
+    from safe_traj.human import kinematics_compiled as kc
+
+    p, dims = inverse_kinematics(points, backend="compiled" if kc.AVAILABLE else None)
+    return np.asarray(p, dtype=float), np.asarray(dims.as_vector(), dtype=float)
+
+
 def _probe_configurations(model: HumanModel) -> list[np.ndarray]:
     """A few generic admissible configurations (arms bent, away from shoulder singularities)."""
     base = np.zeros(N_DOF)

@@ -472,6 +472,8 @@ class TrackData:
         self.z_valid = np.zeros((n, N_CHANNELS), dtype=bool)
         self.z_t = np.full(n, -math.inf)
         self.z_reuse = np.zeros(n, dtype=np.int64)
+        # per sensor slot: covariance (18, 18) of the held frame's IK output noise (gating.ik_noise_covariance)
+        self.z_R = np.zeros((n, N_CHANNELS, N_CHANNELS))
         self._P_flat = self.P.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)  # a view
         self._h = np.ones(N_DERIVATIVES)
         self.channel_last_valid = np.full(N_CHANNELS, -math.inf)  # last time a valid measurement entered
@@ -482,6 +484,12 @@ class TrackData:
         m = model.params.zonotope_generators
         self.Pn = np.zeros((N_CHANNELS, N_DERIVATIVES, N_DERIVATIVES))
         self._Pn_flat = self.Pn.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)
+        # the same noise error with the channels' correlations (:func:`_noise_update`): covariance of
+        # e = [position errors (18), velocity errors (18)] of the actual filter's response to the
+        # frames' noise, each frame's noise the IK's response to the point noise (all channels of
+        # one frame read the same points, so their noise is correlated)
+        self.Nf = np.zeros((2 * N_CHANNELS, 2 * N_CHANNELS))
+        self._A = np.eye(2 * N_CHANNELS)  # scratch of _noise_update
         self.Zc = np.zeros((N_CHANNELS, _Z_ROWS))
         self.ZG = np.zeros((N_CHANNELS, _Z_ROWS, m))
         self.nz = _Z_BOX  # next free generator column
@@ -513,10 +521,11 @@ class TrackData:
 
 
 def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: np.ndarray, t: float,
-               age: float = 0.0) -> None:
+               age: float = 0.0, R: np.ndarray | None = None) -> None:
     """Start (or restart) a track at joint values p (12,) and lengths (6,) at time t, at rest,
     with the prior covariance ``model.P0``; held frames are kept. ``age`` (s): how old the frame
-    that gave p is at t (its motion since then enters the deterministic bound)."""
+    that gave p is at t (its motion since then enters the deterministic bound); ``R`` (18, 18)
+    the noise covariance of that frame's IK (None: the per-channel sigma_z^2)."""
     data.S[:] = 0.0
     data.S[:N_DOF, 0] = p
     data.S[N_DOF:, 0] = dimensions
@@ -530,18 +539,27 @@ def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: n
     data.nz = _Z_BOX
     data.t_flush = float(t)
     data.bound_t = -math.inf
-    reset_error_bound(model, data, np.arange(N_CHANNELS), age)
+    data.Nf[:] = 0.0
+    reset_error_bound(model, data, np.arange(N_CHANNELS), age, R)
 
 
-def reset_error_bound(model: FusionModel, data: TrackData, idx: np.ndarray, age: float = 0.0) -> None:
+def reset_error_bound(model: FusionModel, data: TrackData, idx: np.ndarray, age: float = 0.0,
+                      R: np.ndarray | None = None) -> None:
     """Error bound of channels ``idx`` restarted from one frame's IK (track start, re-acquisition):
     noise covariance sigma_z^2 on the position, none on the rates (the rates are *not* random:
     the filter starts them at 0 and the truth is within the limits, |v| <= v_max, a deterministic
     prior in the zonotope's prior columns); position also off by the motion since the frame,
-    <= v_max * age. Every other generator entry of these channels is cleared."""
+    <= v_max * age. Every other generator entry of these channels is cleared. Correlated noise
+    ``data.Nf``: the restarted channels' errors are the frame's IK noise, covariance ``R[idx, idx]``
+    (``R`` (18, 18); None: diagonal sigma_z^2), uncorrelated with the other channels' errors (those
+    come from earlier frames; the caller keeps this frame from entering these channels again)."""
     idx = np.asarray(idx)
     data.Pn[idx] = 0.0
     data.Pn[idx, 0, 0] = model.sigma_z2[idx]
+    rows = np.concatenate([idx, N_CHANNELS + idx])
+    data.Nf[rows, :] = 0.0
+    data.Nf[:, rows] = 0.0
+    data.Nf[np.ix_(idx, idx)] = np.diag(model.sigma_z2[idx]) if R is None else np.asarray(R)[np.ix_(idx, idx)]
     data.ZG[idx] = 0.0
     data.Zc[idx] = 0.0
     vb = model.vel_bound[idx]
@@ -579,6 +597,7 @@ def predict(model: FusionModel, data: TrackData, t: float) -> None:
         # error bound: the same transition, no process noise (the motion's deviation from the
         # constant-velocity model is the bounded input of the zonotope, flushed at updates)
         data._Pn_flat[...] = data._Pn_flat @ FFT
+        _noise_predict(data, dt)
         data.Zc[:, 0] += dt * data.Zc[:, 1]  # F restricted to (position, velocity)
         data.ZG[:, 0, :data.nz] += dt * data.ZG[:, 1, :data.nz]
     data.t = float(t)
@@ -632,6 +651,7 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
         P -= k[:, :, None] * PH[:, None, :]  # eq. (55): P - K (H P)
         if bounded:
             _bound_update(model, data, k, h, model.sigma_z2 * (1.0 + reuse), age)
+            _noise_update(data, k, h, data.z_R[i] * (1.0 + reuse))
         data.channel_last_valid[valid] = t
         used += nv
     if used:
@@ -681,7 +701,7 @@ def input_bound(model: FusionModel, data: TrackData) -> np.ndarray:
     a = np.array(model.acc_bound, dtype=float)
     bp, bv = deterministic_bounds(model, data)
     k = model.params.bound_sigma
-    sd_v = np.sqrt(np.maximum(data.Pn[:, 1, 1], 0.0))
+    sd_v = noise_std(data)[1]
     th_rate = min(abs(float(data.S[2, 1])) + bv[2] + k * sd_v[2], model.theta_rate_bound)
     speed = min(float(np.hypot(data.S[0, 1], data.S[1, 1])) + float(np.hypot(bv[0] + k * sd_v[0], bv[1] + k * sd_v[1])),
                 float(model.vel_bound[0]))
@@ -729,6 +749,43 @@ def _bound_update(model: FusionModel, data: TrackData, k: np.ndarray, h: np.ndar
         _add_generators(data, col)
 
 
+def _noise_predict(data: TrackData, dt: float) -> None:
+    """Nf <- F Nf F^T with F = [[I, dt I], [0, I]] (constant velocity, no process noise: the
+    motion's deviation is the zonotope's bounded input)."""
+    n = N_CHANNELS
+    N = data.Nf
+    N[:n, :] += dt * N[n:, :]
+    N[:, :n] += dt * N[:, n:]
+
+
+def _noise_update(data: TrackData, k: np.ndarray, h: np.ndarray, R: np.ndarray) -> None:
+    """The correlated noise error through one sensor's update: e <- A e - K n with, per channel c,
+    A_c = I - k_c h^T on (position, velocity) and K = the gains' (position, velocity) rows
+    (zero for invalid channels), n the frame's IK noise, covariance ``R`` (18, 18); exact for the
+    gains used (Joseph form, Nf <- A Nf A^T + K R K^T), the frames' noises independent."""
+    n = N_CHANNELS
+    k0, k1 = k[:, 0], k[:, 1]
+    A = data._A
+    ar = np.arange(n)
+    A[ar, ar] = 1.0 - k0 * h[0]
+    A[ar, n + ar] = -k0 * h[1]
+    A[n + ar, ar] = -k1 * h[0]
+    A[n + ar, n + ar] = 1.0 - k1 * h[1]
+    N = A @ data.Nf @ A.T
+    N[:n, :n] += np.outer(k0, k0) * R
+    N[:n, n:] += np.outer(k0, k1) * R
+    N[n:, :n] += np.outer(k1, k0) * R
+    N[n:, n:] += np.outer(k1, k1) * R
+    data.Nf[...] = 0.5 * (N + N.T)
+
+
+def noise_std(data: TrackData) -> tuple[np.ndarray, np.ndarray]:
+    """(18,) standard deviations of the position and velocity noise errors per channel (the
+    diagonal of the correlated ``Nf``)."""
+    d = np.sqrt(np.maximum(np.diagonal(data.Nf), 0.0))
+    return d[:N_CHANNELS], d[N_CHANNELS:]
+
+
 def deterministic_bounds(model: FusionModel, data: TrackData, t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(18,) bounds on |position error| and |velocity error| per channel from the motion alone
     (zonotope |c| + sum |G|, plus the pending input since the last flush: a T^2/2 and a T)."""
@@ -744,7 +801,7 @@ def prior_share(model: FusionModel, data: TrackData) -> float:
     the convergence measure (``FusionParams.convergence_ratio``)."""
     bp, bv = deterministic_bounds(model, data)
     prior = np.abs(data.ZG[:N_DOF, 1, :_Z_PRIOR]).sum(axis=1)
-    tot = bv[:N_DOF] + model.params.bound_sigma * np.sqrt(np.maximum(data.Pn[:N_DOF, 1, 1], 0.0))
+    tot = bv[:N_DOF] + model.params.bound_sigma * noise_std(data)[1][:N_DOF]
     return float(np.max(prior / np.maximum(tot, 1e-12)))
 
 

@@ -59,6 +59,7 @@ from safe_traj.human.fusion.bounds import ModelCache, make_estimate, squared_jac
 from safe_traj.human.fusion.gating import (
     IK_ERRORS,
     gate_points,
+    ik_noise_covariance,
     isotropic_gate_variance,
     point_mahalanobis,
     run_ik,
@@ -234,15 +235,19 @@ class HumanTracker:
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(lengths))):
                 dg.ik_failures += 1
                 return
+            R = self._ik_noise(frame.points)
+            if R is None:
+                return
             t0 = tc if not math.isfinite(self._t) else max(self._t, tc)
-            initialise(model, data, q, lengths, t0, age=t0 - tc)
+            initialise(model, data, q, lengths, t0, age=t0 - tc, R=R)
             self._saturate(data)
             track.points_ref = np.array(frame.points)
             track.last_accept[:] = tc
             track.point_last_ok[:] = tc
             track.point_last_trusted[sid] = tc
             track.prev_points[sid] = frame.points
-            self._store(data, sid, np.concatenate([data.S[:N_DOF, 0], data.S[N_DOF:, 0]]), np.ones(N_CHANNELS, bool), tc)
+            self._store(data, sid, np.concatenate([data.S[:N_DOF, 0], data.S[N_DOF:, 0]]), np.ones(N_CHANNELS, bool), tc, R)
+            data.z_reuse[sid] = 1  # the state IS this frame: it must not enter again (its noise once)
             dg.frames_used += 1
             return
         # prediction at the capture time (the same Taylor row as the filter)
@@ -260,8 +265,9 @@ class HumanTracker:
         # nothing measured meanwhile (their coasted prediction is stale), then gate as usual
         reappear = trusted & (tc - track.point_last_trusted[sid] > prm.occlusion_reset_s)
         track.point_last_trusted[sid, trusted] = tc
+        restarted = np.zeros(N_CHANNELS, dtype=bool)  # channels restarted from this frame
         if reappear.any() and track.bias_ready[sid]:
-            if self._reacquire(track, frame, trusted, reappear, pred, bias):
+            if self._reacquire(track, frame, trusted, reappear, pred, bias, restarted):
                 p_c = data.S[:N_DOF] @ row
                 var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
                 p_sat = p_c.copy()
@@ -294,7 +300,9 @@ class HumanTracker:
         # untrusted points replaced by the prediction so the IK stays finite; their channels are invalid anyway
         pts = np.where(ok_pts[:, None], frame.points, pred + bias)
         valid = channel_validity(frame.confidences, model.dependency, model.params.validity, ok_pts)
+        valid &= ~restarted  # their state is this frame already (its noise enters once)
         z = np.zeros(N_CHANNELS)
+        R = None
         if valid.any():
             try:
                 q, lengths = run_ik(hm, pts)
@@ -308,7 +316,11 @@ class HumanTracker:
                 dg.ik_failures += 1
                 valid &= finite
                 z[~finite] = 0.0
-        self._store(data, sid, z, valid, tc)
+            if valid.any():
+                R = self._ik_noise(pts)
+                if R is None:  # IK not differentiable here: the frame is not used
+                    valid[:] = False
+        self._store(data, sid, z, valid, tc, R)
         dg.frames_used += 1
         track.last_accept[valid] = np.maximum(track.last_accept[valid], tc)
         # lock-out recovery: points gated (and channels rejected) for too long although confident
@@ -333,21 +345,24 @@ class HumanTracker:
                 bias[locked_pts] = (frame.points - fk_raw)[locked_pts]
                 track.point_last_ok[sid, locked_pts] = tc
                 track.prev_points[sid, locked_pts] = frame.points[locked_pts]
-            if locked.any():
+            R_raw = self._ik_noise(raw) if locked.any() else None
+            if locked.any() and R_raw is not None:
                 idx = np.flatnonzero(locked)
                 data.S[idx] = 0.0
                 data.S[idx, 0] = z_raw[idx]
                 data.P[idx] = model.P0[idx]
-                reset_error_bound(model, data, idx, max(data.t - tc, 0.0))
+                reset_error_bound(model, data, idx, max(data.t - tc, 0.0), R_raw)
                 track.last_accept[idx] = tc
                 dg.reinitialisations += int(idx.size)
-                data.z[sid, idx] = z_raw[idx]
-                data.z_valid[sid, idx] = True
+                # the state of these channels IS this frame: it must not enter them again
+                data.z_valid[sid, idx] = False
 
     def _reacquire(
-        self, track: Track, frame: SkeletonFrame, trusted: np.ndarray, reappear: np.ndarray, pred: np.ndarray, bias: np.ndarray
+        self, track: Track, frame: SkeletonFrame, trusted: np.ndarray, reappear: np.ndarray, pred: np.ndarray, bias: np.ndarray,
+        restarted: np.ndarray,
     ) -> bool:
-        """Re-acquisition after an occlusion (see :meth:`_ingest`). Returns True if channels were reset."""
+        """Re-acquisition after an occlusion (see :meth:`_ingest`). Returns True if channels were
+        reset (marked in ``restarted``, (18,) bool)."""
         model, data, tc = self.model, track.data, frame.timestamp
         raw = np.where(trusted[:, None], frame.points, pred + bias)
         try:
@@ -364,11 +379,15 @@ class HumanTracker:
         chans &= (tc - data.channel_last_valid) > model.params.occlusion_reset_s
         if not chans.any():
             return False
+        R_raw = self._ik_noise(raw)
+        if R_raw is None:
+            return False
         idx = np.flatnonzero(chans)
+        restarted[idx] = True
         data.S[idx] = 0.0
         data.S[idx, 0] = z_raw[idx]
         data.P[idx] = model.P0[idx]
-        reset_error_bound(model, data, idx, max(data.t - tc, 0.0))
+        reset_error_bound(model, data, idx, max(data.t - tc, 0.0), R_raw)
         data.channel_last_valid[idx] = tc
         track.last_accept[idx] = tc
         self.diagnostics.reinitialisations += int(idx.size)
@@ -388,12 +407,24 @@ class HumanTracker:
             track.bias[frame.sensor_id] = r
             track.bias_ready[frame.sensor_id] = True
 
+    def _ik_noise(self, points: np.ndarray) -> np.ndarray | None:
+        """(18, 18) noise covariance of the IK of ``points`` (:func:`~.gating.ik_noise_covariance`
+        with the sensors' point noise), or None where the IK cannot be differentiated (counted
+        as an IK failure)."""
+        try:
+            return ik_noise_covariance(points, self.model.params.point_noise_m)
+        except IK_ERRORS:
+            self.diagnostics.ik_failures += 1
+            return None
+
     @staticmethod
-    def _store(data: TrackData, sid: int, z: np.ndarray, valid: np.ndarray, tc: float) -> None:
+    def _store(data: TrackData, sid: int, z: np.ndarray, valid: np.ndarray, tc: float, R: np.ndarray | None = None) -> None:
         data.z[sid] = z
         data.z_valid[sid] = valid
         data.z_t[sid] = tc
         data.z_reuse[sid] = 0
+        if R is not None:
+            data.z_R[sid] = R
 
     # ------------------------------------------------------------------ ticks
     def step(self, t: float) -> list[HumanEstimate]:
