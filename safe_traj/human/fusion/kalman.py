@@ -47,8 +47,11 @@ unknown, bounded input, not noise. By linearity the estimation error e = s_true 
 channel splits exactly into
 
 - a noise part n, the filter's response to the sensor noise alone: zero-mean with covariance
-  ``Pn``, propagated for the gains actually used (``Pn <- F Pn F^T`` without process noise,
-  Joseph form ``A Pn A^T + k r k^T`` at updates, A = I - k h^T). Exact for any gains, hence the
+  ``Nf`` over all channels jointly (each frame's IK noise covariance R = sigma^2 J_IK J_IK^T
+  correlates the channels read from the same points), propagated for the gains actually used
+  (``Nf <- F Nf F^T`` without process noise, Joseph form ``A Nf A^T + K R K^T`` at updates,
+  A = I - k h^T per channel; :func:`_noise_update`). ``Pn`` is the same per channel under the
+  older independent sigma_z model, kept as the diagnostic it was. Exact for any gains, hence the
   design process noise (:meth:`FusionModel.process_noise_blocks`, scaled by a_max) is a tuning
   of the *gains* only and no safety assumption. Frames are used once (``reuse = "once"``), so
   the noise of successive updates is independent (the saw-tooth re-use of one frame would make
@@ -63,7 +66,7 @@ channel splits exactly into
   interval hull (a superset); a track or channel (re)start sets |position error| <= v_max * age
   and |velocity error| <= v_max (the rate prior is the limits, not a Gaussian).
 
-The per-channel bounds are then k sqrt(Pn) (probabilistic, sensor noise only) plus the zonotope's
+The per-channel bounds are then k sqrt(diag Nf) (probabilistic, sensor noise only) plus the zonotope's
 interval hull (worst case over every admissible motion, including bang-bang at the limits), mapped
 to the skeleton points in :mod:`safe_traj.human.fusion.bounds`. Assumptions: accelerations within
 the limits (x, y: the body-frame bound plus the turning term theta' x v, see
