@@ -247,7 +247,8 @@ class HumanTracker:
             track.point_last_trusted[sid] = tc
             track.prev_points[sid] = frame.points
             self._store(data, sid, np.concatenate([data.S[:N_DOF, 0], data.S[N_DOF:, 0]]), np.ones(N_CHANNELS, bool), tc, R)
-            data.z_reuse[sid] = 1  # the state IS this frame: it must not enter again (its noise once)
+            if prm.process_model == "limits":  # the state IS this frame: its noise must enter once
+                data.z_reuse[sid] = 1
             dg.frames_used += 1
             return
         # prediction at the capture time (the same Taylor row as the filter)
