@@ -128,4 +128,6 @@ def test_person_entering_late_is_enclosed_by_the_positions_only_alternative():
                 worst_pos_only = max(worst_pos_only, max(pos_only))
             worst_vel = max(worst_vel, max(vel))
     assert tracker.tracks and worst_vel > 0.8  # the velocity variant alone would be a huge ball
-    assert worst_pos_only < 0.6
+    # 0.70 m at the first estimate (one frame's IK noise, counted once since issue 12: the start
+    # frame no longer enters the filter a second time) against 2.4 m for the velocity ball
+    assert worst_pos_only < 0.75 and worst_pos_only < worst_vel / 3.0

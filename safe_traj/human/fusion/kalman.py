@@ -108,6 +108,27 @@ _Z_BOX = 4
 _Z_ROWS = 2
 
 
+def length_dependency(model: HumanModel, eps: float = 1e-4) -> np.ndarray:
+    """(9, 6) bool: skeleton point j moves when segment length l changes (forward kinematics with
+    each length perturbed by ``eps`` m at two generic configurations; the union is kept, a superset
+    of the true dependency is the conservative side). A length moves a point at most one-for-one,
+    so point j's length error is at most the sum of its lengths' errors (bounds module)."""
+    vec = np.asarray(model.dimensions.as_vector(), dtype=float)
+    dep = np.zeros((9, N_DIMENSIONS), dtype=bool)
+    for a in ((0.6, 0.5, 0.4, 1.2), (1.0, 0.3, -0.2, 0.9)):
+        p = np.zeros(N_DOF)
+        p[2], p[3] = 0.3, 0.2
+        p[4:8] = a
+        p[8:12] = a[0] * 0.8, a[1] * 1.1, a[2] * 0.5, a[3] * 0.9
+        base = np.asarray(model.points(p), dtype=float)
+        for i in range(N_DIMENSIONS):
+            v = vec.copy()
+            v[i] += eps
+            moved = np.asarray(HumanModel(HumanDimensions.from_vector(v)).points(p), dtype=float)
+            dep[:, i] |= np.linalg.norm(moved - base, axis=1) > 1e-9
+    return dep
+
+
 def taylor_transition(dt: float) -> np.ndarray:
     """F4 of Ragaglia et al. eq. (43): third-order Taylor transition for one DOF over dt (s)."""
     return np.array(
@@ -367,6 +388,7 @@ class FusionModel:
         from safe_traj.human.fusion.gating import ik_dependency  # local: gating imports this module
 
         dep = ik_dependency(self.human_model)
+        object.__setattr__(self, "length_dependency", _readonly(length_dependency(self.human_model)))
         object.__setattr__(self, "sigma_z2", _readonly(sz * sz))
         object.__setattr__(self, "angular", _readonly(angular))
         object.__setattr__(self, "P0", _readonly(p0))
@@ -403,6 +425,7 @@ class FusionModel:
     vel_bound: np.ndarray = field(init=False, repr=False)  # (18,) largest |rate| per channel
     acc_bound: np.ndarray = field(init=False, repr=False)  # (18,) largest |acceleration| (x, y: body part)
     theta_rate_bound: float = field(init=False, repr=False)
+    length_dependency: np.ndarray = field(init=False, repr=False)  # (9, 6) bool: point j moves with length l
 
     def _g_flat(self, dt: float) -> np.ndarray:
         """(18, 16) process-noise blocks per channel, flattened (:meth:`process_noise_blocks`)."""
