@@ -47,8 +47,11 @@ unknown, bounded input, not noise. By linearity the estimation error e = s_true 
 channel splits exactly into
 
 - a noise part n, the filter's response to the sensor noise alone: zero-mean with covariance
-  ``Pn``, propagated for the gains actually used (``Pn <- F Pn F^T`` without process noise,
-  Joseph form ``A Pn A^T + k r k^T`` at updates, A = I - k h^T). Exact for any gains, hence the
+  ``Nf`` over all channels jointly (each frame's IK noise covariance R = sigma^2 J_IK J_IK^T
+  correlates the channels read from the same points), propagated for the gains actually used
+  (``Nf <- F Nf F^T`` without process noise, Joseph form ``A Nf A^T + K R K^T`` at updates,
+  A = I - k h^T per channel; :func:`_noise_update`). ``Pn`` is the same per channel under the
+  older independent sigma_z model, kept as the diagnostic it was. Exact for any gains, hence the
   design process noise (:meth:`FusionModel.process_noise_blocks`, scaled by a_max) is a tuning
   of the *gains* only and no safety assumption. Frames are used once (``reuse = "once"``), so
   the noise of successive updates is independent (the saw-tooth re-use of one frame would make
@@ -63,7 +66,7 @@ channel splits exactly into
   interval hull (a superset); a track or channel (re)start sets |position error| <= v_max * age
   and |velocity error| <= v_max (the rate prior is the limits, not a Gaussian).
 
-The per-channel bounds are then k sqrt(Pn) (probabilistic, sensor noise only) plus the zonotope's
+The per-channel bounds are then k sqrt(diag Nf) (probabilistic, sensor noise only) plus the zonotope's
 interval hull (worst case over every admissible motion, including bang-bang at the limits), mapped
 to the skeleton points in :mod:`safe_traj.human.fusion.bounds`. Assumptions: accelerations within
 the limits (x, y: the body-frame bound plus the turning term theta' x v, see
@@ -103,6 +106,27 @@ _Z_PRIOR = 2
 _Z_BOX = 4
 #: error rows tracked by the zonotope: position, velocity (the constant-velocity model has no others)
 _Z_ROWS = 2
+
+
+def length_dependency(model: HumanModel, eps: float = 1e-4) -> np.ndarray:
+    """(9, 6) bool: skeleton point j moves when segment length l changes (forward kinematics with
+    each length perturbed by ``eps`` m at two generic configurations; the union is kept, a superset
+    of the true dependency is the conservative side). A length moves a point at most one-for-one,
+    so point j's length error is at most the sum of its lengths' errors (bounds module)."""
+    vec = np.asarray(model.dimensions.as_vector(), dtype=float)
+    dep = np.zeros((9, N_DIMENSIONS), dtype=bool)
+    for a in ((0.6, 0.5, 0.4, 1.2), (1.0, 0.3, -0.2, 0.9)):
+        p = np.zeros(N_DOF)
+        p[2], p[3] = 0.3, 0.2
+        p[4:8] = a
+        p[8:12] = a[0] * 0.8, a[1] * 1.1, a[2] * 0.5, a[3] * 0.9
+        base = np.asarray(model.points(p), dtype=float)
+        for i in range(N_DIMENSIONS):
+            v = vec.copy()
+            v[i] += eps
+            moved = np.asarray(HumanModel(HumanDimensions.from_vector(v)).points(p), dtype=float)
+            dep[:, i] |= np.linalg.norm(moved - base, axis=1) > 1e-9
+    return dep
 
 
 def taylor_transition(dt: float) -> np.ndarray:
@@ -364,6 +388,7 @@ class FusionModel:
         from safe_traj.human.fusion.gating import ik_dependency  # local: gating imports this module
 
         dep = ik_dependency(self.human_model)
+        object.__setattr__(self, "length_dependency", _readonly(length_dependency(self.human_model)))
         object.__setattr__(self, "sigma_z2", _readonly(sz * sz))
         object.__setattr__(self, "angular", _readonly(angular))
         object.__setattr__(self, "P0", _readonly(p0))
@@ -400,6 +425,7 @@ class FusionModel:
     vel_bound: np.ndarray = field(init=False, repr=False)  # (18,) largest |rate| per channel
     acc_bound: np.ndarray = field(init=False, repr=False)  # (18,) largest |acceleration| (x, y: body part)
     theta_rate_bound: float = field(init=False, repr=False)
+    length_dependency: np.ndarray = field(init=False, repr=False)  # (9, 6) bool: point j moves with length l
 
     def _g_flat(self, dt: float) -> np.ndarray:
         """(18, 16) process-noise blocks per channel, flattened (:meth:`process_noise_blocks`)."""
@@ -472,6 +498,8 @@ class TrackData:
         self.z_valid = np.zeros((n, N_CHANNELS), dtype=bool)
         self.z_t = np.full(n, -math.inf)
         self.z_reuse = np.zeros(n, dtype=np.int64)
+        # per sensor slot: covariance (18, 18) of the held frame's IK output noise (gating.ik_noise_covariance)
+        self.z_R = np.zeros((n, N_CHANNELS, N_CHANNELS))
         self._P_flat = self.P.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)  # a view
         self._h = np.ones(N_DERIVATIVES)
         self.channel_last_valid = np.full(N_CHANNELS, -math.inf)  # last time a valid measurement entered
@@ -482,6 +510,12 @@ class TrackData:
         m = model.params.zonotope_generators
         self.Pn = np.zeros((N_CHANNELS, N_DERIVATIVES, N_DERIVATIVES))
         self._Pn_flat = self.Pn.reshape(N_CHANNELS, N_DERIVATIVES * N_DERIVATIVES)
+        # the same noise error with the channels' correlations (:func:`_noise_update`): covariance of
+        # e = [position errors (18), velocity errors (18)] of the actual filter's response to the
+        # frames' noise, each frame's noise the IK's response to the point noise (all channels of
+        # one frame read the same points, so their noise is correlated)
+        self.Nf = np.zeros((2 * N_CHANNELS, 2 * N_CHANNELS))
+        self._A = np.eye(2 * N_CHANNELS)  # scratch of _noise_update
         self.Zc = np.zeros((N_CHANNELS, _Z_ROWS))
         self.ZG = np.zeros((N_CHANNELS, _Z_ROWS, m))
         self.nz = _Z_BOX  # next free generator column
@@ -513,10 +547,11 @@ class TrackData:
 
 
 def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: np.ndarray, t: float,
-               age: float = 0.0) -> None:
+               age: float = 0.0, R: np.ndarray | None = None) -> None:
     """Start (or restart) a track at joint values p (12,) and lengths (6,) at time t, at rest,
     with the prior covariance ``model.P0``; held frames are kept. ``age`` (s): how old the frame
-    that gave p is at t (its motion since then enters the deterministic bound)."""
+    that gave p is at t (its motion since then enters the deterministic bound); ``R`` (18, 18)
+    the noise covariance of that frame's IK (None: the per-channel sigma_z^2)."""
     data.S[:] = 0.0
     data.S[:N_DOF, 0] = p
     data.S[N_DOF:, 0] = dimensions
@@ -530,18 +565,27 @@ def initialise(model: FusionModel, data: TrackData, p: np.ndarray, dimensions: n
     data.nz = _Z_BOX
     data.t_flush = float(t)
     data.bound_t = -math.inf
-    reset_error_bound(model, data, np.arange(N_CHANNELS), age)
+    data.Nf[:] = 0.0
+    reset_error_bound(model, data, np.arange(N_CHANNELS), age, R)
 
 
-def reset_error_bound(model: FusionModel, data: TrackData, idx: np.ndarray, age: float = 0.0) -> None:
+def reset_error_bound(model: FusionModel, data: TrackData, idx: np.ndarray, age: float = 0.0,
+                      R: np.ndarray | None = None) -> None:
     """Error bound of channels ``idx`` restarted from one frame's IK (track start, re-acquisition):
     noise covariance sigma_z^2 on the position, none on the rates (the rates are *not* random:
     the filter starts them at 0 and the truth is within the limits, |v| <= v_max, a deterministic
     prior in the zonotope's prior columns); position also off by the motion since the frame,
-    <= v_max * age. Every other generator entry of these channels is cleared."""
+    <= v_max * age. Every other generator entry of these channels is cleared. Correlated noise
+    ``data.Nf``: the restarted channels' errors are the frame's IK noise, covariance ``R[idx, idx]``
+    (``R`` (18, 18); None: diagonal sigma_z^2), uncorrelated with the other channels' errors (those
+    come from earlier frames; the caller keeps this frame from entering these channels again)."""
     idx = np.asarray(idx)
     data.Pn[idx] = 0.0
     data.Pn[idx, 0, 0] = model.sigma_z2[idx]
+    rows = np.concatenate([idx, N_CHANNELS + idx])
+    data.Nf[rows, :] = 0.0
+    data.Nf[:, rows] = 0.0
+    data.Nf[np.ix_(idx, idx)] = np.diag(model.sigma_z2[idx]) if R is None else np.asarray(R)[np.ix_(idx, idx)]
     data.ZG[idx] = 0.0
     data.Zc[idx] = 0.0
     vb = model.vel_bound[idx]
@@ -579,6 +623,7 @@ def predict(model: FusionModel, data: TrackData, t: float) -> None:
         # error bound: the same transition, no process noise (the motion's deviation from the
         # constant-velocity model is the bounded input of the zonotope, flushed at updates)
         data._Pn_flat[...] = data._Pn_flat @ FFT
+        _noise_predict(data, dt)
         data.Zc[:, 0] += dt * data.Zc[:, 1]  # F restricted to (position, velocity)
         data.ZG[:, 0, :data.nz] += dt * data.ZG[:, 1, :data.nz]
     data.t = float(t)
@@ -632,6 +677,7 @@ def update(model: FusionModel, data: TrackData, t: float | None = None) -> int:
         P -= k[:, :, None] * PH[:, None, :]  # eq. (55): P - K (H P)
         if bounded:
             _bound_update(model, data, k, h, model.sigma_z2 * (1.0 + reuse), age)
+            _noise_update(data, k, h, data.z_R[i] * (1.0 + reuse))
         data.channel_last_valid[valid] = t
         used += nv
     if used:
@@ -681,7 +727,7 @@ def input_bound(model: FusionModel, data: TrackData) -> np.ndarray:
     a = np.array(model.acc_bound, dtype=float)
     bp, bv = deterministic_bounds(model, data)
     k = model.params.bound_sigma
-    sd_v = np.sqrt(np.maximum(data.Pn[:, 1, 1], 0.0))
+    sd_v = noise_std(data)[1]
     th_rate = min(abs(float(data.S[2, 1])) + bv[2] + k * sd_v[2], model.theta_rate_bound)
     speed = min(float(np.hypot(data.S[0, 1], data.S[1, 1])) + float(np.hypot(bv[0] + k * sd_v[0], bv[1] + k * sd_v[1])),
                 float(model.vel_bound[0]))
@@ -729,6 +775,43 @@ def _bound_update(model: FusionModel, data: TrackData, k: np.ndarray, h: np.ndar
         _add_generators(data, col)
 
 
+def _noise_predict(data: TrackData, dt: float) -> None:
+    """Nf <- F Nf F^T with F = [[I, dt I], [0, I]] (constant velocity, no process noise: the
+    motion's deviation is the zonotope's bounded input)."""
+    n = N_CHANNELS
+    N = data.Nf
+    N[:n, :] += dt * N[n:, :]
+    N[:, :n] += dt * N[:, n:]
+
+
+def _noise_update(data: TrackData, k: np.ndarray, h: np.ndarray, R: np.ndarray) -> None:
+    """The correlated noise error through one sensor's update: e <- A e - K n with, per channel c,
+    A_c = I - k_c h^T on (position, velocity) and K = the gains' (position, velocity) rows
+    (zero for invalid channels), n the frame's IK noise, covariance ``R`` (18, 18); exact for the
+    gains used (Joseph form, Nf <- A Nf A^T + K R K^T), the frames' noises independent."""
+    n = N_CHANNELS
+    k0, k1 = k[:, 0], k[:, 1]
+    A = data._A
+    ar = np.arange(n)
+    A[ar, ar] = 1.0 - k0 * h[0]
+    A[ar, n + ar] = -k0 * h[1]
+    A[n + ar, ar] = -k1 * h[0]
+    A[n + ar, n + ar] = 1.0 - k1 * h[1]
+    N = A @ data.Nf @ A.T
+    N[:n, :n] += np.outer(k0, k0) * R
+    N[:n, n:] += np.outer(k0, k1) * R
+    N[n:, :n] += np.outer(k1, k0) * R
+    N[n:, n:] += np.outer(k1, k1) * R
+    data.Nf[...] = 0.5 * (N + N.T)
+
+
+def noise_std(data: TrackData) -> tuple[np.ndarray, np.ndarray]:
+    """(18,) standard deviations of the position and velocity noise errors per channel (the
+    diagonal of the correlated ``Nf``)."""
+    d = np.sqrt(np.maximum(np.diagonal(data.Nf), 0.0))
+    return d[:N_CHANNELS], d[N_CHANNELS:]
+
+
 def deterministic_bounds(model: FusionModel, data: TrackData, t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(18,) bounds on |position error| and |velocity error| per channel from the motion alone
     (zonotope |c| + sum |G|, plus the pending input since the last flush: a T^2/2 and a T)."""
@@ -744,7 +827,7 @@ def prior_share(model: FusionModel, data: TrackData) -> float:
     the convergence measure (``FusionParams.convergence_ratio``)."""
     bp, bv = deterministic_bounds(model, data)
     prior = np.abs(data.ZG[:N_DOF, 1, :_Z_PRIOR]).sum(axis=1)
-    tot = bv[:N_DOF] + model.params.bound_sigma * np.sqrt(np.maximum(data.Pn[:N_DOF, 1, 1], 0.0))
+    tot = bv[:N_DOF] + model.params.bound_sigma * noise_std(data)[1][:N_DOF]
     return float(np.max(prior / np.maximum(tot, 1e-12)))
 
 
