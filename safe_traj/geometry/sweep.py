@@ -61,6 +61,15 @@ QHULL_SLACK_M = 1e-10
 JITTER_M = 2e-10
 _JITTER_SLACK_M = 2.0 * math.sqrt(3.0) * JITTER_M
 _JITTER = np.random.default_rng(20181).uniform(-1.0, 1.0, size=(8192, 3))
+#: slack (m) the jittered hull adds to an enclosure (see :func:`hull_vertices`)
+JITTER_SLACK_M = _JITTER_SLACK_M
+
+
+def jitter_offsets() -> list[float]:
+    """The deterministic offsets (m, flattened ``(8192, 3)``) by which :func:`hull_vertices`
+    moves a point set before its hull: the compiled kernels replay exactly these so their
+    hulls are the reference's."""
+    return (JITTER_M * _JITTER).ravel().tolist()
 #: squared distance (m^2) below which a point is on a rotation axis (it does not move).
 _ON_AXIS2 = 1e-24
 

@@ -24,7 +24,7 @@ try:  # compiled max point-hull distance (src/human/ragaglia.hpp HullDistance), 
     from safe_traj._core import HullDistance as _HullDistance
     from safe_traj.geometry import sweep as _sweep
 
-    _HD = _HullDistance((_sweep.JITTER_M * _sweep._JITTER).ravel().tolist())
+    _HD = _HullDistance(_sweep.jitter_offsets())
 except ImportError:  # pragma: no cover - depends on the build
     _HD = None
 

@@ -228,8 +228,8 @@ class JointSpacePredictor:
                    prm.shoulder_acc_max, prm.frame_angular_acc_max, prm.arm_radius, prm.hand_radius,
                    prm.head_radius, prm.thorax_radius, prm.max_arc, prm.sagitta_tol, prm.sagitta_rel]
         return _JointSpaceCore(joints.tolist(), [float(x) for x in scalars], int(prm.hull_threshold),
-                               _sweep.QHULL_SLACK_M, _sweep.QHULL_SLACK_M + _sweep._JITTER_SLACK_M,
-                               (_sweep.JITTER_M * _sweep._JITTER).ravel().tolist(), bool(own_hull))
+                               _sweep.QHULL_SLACK_M, _sweep.QHULL_SLACK_M + _sweep.JITTER_SLACK_M,
+                               _sweep.jitter_offsets(), bool(own_hull))
 
     def _parts(self) -> list[str]:
         arms = ["upper_arm", "forearm"] + (["hand"] if self.params.hand_radius > 0.0 else [])

@@ -268,7 +268,7 @@ class RagagliaPredictor:
             [prm.radius(part) for part in BODY_PARTS], float(prm.max_arc), bool(prm.velocity_only),
             int(prm.hull_threshold), int(prm.tail_hull_threshold), int(prm.output_hull_threshold),
             float(prm.sagitta_tol), float(prm.base_capsule_tol), _sweep.QHULL_SLACK_M,
-            _sweep.QHULL_SLACK_M + _sweep._JITTER_SLACK_M, (_sweep.JITTER_M * _sweep._JITTER).ravel().tolist(),
+            _sweep.QHULL_SLACK_M + _sweep.JITTER_SLACK_M, _sweep.jitter_offsets(),
             OWN_HULL if own_hull is None else bool(own_hull))
 
     def _groups(self, human_id: int) -> list[str]:
