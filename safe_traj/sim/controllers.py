@@ -67,10 +67,18 @@ def _safety(scenario: Scenario) -> SafetyParameters:
     return SafetyParameters(braking_time=c.braking_time, safety_margin=c.safety_margin)
 
 
-def _qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopController:
+def _clock(path: PickAndPlacePath, scenario: Scenario) -> ProgressClock:
+    """The path clock of the QP controllers: it waits at every grasp / place pose until the TCP is
+    within ``[task].reach_tolerance`` of it (the piece is picked / placed before the path goes on)."""
     c = scenario.controller
+    gates = tuple(i for pair in scenario.pick_place_indices() for i in pair if i < len(path.segments) - 1)
+    return ProgressClock(path, lag_free=c.lag_free_m, lag_stop=c.lag_stop_m, hold_at=gates,
+                         hold_tolerance=scenario.task.reach_tolerance)
+
+
+def _qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopController:
     qp = SafeTrajectoryController(model, ControllerParameters(dt=scenario.run.dt, safety=_safety(scenario)))
-    clock = ProgressClock(path, lag_free=c.lag_free_m, lag_stop=c.lag_stop_m)
+    clock = _clock(path, scenario)
 
     def step(q, v, occupancy, valid_for, tcp, dt):
         ref = clock.reference(dt, tcp)
@@ -82,9 +90,8 @@ def _qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopCo
 
 def _unverified_qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopController:
     """The bare QP of eq. (66) (:class:`QPController`, no stop verification): for comparison only."""
-    c = scenario.controller
     qp = QPController(model, ControllerParameters(dt=scenario.run.dt, safety=_safety(scenario)))
-    clock = ProgressClock(path, lag_free=c.lag_free_m, lag_stop=c.lag_stop_m)
+    clock = _clock(path, scenario)
 
     def step(q, v, occupancy, valid_for, tcp, dt):
         ref = clock.reference(dt, tcp)
@@ -97,7 +104,7 @@ def _shielded_qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) 
     c = scenario.controller
     dt0 = scenario.run.dt
     qp = SafeTrajectoryController(model, ControllerParameters(dt=dt0, safety=_safety(scenario)))
-    clock = ProgressClock(path, lag_free=c.lag_free_m, lag_stop=c.lag_stop_m)
+    clock = _clock(path, scenario)
     shield = ShieldedController(qp, ShieldParameters(dt=dt0, chunk_ticks=c.shield_chunk_ticks))
 
     def step(q, v, occupancy, valid_for, tcp, dt):

@@ -116,16 +116,29 @@ class ProgressClock:
     ``k = clip((lag_stop - lag) / (lag_stop - lag_free), 0, 1)`` of real time, where ``lag`` is
     the TCP's distance from the reference (m); the reference velocity is scaled by the same
     ``k`` so position and velocity references stay consistent (k = 0 means: hold still).
+
+    ``hold_at``: indices of segments whose end (a grasp or place pose) must be reached: the clock
+    does not leave the dwell after such a segment while the TCP is farther than ``hold_tolerance``
+    (m) from its end point, so a TCP pushed aside by the safety rows (within ``lag_free``, where
+    the clock runs at full rate) waits at the pose instead of skipping the grasp or the release.
     """
 
-    def __init__(self, path: PickAndPlacePath, lag_free: float = 0.01, lag_stop: float = 0.04) -> None:
+    def __init__(self, path: PickAndPlacePath, lag_free: float = 0.01, lag_stop: float = 0.04,
+                 hold_at: tuple[int, ...] = (), hold_tolerance: float = 0.03) -> None:
         if not 0 <= lag_free < lag_stop:
             raise ConfigurationError(f"ProgressClock needs 0 <= lag_free < lag_stop, got {lag_free}, {lag_stop}")
+        n = len(path.segments)
+        if any(not 0 <= i < n - 1 for i in hold_at):
+            raise ConfigurationError(f"ProgressClock.hold_at: segment indices must be within [0, {n - 2}], got {list(hold_at)}")
+        check_positive("ProgressClock", "hold_tolerance", hold_tolerance, unit="m")
         self.path = path
         self.lag_free = lag_free
         self.lag_stop = lag_stop
         self.t = 0.0
         self.rate = 1.0
+        # (time the dwell ends = next segment's start, the pose to reach) per gated segment
+        self._gates = tuple((path.segments[i + 1].t0, path.segments[i].end) for i in sorted(set(hold_at)))
+        self.hold_tolerance = float(hold_tolerance)
 
     @property
     def done(self) -> bool:
@@ -136,6 +149,11 @@ class ProgressClock:
         pos_now, _ = self.path.position_velocity(self.t)
         lag = float(np.linalg.norm(tcp_position - pos_now))
         self.rate = float(np.clip((self.lag_stop - lag) / (self.lag_stop - self.lag_free), 0.0, 1.0))
-        self.t += self.rate * dt
+        t_new = self.t + self.rate * dt
+        for leave, pose in self._gates:
+            if self.t <= leave < t_new and float(np.linalg.norm(tcp_position - pose)) > self.hold_tolerance:
+                t_new = leave  # the grasp / release is not done: wait at the pose
+                break
+        self.t = t_new
         pos, vel = self.path.position_velocity(self.t)
         return TaskReference(pos, self.rate * vel, self.path.rotation, np.zeros(3))

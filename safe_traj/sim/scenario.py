@@ -6,6 +6,16 @@ task (pick each piece, place it in the box, as a :class:`~safe_traj.sim.path.Pic
 with the quintic timing law and a downward tool), the controller, the occupancy predictor, the
 sensing chain and the people in the cell with their behaviours.
 
+The default scene (:data:`DEFAULT_SCENARIO_TOML`, ``safe-traj run`` without ``--config``) is the
+experiment of Ragaglia et al. section 5 (Fig. 14-16): while the robot picks two pieces from the rack and
+places them in the box (a 12.1 s nominal cycle), one worker (``scripted``, variant ``reach_in``) walks from
+0.5 m behind the table to its far edge, leaning over it, and reaches with the right arm into the shared
+area above the robot's rack -> box path (wrist about 0.45 m from the base, 0.2 m toward the box), holds
+there 2 s, straightens up and leaves sideways, within the Table 1 limits throughout. The verified QP
+deviates around the predicted volumes (their paper: 0.221 m) and places both pieces; speed scaling
+(``--controller scaling``) stops instead. The seed varies the worker's start (+-0.1 m), heading, start
+time, pace, hold and reach angles (:meth:`HumanConfig.jittered`).
+
 TOML schema (every key optional; defaults = :data:`DEFAULT_SCENARIO_TOML`). Unknown or mistyped
 keys and out-of-range values raise :class:`~safe_traj.errors.ConfigurationError` naming the key
 (``[human.1].stature_m: must be within 1.4..2.1 m, got 2.5``):
@@ -58,7 +68,7 @@ CONTROLLERS: tuple[str, ...] = ("qp", "qp-unverified", "scaling", "qp+shield")
 PREDICTORS: tuple[str, ...] = ("ragaglia", "ragaglia_pos", "acc", "vel", "pos", "cartesian", "iso", "js", "combined")
 #: ``throw`` (issue 14): a reach toward the robot faster than Table 1 (safe_traj/sim/motion/throw.py)
 BEHAVIOURS: tuple[str, ...] = ("none", "scripted", "replay", "adversarial", "throw")
-SCRIPTED_VARIANTS: tuple[str, ...] = ("reach", "reach_both", "lean", "walk_by")
+SCRIPTED_VARIANTS: tuple[str, ...] = ("reach", "reach_both", "lean", "walk_by", "reach_in")
 #: adversaries of ``behaviour = "adversarial"`` (``adversary = NAME`` or ``--behaviour adversarial:NAME``),
 #: motion sources in :mod:`safe_traj.sim.motion` (bounded.py); plain ``adversarial`` is ``cautious``.
 ADVERSARIES: tuple[str, ...] = ("cautious", "greedy", "lunge", "hider")
@@ -121,10 +131,13 @@ truth_velocity_error_mps = 0.10  # ... and on their velocities (m/s), also the e
 fusion_bound_sigma = 3.0         # fusion mode: k of the filter's k-sigma error bounds
 fusion_covariance_inflation = 1.0
 
+# The worker of Ragaglia et al. section 5 (Fig. 14-16): walks up to the table's far edge leaning over it
+# and reaches with the right arm into the robot's rack -> box path (wrist ~0.45 m from the base, over the
+# box side of the transfer), holds 2 s, straightens up and leaves sideways; within Table 1 throughout.
 [[human]]
 behaviour = "scripted"
-variant = "reach"
-start = [1.85, 0.0]
+variant = "reach_in"
+start = [1.60, 0.0]
 heading_deg = 180.0
 t_start_s = 0.0
 stature_m = 1.75

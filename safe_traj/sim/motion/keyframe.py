@@ -121,12 +121,23 @@ def step_time(d: np.ndarray, fwd: np.ndarray, lat: np.ndarray, arrays: dict, mar
     return max(T, 0.05)
 
 
+#: ``reach_in``: hip this far (m) from the table's worker-side edge at the reach (the thorax
+#: capsule, r = 0.15 m, just clears it), torso flexion (rad) and right arm (abduction, flexion,
+#: rotation, elbow; rad) of the reach posture, and the hold there (s, times ``hold_scale``)
+REACH_IN_STAND_M = 0.12
+REACH_IN_TORSO_RAD = 0.8
+REACH_IN_ARM_RAD = (0.1, 1.5, 0.1, 3.0)
+REACH_IN_HOLD_S = 2.0
+
+
 def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front_x: float = 1.1) -> KeyframeMotion:
     """Scripted worker: walks in (forward), reaches into the shared area, retracts, leaves sideways.
 
     Variants: ``reach`` (right arm over the table), ``reach_both`` (both arms), ``lean`` (torso
     flexion plus right-arm reach), ``walk_by`` (walks sideways past the cell without stopping,
-    arm swinging). Keyframe spacing comes from the Table 1 velocity/acceleration bounds (cosine
+    arm swinging), ``reach_in`` (the default scene: walks up to the table's far edge while leaning
+    over it and reaches into the robot's path, :data:`REACH_IN_TORSO_RAD` / :data:`REACH_IN_ARM_RAD`,
+    holds :data:`REACH_IN_HOLD_S`, straightens up, leaves sideways). Keyframe spacing comes from the Table 1 velocity/acceleration bounds (cosine
     blends with a 15 % margin, times ``h.pace >= 1``); holds are scaled by ``h.hold_scale`` and the
     reach posture's arm angles offset by ``h.reach_offset_rad`` (the seed's jitter, :meth:`HumanConfig.jittered`);
     :func:`check_joint_motion` verifies the whole script.
@@ -168,6 +179,20 @@ def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front
         end[:2] = cur[:2] + 0.8 * lat
         end[4:8] = neutral_pose(0, 0, 0)[4:8]
         go(end)
+    elif h.variant == "reach_in":
+        # walk up to the table edge while leaning over it, reach into the robot's path, hold, retract
+        d_in = max(0.0, (x0 - (table_front_x + REACH_IN_STAND_M)) / max(abs(fwd[0]), 1e-6)) if fwd[0] < 0 else 0.0
+        reach = cur.copy()
+        reach[:2] = cur[:2] + d_in * fwd
+        reach[3] = REACH_IN_TORSO_RAD
+        reach[4:8] = np.asarray(REACH_IN_ARM_RAD) + h.reach_offset_rad
+        go(reach, hold=REACH_IN_HOLD_S)
+        back = cur.copy()
+        back[3:12] = neutral_pose(0, 0, 0)[3:12]
+        go(back, hold=0.3)
+        out = cur.copy()
+        out[:2] = cur[:2] + 1.0 * lat
+        go(out)
     else:
         stand = cur.copy()
         stand[:2] = cur[:2] + dist_in * fwd
