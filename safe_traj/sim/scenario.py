@@ -640,15 +640,22 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         raise ConfigurationError(f"scenario file not found: {str(p)!r}") from exc
     except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
         raise ConfigurationError(f"scenario file {str(p)!r} cannot be read: {exc}") from exc
-    sc = parse_scenario(text, repr(str(p)))
-    humans = tuple(replace(h, file=str((p.parent / h.file).resolve())) if h.file and not Path(h.file).is_absolute() else h
+    return resolve_relative_paths(parse_scenario(text, repr(str(p))), p.parent)
+
+
+def resolve_relative_paths(sc: Scenario, base: str | Path) -> Scenario:
+    """``sc`` with its relative replay files (``[human].file``), ``[robot]`` ``urdf`` / ``links`` and
+    ``[predictor].preset`` file resolved against the folder ``base`` (the scenario or campaign
+    file's folder); absolute paths and the named presets are kept."""
+    b = Path(base)
+    humans = tuple(replace(h, file=str((b / h.file).resolve())) if h.file and not Path(h.file).is_absolute() else h
                    for h in sc.humans)
     rb = sc.robot
-    rb = replace(rb, **{k: str((p.parent / getattr(rb, k)).resolve()) for k in ("urdf", "links")
+    rb = replace(rb, **{k: str((b / getattr(rb, k)).resolve()) for k in ("urdf", "links")
                         if getattr(rb, k) and not Path(getattr(rb, k)).is_absolute()})
     pred = sc.predictor
     if pred.preset and pred.preset not in _NAMED_PRESETS and not Path(pred.preset).is_absolute():
-        pred = replace(pred, preset=str((p.parent / pred.preset).resolve()))
+        pred = replace(pred, preset=str((b / pred.preset).resolve()))
     return replace(sc, humans=humans, robot=rb, predictor=pred)
 
 
