@@ -67,3 +67,16 @@ def test_default_run_deviates_around_the_worker_and_places_every_piece(tmp_path:
     assert m["pieces_placed"] == m["pieces_total"] == 2
     assert m["contacts_robot_moving"] == 0 and m["violations"] == 0 and m["human_out_of_bounds_ticks"] == 0
     assert m["path_deviation_max_m"] > 0.1  # evades around the worker (paper: 0.221 m)
+
+
+@pytest.mark.parametrize("name", ["predictors.toml", "robots.toml"])
+def test_table_campaigns_run_the_default_scene(name: str) -> None:
+    """experiments/predictors.toml and robots.toml: the default scenario and its worker."""
+    import safe_traj.analysis.campaign as grid
+
+    text, camp = grid.load_campaign(ROOT / "experiments" / name)
+    spec = grid.make_specs(text, name, camp, 1, Path("/nonexistent"))[0]
+    sc = grid.spec_scenario(spec)
+    default = default_scenario().with_overrides(controller=spec.controller, predictor=spec.predictor,
+                                                behaviour=spec.behaviour)
+    assert replace(sc, source="", robot=default.robot) == replace(default, source="")
