@@ -9,7 +9,9 @@ predicted from the last estimate with the growing age (sound under the model's b
 The result is a :class:`~safe_traj.geometry.occupancy.TimedOccupancy` over ``[0, H]`` from the
 prediction tick: the union above as ``volumes`` and ``n_slices`` time slices
 ``[age + e_i, age + e_{i+1}]`` with ``e_i = i H / n_slices`` (each predicted over its own
-interval, so each encloses the person over that slice; the union is unchanged). Between
+interval, so each encloses the person over that slice; the union is unchanged), each reduced to
+one member per alternatives group (:func:`~safe_traj.human.occupancy.combination.one_per_group`:
+the stop verification has no per-link alternatives; the QP rows keep them all in the union). Between
 predictions the occupancy is aged by the elapsed time.
 
 **A person out of bounds** (issue 14). With a ``monitor``
@@ -44,7 +46,7 @@ from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.limits import HumanLimits
 from safe_traj.human.occupancy.cartesian import CartesianParameters, CartesianPredictor, PointLimits
-from safe_traj.human.occupancy.combination import CombinedPredictor
+from safe_traj.human.occupancy.combination import CombinedPredictor, one_per_group
 from safe_traj.human.occupancy.growth import occupancy_growth
 from safe_traj.human.occupancy.iso13855 import Iso13855Predictor
 from safe_traj.human.occupancy.joint_space import JointSpacePredictor
@@ -256,14 +258,15 @@ class OccupancyStage:
         self.growth.append(occupancy_growth(vols, self.volumes))
         self.volumes = vols
         if self.edges is None:
-            return TimedOccupancy.single(vols, self.horizon)
+            return TimedOccupancy(vols, np.array([0.0, self.horizon]), [one_per_group(vols)])
         slices: list[list[SweptVolume]] = [[] for _ in range(self.edges.size - 1)]
         for e in estimates:
             age = max(self.t_pred - e.t, 0.0)
             for i in range(len(slices)):
                 for pr in self._predictors_for(e.human_id):
                     slices[i] += pr.predict(e, age + float(self.edges[i]), age + float(self.edges[i + 1]))
-        return TimedOccupancy(vols, self.edges, slices)
+        # the stop verification takes every volume of a slice as mandatory: one member per group
+        return TimedOccupancy(vols, self.edges, [one_per_group(s) for s in slices])
 
     def step(self, t: float, estimates: Sequence[HumanEstimate]) -> tuple[TimedOccupancy, float]:
         """The occupancy at tick ``t`` (times from now) and how long it stays valid (s; inf with no

@@ -17,6 +17,19 @@ this is the same argument applied per part and per link, which is never less per
 Conservative under the assumption that every model is individually sound (true body part
 inside each model's volume); a single unsound model makes the maximum unsound, which is why
 the conformance command checks each model separately.
+
+**Parts only some models have.** The Cartesian models add a hand ball (``r_hand``, ``l_hand``) that
+the Ragaglia and joint-space models do not have (their forearm is the last part). Kept as its own
+group it would be *mandatory* in the combination (no alternative), so the combination could never
+do better than the Cartesian model near the hands. :class:`CombinedPredictor` therefore merges such a
+part into the part every member has (:data:`MERGE_INTO`: a hand into its forearm) as one volume
+``conv(V_forearm ∪ V_hand) ⊕ B(max r)``, a superset of both: every alternative of the forearm group
+then encloses what that model claims for the forearm and the hand.
+
+**One member per group for the stop verification** (:func:`one_per_group`): the failsafe check of a
+stop has no per-link alternatives (every volume it gets must be clear), so it is given, per group,
+one member -- the one with the smallest bounding box. Any single member encloses the part (the
+assumption above), so this is sound, and it lets the stop check accept what the best model accepts.
 """
 
 from __future__ import annotations
@@ -31,7 +44,11 @@ from safe_traj.geometry.distance import point_hull_distance, segment_segment_dis
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.state import HumanEstimate
 
-__all__ = ["CombinedPredictor", "alternatives", "segment_volume_distance", "tightest_distances"]
+__all__ = ["MERGE_INTO", "CombinedPredictor", "alternatives", "one_per_group", "segment_volume_distance",
+           "tightest_distances"]
+
+#: a part some models lack -> the part it is merged into (module docstring)
+MERGE_INTO: dict[str, str] = {"r_hand": "r_forearm", "l_hand": "l_forearm"}
 
 
 class CombinedPredictor:
@@ -54,10 +71,55 @@ class CombinedPredictor:
         self.predictors = tuple(preds)
 
     def predict(self, estimate: HumanEstimate, t_a: float, t_b: float) -> list[SweptVolume]:
+        per = [list(p.predict(estimate, t_a, t_b)) for p in self.predictors]
+        common = set.intersection(*({v.part for v in vols} for vols in per))
         out: list[SweptVolume] = []
-        for p in self.predictors:
-            out.extend(p.predict(estimate, t_a, t_b))
+        for vols in per:
+            out.extend(_merge_parts(vols, common))
         return out
+
+
+def _merge_parts(vols: list[SweptVolume], common: set[str]) -> list[SweptVolume]:
+    """One predictor's volumes with every part outside ``common`` that :data:`MERGE_INTO` maps into
+    ``common`` merged into that part's volume of the same model and person (module docstring)."""
+    extra = {}
+    for v in vols:
+        parent = MERGE_INTO.get(v.part)
+        if v.part not in common and parent in common and v.group:
+            extra.setdefault((v.model, v.group.rsplit("/", 1)[0], parent), []).append(v)
+    if not extra:
+        return vols
+    merged = {id(e) for es in extra.values() for e in es}
+    out: list[SweptVolume] = []
+    for v in vols:
+        if id(v) in merged:
+            continue
+        key = (v.model, v.group.rsplit("/", 1)[0], v.part) if v.group else None
+        es = extra.get(key) if key is not None else None
+        if es:  # the first volume of that model, person and part takes them
+            v = SweptVolume(np.vstack([v.vertices, *(e.vertices for e in es)]), max(v.radius, *(e.radius for e in es)),
+                            part=v.part, model=v.model, group=v.group)
+            del extra[key]
+        out.append(v)
+    for es in extra.values():  # no volume to merge into (not expected): kept as they were
+        out.extend(es)
+    return out
+
+
+def one_per_group(volumes: Iterable[SweptVolume]) -> list[SweptVolume]:
+    """Per alternatives group, the member with the smallest axis-aligned bounding box of
+    ``conv(V) ⊕ B(r)``; ungrouped (mandatory) volumes are all kept, order preserved (module
+    docstring: sound when every member encloses its part)."""
+    vols = list(volumes)
+    best: dict[str, tuple[float, int]] = {}
+    for i, v in enumerate(vols):
+        if v.group:
+            ext = v.vertices.max(axis=0) - v.vertices.min(axis=0) + 2.0 * v.radius
+            size = float(np.prod(ext))
+            if v.group not in best or size < best[v.group][0]:
+                best[v.group] = (size, i)
+    keep = {i for _, i in best.values()}
+    return [v for i, v in enumerate(vols) if not v.group or i in keep]
 
 
 def alternatives(volumes: Iterable[SweptVolume]) -> dict[str, list[SweptVolume]]:
