@@ -121,9 +121,10 @@ def step_time(d: np.ndarray, fwd: np.ndarray, lat: np.ndarray, arrays: dict, mar
     return max(T, 0.05)
 
 
-#: ``reach_in``: hip this far (m) from the table's worker-side edge at the reach (the thorax
-#: capsule, r = 0.15 m, just clears it), torso flexion (rad) and right arm (abduction, flexion,
-#: rotation, elbow; rad) of the reach posture, and the hold there (s, times ``hold_scale``)
+#: ``reach_in``: hip this far (m) from the table's worker-side edge at the reach (the leaning
+#: thorax, r = 0.15 m from the hip at ~0.93 m, passes above the 0.72 m table top), torso flexion
+#: (rad) and right arm (abduction, flexion, rotation, elbow; rad) of the reach posture (wrist
+#: ~0.45 m from the robot base for a 1.75 m worker), and the hold there (s, times ``hold_scale``)
 REACH_IN_STAND_M = 0.12
 REACH_IN_TORSO_RAD = 0.8
 REACH_IN_ARM_RAD = (0.1, 1.5, 0.1, 3.0)
@@ -137,7 +138,9 @@ def scripted_motion(h: HumanConfig, limits: HumanLimits, where: str, table_front
     flexion plus right-arm reach), ``walk_by`` (walks sideways past the cell without stopping,
     arm swinging), ``reach_in`` (the default scene: walks up to the table's far edge while leaning
     over it and reaches into the robot's path, :data:`REACH_IN_TORSO_RAD` / :data:`REACH_IN_ARM_RAD`,
-    holds :data:`REACH_IN_HOLD_S`, straightens up, leaves sideways). Keyframe spacing comes from the Table 1 velocity/acceleration bounds (cosine
+    holds :data:`REACH_IN_HOLD_S`, straightens up, leaves sideways; one blend for the walk and the
+    lean, so the reach is complete ~5.6 s after the start). Keyframe spacing comes from the Table 1
+    velocity/acceleration bounds (cosine
     blends with a 15 % margin, times ``h.pace >= 1``); holds are scaled by ``h.hold_scale`` and the
     reach posture's arm angles offset by ``h.reach_offset_rad`` (the seed's jitter, :meth:`HumanConfig.jittered`);
     :func:`check_joint_motion` verifies the whole script.
