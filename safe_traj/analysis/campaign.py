@@ -97,6 +97,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     """Run one spec (in any process); returns a flat result row (errors are reported, not raised)."""
     row: dict[str, Any] = {"controller": spec.controller, "behaviour": spec.behaviour, "predictor": spec.predictor,
                            "robot": spec.robot or "", "seed": spec.seed, "run_dir": spec.out_dir, "error": ""}
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     try:
         sc = spec_scenario(spec)
         row["robot"] = sc.robot.name
@@ -111,6 +112,8 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     row["tick_ms_p99"] = m["tick_ms"]["p99"]
     if spec.out_dir is not None:
         row["occupancy_volume_mean_m3"] = mean_occupancy_volume(Path(spec.out_dir) / "volumes.json")
+    # measurements, not outputs of the spec: in the summary's timing line, not in results.csv
+    row["run_wall_s"], row["run_cpu_s"] = time.perf_counter() - wall0, time.process_time() - cpu0
     return row
 
 
@@ -322,9 +325,10 @@ def run_campaign(specs: Sequence[RunSpec], workers: int, out_dir: Path, progress
         bar.close()
     rows.sort(key=lambda r: (str(r.get("robot") or ""), r["controller"], r["behaviour"], r["predictor"], r["seed"]))
     write_csv_atomic(out_dir / "results.csv", RESULT_COLUMNS, [[r.get(k, "") for k in RESULT_COLUMNS] for r in rows])
+    cpu = sum(float(r.get("run_cpu_s") or 0.0) for r in rows)
     timing = (f"{len(todo)} of {len(specs)} runs executed in {time.perf_counter() - wall0:.1f} s wall "
-              f"({'Ray' if backend == 'ray' else 'local'} backend, {workers} workers; the driver's own CPU "
-              f"{time.process_time() - cpu0:.1f} s)")
+              f"({'Ray' if backend == 'ray' else 'local'} backend, {workers} workers); CPU of the runs (their "
+              f"worker processes) {cpu:.1f} s in all, the driver's {time.process_time() - cpu0:.1f} s")
     write_text_atomic(out_dir / "summary.md", summary_markdown(rows, timing))
     plot_comparisons(rows, out_dir)
     if not any(r.get("error") for r in rows):
