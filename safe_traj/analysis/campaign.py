@@ -246,8 +246,9 @@ def _strip_campaign(text: str) -> str:
 
 def make_specs(scenario_toml: str, source: str, camp: dict[str, Any], seeds: int, out_dir: Path) -> list[RunSpec]:
     specs = []
-    for rb, c, b, p, s in itertools.product(camp.get("robots", [None]), camp["controllers"], camp["behaviours"],
-                                            camp["predictors"], range(seeds)):
+    # a predictor's behaviours next to each other: an interrupted campaign has whole rows of the table
+    for rb, c, p, b, s in itertools.product(camp.get("robots", [None]), camp["controllers"], camp["predictors"],
+                                            camp["behaviours"], range(seeds)):
         name = ("" if rb is None else f"{rb}__") + f"{c.replace('+', '_')}__{b.replace(':', '-')}__{p}__s{s}"
         specs.append(RunSpec(scenario_toml, source, c, b, p, s, str(out_dir / "runs" / name), camp.get("duration_s"),
                              robot=rb, base_dir=camp.get("base_dir")))
