@@ -9,10 +9,11 @@ predicted from the last estimate with the growing age (sound under the model's b
 The result is a :class:`~safe_traj.geometry.occupancy.TimedOccupancy` over ``[0, H]`` from the
 prediction tick: the union above as ``volumes`` and ``n_slices`` time slices
 ``[age + e_i, age + e_{i+1}]`` with ``e_i = i H / n_slices`` (each predicted over its own
-interval, so each encloses the person over that slice; the union is unchanged), each reduced to
-one member per alternatives group (:func:`~safe_traj.human.occupancy.combination.one_per_group`:
-the stop verification has no per-link alternatives; the QP rows keep them all in the union). Between
-predictions the occupancy is aged by the elapsed time.
+interval, so each encloses the person over that slice; the union is unchanged). Union and slices
+hold one member per alternatives group (:func:`~safe_traj.human.occupancy.combination.one_per_group`:
+the smallest over the horizon, the same model in every slice; the stop verification has no
+per-link alternatives, so the QP rows must not rely on them either). Between predictions the
+occupancy is aged by the elapsed time.
 
 **A person out of bounds** (issue 14). With a ``monitor``
 (:class:`~safe_traj.human.occupancy.monitor.OutOfBoundsMonitor`, built by :func:`make_oob_monitor`
@@ -255,18 +256,21 @@ class OccupancyStage:
             tb = max(self.t_pred - e.t, 0.0) + self.horizon
             for pr in self._predictors_for(e.human_id):
                 vols += pr.predict(e, 0.0, tb)
+        # one member per alternatives group (combination.py): the smallest over the horizon, the same
+        # model in every slice (the stop verification has no per-link alternatives)
+        vols = one_per_group(vols)
+        models = {v.group: v.model for v in vols if v.group}
         self.growth.append(occupancy_growth(vols, self.volumes))
         self.volumes = vols
         if self.edges is None:
-            return TimedOccupancy(vols, np.array([0.0, self.horizon]), [one_per_group(vols)])
+            return TimedOccupancy.single(vols, self.horizon)
         slices: list[list[SweptVolume]] = [[] for _ in range(self.edges.size - 1)]
         for e in estimates:
             age = max(self.t_pred - e.t, 0.0)
             for i in range(len(slices)):
                 for pr in self._predictors_for(e.human_id):
                     slices[i] += pr.predict(e, age + float(self.edges[i]), age + float(self.edges[i + 1]))
-        # the stop verification takes every volume of a slice as mandatory: one member per group
-        return TimedOccupancy(vols, self.edges, [one_per_group(s) for s in slices])
+        return TimedOccupancy(vols, self.edges, [one_per_group(s, models) for s in slices])
 
     def step(self, t: float, estimates: Sequence[HumanEstimate]) -> tuple[TimedOccupancy, float]:
         """The occupancy at tick ``t`` (times from now) and how long it stays valid (s; inf with no

@@ -68,12 +68,29 @@ def test_one_per_group_keeps_the_smallest_member_and_every_mandatory_volume() ->
     assert out == [cap, small, free]
 
 
-def test_the_stage_gives_the_verification_one_member_per_group_and_the_qp_all() -> None:
+def test_the_stage_gives_the_controller_one_model_per_group_in_the_union_and_every_slice() -> None:
     rng = np.random.default_rng(4)
+    est = _estimate(rng)
     stage = OccupancyStage(make_predictors("combined", human_limits()), horizon=0.4, period=0.02, has_humans=True)
-    occ, _ = stage.step(0.0, [_estimate(rng)])
-    union_groups = [v.group for v in occ.volumes]
-    assert len(union_groups) > len(set(union_groups))  # alternatives kept for the per-link rows
-    for s in occ.slices:
-        g = [v.group for v in s]
-        assert len(g) == len(set(g)) == len(set(union_groups))
+    occ, _ = stage.step(0.0, [est])
+    (comb,) = make_predictors("combined", human_limits())
+    every = comb.predict(est, 0.0, 0.4)
+    assert len(every) > len(occ.volumes)  # the alternatives were there ...
+    union = {v.group: v.model for v in occ.volumes}
+    assert len(union) == len(occ.volumes) == len({v.group for v in every})  # ... one member per group is left
+    for g, m in union.items():  # the smallest bounding box of the group (independent computation)
+        box = {v.model: float(np.prod(np.ptp(v.vertices, axis=0) + 2 * v.radius)) for v in every if v.group == g}
+        assert box[m] == min(box.values())
+    for s in occ.slices:  # the same model per part in every slice: the QP rows and the stop check agree
+        assert {v.group: v.model for v in s} == union and len(s) == len(union)
+
+
+def test_ragaglia_alone_is_unchanged_by_the_selection() -> None:
+    rng = np.random.default_rng(5)
+    est = _estimate(rng)
+    (rag,) = make_predictors("ragaglia", human_limits())
+    stage = OccupancyStage([rag], horizon=0.4, period=0.02, has_humans=True)
+    occ, _ = stage.step(0.0, [est])
+    direct = rag.predict(est, 0.0, 0.4)
+    assert [(v.group, v.radius) for v in occ.volumes] == [(v.group, v.radius) for v in direct]
+    assert all(np.array_equal(a.vertices, b.vertices) for a, b in zip(occ.volumes, direct))

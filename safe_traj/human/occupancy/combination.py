@@ -26,14 +26,19 @@ part into the part every member has (:data:`MERGE_INTO`: a hand into its forearm
 ``conv(V_forearm ∪ V_hand) ⊕ B(max r)``, a superset of both: every alternative of the forearm group
 then encloses what that model claims for the forearm and the hand.
 
-**One member per group for the stop verification** (:func:`one_per_group`): the failsafe check of a
-stop has no per-link alternatives (every volume it gets must be clear), so it is given, per group,
-one member -- the one with the smallest bounding box. Any single member encloses the part (the
-assumption above), so this is sound, and it lets the stop check accept what the best model accepts.
+**One member per group for the verified controller** (:func:`one_per_group`): the failsafe check of a
+stop has no per-link alternatives (every volume it gets must be clear), so the occupancy stage
+(:mod:`safe_traj.sim.occupancy`) hands the controller, per group, one member -- the one with the
+smallest bounding box over the horizon, and the same model's volume in every time slice, so the QP
+rows and the stop check see the same model per part (with per-link alternatives in the rows and
+their union in the stop check, the QP's commands failed the check: hundreds of stop overrides).
+Any single member encloses the part (the assumption above), so this is sound, and where one model
+is the smallest for every part the combination behaves exactly as that model.
 """
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from typing import Iterable, Sequence
 
@@ -106,16 +111,20 @@ def _merge_parts(vols: list[SweptVolume], common: set[str]) -> list[SweptVolume]
     return out
 
 
-def one_per_group(volumes: Iterable[SweptVolume]) -> list[SweptVolume]:
-    """Per alternatives group, the member with the smallest axis-aligned bounding box of
-    ``conv(V) ⊕ B(r)``; ungrouped (mandatory) volumes are all kept, order preserved (module
-    docstring: sound when every member encloses its part)."""
+def one_per_group(volumes: Iterable[SweptVolume], models: dict[str, str] | None = None) -> list[SweptVolume]:
+    """Per alternatives group, one member: the one of model ``models[group]`` when given and
+    present, else the one with the smallest axis-aligned bounding box of ``conv(V) ⊕ B(r)``;
+    ungrouped (mandatory) volumes are all kept, order preserved (module docstring: sound when
+    every member encloses its part)."""
     vols = list(volumes)
     best: dict[str, tuple[float, int]] = {}
     for i, v in enumerate(vols):
         if v.group:
-            ext = v.vertices.max(axis=0) - v.vertices.min(axis=0) + 2.0 * v.radius
-            size = float(np.prod(ext))
+            if models is not None and models.get(v.group) == v.model:
+                size = -math.inf  # the model chosen for this group
+            else:
+                ext = v.vertices.max(axis=0) - v.vertices.min(axis=0) + 2.0 * v.radius
+                size = float(np.prod(ext))
             if v.group not in best or size < best[v.group][0]:
                 best[v.group] = (size, i)
     keep = {i for _, i in best.values()}
