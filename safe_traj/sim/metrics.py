@@ -203,43 +203,46 @@ class RowChecker:
     def max_violation(self, ra: np.ndarray, rb: np.ndarray, Ja: np.ndarray, Jb: np.ndarray,
                       w: np.ndarray, volumes: Sequence[SweptVolume]) -> float:
         """Largest normalised row excess (m, i.e. (lhs - f) / ‖row‖) over links and volumes,
-        with alternatives resolved per link (a group counts with its best member); <= 0: all hold."""
+        with alternatives resolved per link (a group counts with its best member); <= 0: all hold.
+
+        Rows of eqs. (12)-(16) per volume vertex ``v`` and link ``l``:
+        ``T_s (v - a)ᵀ J_a w <= f`` and ``T_s ((v - a)ᵀ J_b - (b - a)ᵀ J_a) w <= f`` with
+        ``f = max(d - margin, 0)²`` and ``d`` the link-volume distance (coal). All vertices of
+        all volumes are evaluated in one product per link; the distance is queried only for
+        volumes with a positive left side (f >= 0 holds every other row)."""
         if not volumes:
             return -math.inf
         self.cache.begin_tick()
-        worst = -math.inf
+        counts = np.fromiter((len(v.vertices) for v in volumes), dtype=np.intp, count=len(volumes))
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        V = np.concatenate([v.vertices for v in volumes])
         groups: dict[str, list[int]] = {}
         mandatory = []
         for j, v in enumerate(volumes):
             (groups.setdefault(v.group, []) if v.group else mandatory).append(j)
+        worst = -math.inf
         for l in self.moving:
+            D = V - ra[l]
             ab = rb[l] - ra[l]
-            tf = None
-            cache: dict[int, float] = {}
-
-            def excess(j: int) -> float:
-                nonlocal tf
-                if j in cache:
-                    return cache[j]
-                V = volumes[j].vertices
-                D = V - ra[l]
-                R = np.vstack([D @ Ja[l], D @ Jb[l] - ab @ Ja[l]]) * self.Ts  # rows in w (eqs. 12-16)
-                lhs = R @ w
-                if float(lhs.max()) <= 0.0:  # f >= 0: every row holds whatever the distance
-                    cache[j] = -math.inf
-                    return cache[j]
-                if tf is None:
-                    tf = segment_transform(ra[l], rb[l])[0]
-                d = capsule_volume_distance(self.links, int(l), tf, self.cache.get(volumes[j]))
-                f = max(d - self.margin, 0.0) ** 2  # d already includes both radii
-                norms = np.maximum(np.linalg.norm(R, axis=1), 1e-12)
-                cache[j] = float(np.max((lhs - f) / norms))
-                return cache[j]
-
-            for j in mandatory:
-                worst = max(worst, excess(j))
+            RA = (D @ Ja[l]) * self.Ts  # (N, nv): first row of every vertex (eq. 12)
+            RB = (D @ Jb[l] - ab @ Ja[l]) * self.Ts  # second row (eqs. 15-16)
+            la, lb = RA @ w, RB @ w
+            top = np.maximum(np.maximum.reduceat(la, starts), np.maximum.reduceat(lb, starts))
+            exc = np.full(len(volumes), -math.inf)
+            live = np.flatnonzero(top > 0.0)
+            if live.size:
+                tf = segment_transform(ra[l], rb[l])[0]
+                na = np.maximum(np.linalg.norm(RA, axis=1), 1e-12)
+                nb = np.maximum(np.linalg.norm(RB, axis=1), 1e-12)
+                for j in live:
+                    d = capsule_volume_distance(self.links, int(l), tf, self.cache.get(volumes[j]))
+                    f = max(d - self.margin, 0.0) ** 2  # d already includes both radii
+                    s = slice(starts[j], starts[j] + counts[j])
+                    exc[j] = max(float(np.max((la[s] - f) / na[s])), float(np.max((lb[s] - f) / nb[s])))
+            if mandatory:
+                worst = max(worst, float(exc[mandatory].max()))
             for members in groups.values():
-                worst = max(worst, min(excess(j) for j in members))
+                worst = max(worst, float(exc[members].min()))
         return worst
 
 

@@ -66,6 +66,53 @@ def test_row_checker_flags_an_approach_and_accepts_rest(irb140):
     assert chk.max_violation(d.r_a, d.r_b, d.J_a, d.J_b, w_up, [far, near]) <= 0.0
 
 
+def _independent_max_violation(d, radii, moving, Ts, margin, w, balls):
+    """eqs. (12)-(16) written out per link and ball, the distance from segment-point geometry."""
+    worst, by_group = -np.inf, {}
+    for l in moving:
+        a, b = d.r_a[l], d.r_b[l]
+        per = {}
+        for j, (c, r, g) in enumerate(balls):
+            t = np.clip(np.dot(c - a, b - a) / max(np.dot(b - a, b - a), 1e-300), 0.0, 1.0)
+            dist = np.linalg.norm(a + t * (b - a) - c) - radii[l] - r
+            f = max(dist - margin, 0.0) ** 2
+            rows = [Ts * ((c - a) @ d.J_a[l]), Ts * ((c - a) @ d.J_b[l] - (b - a) @ d.J_a[l])]
+            # a volume whose rows all have lhs <= 0 holds whatever f >= 0 is (reported as -inf)
+            e = max((row @ w - f) / max(np.linalg.norm(row), 1e-12) for row in rows)
+            per[j] = e if max(row @ w for row in rows) > 0 else -np.inf
+        for j, (_, _, g) in enumerate(balls):
+            if g is None:
+                worst = max(worst, per[j])
+        for g in {g for _, _, g in balls if g is not None}:
+            worst = max(worst, min(per[j] for j, (_, _, gg) in enumerate(balls) if gg == g))
+    return worst
+
+
+def test_row_checker_equals_an_independent_per_vertex_formulation(irb140):
+    """The vectorised checker against eqs. (12)-(16) per link and ball (random states, groups)."""
+    rng = np.random.default_rng(3)
+    d = irb140.create_data()
+    L = None
+    for trial in range(60):
+        q = rng.uniform(-1.0, 1.0, 6)
+        irb140.forward(d, q, np.zeros(6))
+        if L is None:
+            L = np.linalg.norm(d.r_b - d.r_a, axis=1)
+            chk = M.RowChecker(irb140.capsule_radii, L, irb140.moving_capsules, 0.377, 0.02)
+        balls = []
+        for k in range(int(rng.integers(1, 7))):
+            c = d.r_b[int(rng.integers(0, len(L)))] + rng.normal(0.0, 0.4, 3)
+            balls.append((c, float(rng.uniform(0.02, 0.2)), (None, "g1", "g2")[int(rng.integers(0, 3))]))
+        vols = [SweptVolume.ball(c, r, group=g or "") for c, r, g in balls]
+        w = rng.normal(0.0, 2.0, 6)
+        got = chk.max_violation(d.r_a, d.r_b, d.J_a, d.J_b, w, vols)
+        want = _independent_max_violation(d, irb140.capsule_radii, irb140.moving_capsules, 0.377, 0.02, w, balls)
+        if np.isfinite(want):
+            assert got == pytest.approx(want, abs=1e-9), trial
+        else:
+            assert got == want, trial
+
+
 def test_atomic_json_leaves_no_temp_and_replaces(tmp_path):
     f = tmp_path / "m.json"
     M.write_json_atomic(f, {"a": 1, "x": float("inf")})
