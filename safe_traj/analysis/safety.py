@@ -38,7 +38,8 @@ import numpy as np
 
 from safe_traj.errors import ConfigurationError, SafeTrajError
 from safe_traj.sim.scenario import (
-    ADVERSARIES, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, HumanConfig, parse_scenario,
+    ADVERSARIES, CONTROLLERS, PREDICTORS, SCRIPTED_VARIANTS, HumanConfig, Scenario, parse_scenario,
+    resolve_relative_paths,
 )
 
 #: per-controller keys of summary.json
@@ -88,6 +89,8 @@ class Episode:
     scenario_toml: str
     source: str
     predictor: str
+    #: the campaign file's folder: relative ``[robot]``/``[predictor].preset`` files resolve against it
+    base_dir: str = ""
 
 
 def _strip_safety(text: str) -> str:
@@ -217,7 +220,8 @@ def draw_human(cfg: SafetyConfig, index: int) -> tuple[str, HumanConfig]:
     return beh, h
 
 
-def make_episodes(scenario_toml: str, source: str, cfg: SafetyConfig, episodes: int | None = None) -> list[Episode]:
+def make_episodes(scenario_toml: str, source: str, cfg: SafetyConfig, episodes: int | None = None,
+                  base_dir: str | Path = "") -> list[Episode]:
     """Every episode x every controller (paired: the same person and seed for each controller)."""
     n = cfg.episodes if episodes is None else int(episodes)
     out = []
@@ -225,7 +229,8 @@ def make_episodes(scenario_toml: str, source: str, cfg: SafetyConfig, episodes: 
         beh, h = draw_human(cfg, i)
         dur = cfg.scripted_duration_s if beh.startswith("scripted") else cfg.duration_s
         for c in cfg.controllers:
-            out.append(Episode(i, c, cfg.seed + i, beh, asdict(h), dur, scenario_toml, source, cfg.predictor))
+            out.append(Episode(i, c, cfg.seed + i, beh, asdict(h), dur, scenario_toml, source, cfg.predictor,
+                               str(base_dir)))
     return out
 
 
@@ -241,6 +246,19 @@ _EPISODE_METRICS = ("pieces_placed", "pieces_total", "completed", "cycle_time_s"
                     "oob_uncontained_ticks", "oob_uncontained_after_detection_ticks")
 
 
+def episode_scenario(ep: Episode) -> Scenario:
+    """The scenario of one episode: the campaign's, with its controller, predictor and drawn person,
+    relative files resolved against the campaign file's folder (``ep.base_dir``)."""
+    sc = parse_scenario(ep.scenario_toml, ep.source).with_overrides(controller=ep.controller, predictor=ep.predictor)
+    if ep.base_dir:
+        sc = resolve_relative_paths(sc, ep.base_dir)
+    h = dict(ep.human)
+    for k in ("start", "translation", "reach_offset_rad"):
+        if k in h:
+            h[k] = tuple(h[k])
+    return replace(sc, humans=(HumanConfig(**h),))
+
+
 def run_episode(ep: Episode) -> dict[str, Any]:
     """Run one episode (in any process); errors are reported in the record, never raised."""
     from safe_traj.sim.loop import run_simulation
@@ -249,13 +267,7 @@ def run_episode(ep: Episode) -> dict[str, Any]:
                            "human": ep.human, "error": ""}
     t0 = time.perf_counter()
     try:
-        sc = parse_scenario(ep.scenario_toml, ep.source).with_overrides(controller=ep.controller, predictor=ep.predictor)
-        h = dict(ep.human)
-        for k in ("start", "translation", "reach_offset_rad"):
-            if k in h:
-                h[k] = tuple(h[k])
-        sc = replace(sc, humans=(HumanConfig(**h),))
-        m = run_simulation(sc, ep.seed, None, max_duration_s=ep.duration_s).metrics
+        m = run_simulation(episode_scenario(ep), ep.seed, None, max_duration_s=ep.duration_s).metrics
     except (SafeTrajError, ValueError, RuntimeError, ArithmeticError, LookupError) as exc:
         rec["error"] = f"{type(exc).__name__}: {exc}"  # one failing episode is reported in the table, never lost
         return rec

@@ -87,7 +87,7 @@ def _run_safety(args: argparse.Namespace, out: Path) -> int:
     if args.episodes is not None and args.episodes < 1:
         raise ConfigurationError(f"--episodes must be >= 1, got {args.episodes}")
     text, cfg = load_safety_campaign(args.config)
-    eps = make_episodes(text, repr(str(args.config)), cfg, args.episodes)
+    eps = make_episodes(text, repr(str(args.config)), cfg, args.episodes, base_dir=Path(args.config).resolve().parent)
     print(f"safe-traj campaign: safety, {len(eps) // len(cfg.controllers)} episodes x {len(cfg.controllers)} controllers "
           f"on {_where(args)} -> {out}", flush=True)
     summary = run_safety_campaign(eps, args.workers, out, progress=not args.no_progress, backend=args.backend,

@@ -121,3 +121,21 @@ def test_reduced_safety_campaign_default_controller_never_hits_while_moving(tmp_
     assert s["unproved_stops"] == 0  # every moving tick executed a stop verified against a valid occupancy
     assert s["contacts_robot_at_rest"] > 0 or min(r["min_true_distance_m"] for r in recs) < 0.15
     json.dumps(s)  # the summary is JSON
+
+
+def test_relative_preset_resolves_against_the_campaign_folder(tmp_path, monkeypatch):
+    """A relative ``[predictor].preset`` names a file beside the campaign file, whatever the working folder."""
+    camp = tmp_path / "camp"
+    camp.mkdir()
+    text = SAFETY.read_text().replace("[predictor]\n", '[predictor]\npreset = "fitted.toml"\n', 1)
+    (camp / "safety.toml").write_text(text)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    scen, cfg = load_safety_campaign(camp / "safety.toml")
+    ep = make_episodes(scen, str(camp / "safety.toml"), cfg, 1, base_dir=camp)[0]
+    from safe_traj.analysis.safety import episode_scenario
+
+    assert Path(episode_scenario(ep).predictor.preset) == (camp / "fitted.toml").resolve()
+    # without a base folder the path stays as written (relative to wherever the run happens)
+    assert episode_scenario(replace(ep, base_dir="")).predictor.preset == "fitted.toml"
