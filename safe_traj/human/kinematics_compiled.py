@@ -21,10 +21,17 @@ try:  # the compiled extension is optional at import time (a source tree without
     from safe_traj._core import human_jacobians_from_frames as _jacobians_from_frames
 except ImportError:  # pragma: no cover - depends on the build
     _frames = _jacobians = _point_kinematics = _ik = _jacobians_from_frames = None
+try:  # an extension built before the IK noise kernel lacks it: the gating's numpy loop is used
+    from safe_traj._core import human_ik_noise_covariance as _ik_noise
+except ImportError:  # pragma: no cover - depends on the build
+    _ik_noise = None
 
 #: whether the compiled kinematics are importable (``safe_traj._core`` built)
 AVAILABLE: bool = _frames is not None
 
+
+#: whether the compiled IK noise covariance (:func:`ik_noise_covariance`) is importable
+IK_NOISE_AVAILABLE: bool = _ik_noise is not None
 
 #: the backend a ``HumanModel(backend=None)`` gets (None: compiled when built); see using_backend
 _DEFAULT: list[str | None] = [None]
@@ -107,3 +114,20 @@ def inverse_kinematics(points: object, alpha1_chart_lo: float) -> tuple[np.ndarr
     if _ik(P, alpha1_chart_lo, q, dims) != 0:
         return None
     return q, dims
+
+
+def ik_noise_covariance(points: object, alpha1_chart_lo: float, eps: float, sigma: float,
+                        with_jacobian: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray] | None:
+    """``sigma^2 J J^T`` (18, 18) with J (18, 27) the forward-difference Jacobian of the closed-form
+    IK at ``points`` (step ``eps`` m, angle differences of DOFs 2..11 wrapped; rows: 12 joint
+    values then the 6 lengths), i.e. :func:`safe_traj.human.fusion.gating.ik_noise_covariance` in
+    one call; ``(C, J)`` with ``with_jacobian``. None when the points are not a valid input or
+    the IK / its derivative fails at any of the 28 skeletons: the reference then raises its error."""
+    P = np.ascontiguousarray(points, dtype=np.float64)
+    if P.shape != (9, 3):
+        return None
+    C = np.empty((18, 18))
+    J = np.empty((18, 27)) if with_jacobian else np.empty(0)
+    if _ik_noise(P, float(alpha1_chart_lo), float(eps), float(sigma), C, J) != 0:
+        return None
+    return (C, J) if with_jacobian else C

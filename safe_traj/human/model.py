@@ -489,6 +489,8 @@ class HumanModel:
 #: IK chart for alpha1: the admissible range of eq. (34a) is [-9 deg, 160 deg] (169 deg < 180),
 #: so alpha1 is unique modulo pi inside a chart of width pi centred on it.
 _ALPHA1_CHART_LO = np.deg2rad(-9.0) - 0.5 * (np.pi - np.deg2rad(169.0))
+#: public name of the chart's lower end (rad), for the compiled kernels that run the IK themselves
+ALPHA1_CHART_LO: float = float(_ALPHA1_CHART_LO)
 
 
 def inverse_kinematics(points: np.ndarray, backend: str | None = None) -> tuple[np.ndarray, HumanDimensions]:

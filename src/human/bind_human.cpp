@@ -705,6 +705,14 @@ int human_ik_py(In P, double chart_lo, Out q, Out dims) {
   return safe_traj::human::human_ik(P.data(), chart_lo, q.data(), dims.data());
 }
 
+// J may be an empty array (not wanted) or (18, 27); C is (18, 18).
+int human_ik_noise_covariance_py(In P, double chart_lo, double eps, double sigma, Out C, Out J) {
+  if (P.size() != 27 || C.size() != size_t(kIkOut * kIkOut) || (J.size() != 0 && J.size() != size_t(kIkOut * 27)))
+    return 1;
+  return safe_traj::human::human_ik_noise_covariance(P.data(), chart_lo, eps, sigma, C.data(),
+                                                     J.size() ? J.data() : nullptr);
+}
+
 // ---- Kalman filter (in place on a TrackData's arrays) ----
 using Bools = nb::ndarray<const bool, nb::c_contig, nb::device::cpu>;
 using I64 = nb::ndarray<int64_t, nb::c_contig, nb::device::cpu>;
@@ -738,6 +746,10 @@ long kalman_update_py(Out S, Out P, In z, Bools z_valid, In z_t, I64 z_reuse, Ou
 void bind_human(nb::module_& m) {
   m.def("human_ik", &human_ik_py, nb::arg("points"), nb::arg("alpha1_chart_lo"), nb::arg("q"), nb::arg("dims"),
         "Closed-form human IK into q (12,), dims (6,); returns 0 or a status (see human_model.hpp).");
+  m.def("human_ik_noise_covariance", &human_ik_noise_covariance_py, nb::arg("points"), nb::arg("alpha1_chart_lo"),
+        nb::arg("eps"), nb::arg("sigma"), nb::arg("C"), nb::arg("J"),
+        "sigma^2 J J^T (18, 18) of the forward-difference IK Jacobian J (18, 27) into C (and J unless empty); "
+        "returns 0 or a status (see human_model.hpp).");
   m.def("kalman_predict", &kalman_predict_py, nb::arg("S"), nb::arg("P"), nb::arg("FT"), nb::arg("FFT"), nb::arg("G"),
         nb::arg("check_coast"), nb::arg("t_old"), nb::arg("channel_last_valid"), nb::arg("coast_after"),
         nb::arg("decay"), "Ragaglia et al. eqs. (48-49) in place on a TrackData's S and P.");

@@ -269,5 +269,82 @@ inline int human_ik(const double* P, double alpha1_chart_lo, double* q, double* 
   return 0;
 }
 
+
+// numpy's float remainder x % m for m > 0 (np.remainder: the sign of the divisor, +0 for exact
+// multiples), as gating.py writes the angle wrap (d + pi) % (2 pi) - pi.
+inline double py_mod_positive(double x, double m) {
+  double r = std::fmod(x, m);
+  if (r != 0.0) {
+    if (r < 0.0) r += m;
+  } else {
+    r = 0.0;  // copysign(0, m)
+  }
+  return r;
+}
+
+// HumanDimensions' validation: every length finite, > 0 and <= 3 m.
+inline bool human_dims_valid(const double* dims) {
+  for (int k = 0; k < 6; ++k)
+    if (!std::isfinite(dims[k]) || dims[k] <= 0.0 || dims[k] > 3.0) return false;
+  return true;
+}
+
+constexpr int kIkOut = kDof + 6;  // IK outputs: 12 joint values, then the 6 lengths (as_vector order)
+
+// Forward-difference Jacobian J (18, 27) of the closed-form IK (human_ik) at the points P (9, 3),
+// row-major, column 3 j + a = d IK / d P[j][a]: column = (IK(P + eps e_ja) - IK(P)) / eps with the
+// differences of DOFs 2..11 (angles) wrapped to [-pi, pi). The same operations, in the same order,
+// as gating.py ik_noise_covariance's reference loop over the compiled IK (bit-identical J).
+// Returns 0, or the IK status (1..4) of the base or a perturbed skeleton, 5 (lengths that are not
+// a valid HumanDimensions), 6 (non-finite derivative); the Python layer then re-runs the
+// reference, which raises the package's error.
+inline int human_ik_noise_jacobian(const double* P, double alpha1_chart_lo, double eps, double* J) {
+  double q0[kDof], d0[6];
+  int st = human_ik(P, alpha1_chart_lo, q0, d0);
+  if (st != 0) return st;
+  if (!human_dims_valid(d0)) return 5;
+  double out0[kIkOut];
+  for (int k = 0; k < kDof; ++k) out0[k] = q0[k];
+  for (int k = 0; k < 6; ++k) out0[kDof + k] = d0[k];
+  double pp[27];
+  for (int k = 0; k < 27; ++k) pp[k] = P[k];
+  const double two_pi = 2.0 * M_PI;
+  for (int c = 0; c < 27; ++c) {
+    pp[c] = P[c] + eps;
+    double q1[kDof], d1[6];
+    st = human_ik(pp, alpha1_chart_lo, q1, d1);
+    pp[c] = P[c];
+    if (st != 0) return st;
+    if (!human_dims_valid(d1)) return 5;
+    for (int k = 0; k < kIkOut; ++k) {
+      double diff = (k < kDof ? q1[k] : d1[k - kDof]) - out0[k];
+      if (k >= 2 && k < kDof) diff = py_mod_positive(diff + M_PI, two_pi) - M_PI;
+      const double v = diff / eps;
+      if (!std::isfinite(v)) return 6;
+      J[k * 27 + c] = v;
+    }
+  }
+  return 0;
+}
+
+// The IK noise covariance sigma^2 J J^T (18, 18) of gating.py ik_noise_covariance (independent
+// noise of standard deviation sigma on every coordinate, first order) with J as above; optionally
+// J itself (J_out may be null). Status as human_ik_noise_jacobian.
+inline int human_ik_noise_covariance(const double* P, double alpha1_chart_lo, double eps, double sigma, double* C,
+                                     double* J_out) {
+  double Jl[kIkOut * 27];
+  double* J = J_out ? J_out : Jl;
+  const int st = human_ik_noise_jacobian(P, alpha1_chart_lo, eps, J);
+  if (st != 0) return st;
+  const double s2 = sigma * sigma;
+  for (int r = 0; r < kIkOut; ++r)
+    for (int c = r; c < kIkOut; ++c) {
+      double acc = 0.0;
+      for (int k = 0; k < 27; ++k) acc += J[r * 27 + k] * J[c * 27 + k];
+      C[r * kIkOut + c] = C[c * kIkOut + r] = s2 * acc;
+    }
+  return 0;
+}
+
 }  // namespace human
 }  // namespace safe_traj

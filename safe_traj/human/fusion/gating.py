@@ -47,7 +47,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from safe_traj.errors import ConfigurationError, InputError
-from safe_traj.human.model import N_DOF, N_POINTS, HumanModel, inverse_kinematics
+from safe_traj.human.model import ALPHA1_CHART_LO, N_DOF, N_POINTS, HumanModel, inverse_kinematics
 
 #: what :func:`run_ik` raises on a skeleton it cannot invert: InputError for degenerate points
 #: (coincident shoulders, hip = neck, a zero-length segment, non-finite values),
@@ -75,7 +75,28 @@ def ik_noise_covariance(points: np.ndarray, sigma: float, eps: float = IK_NOISE_
     (angle differences wrapped). This is the per-channel noise *and* its correlation across the
     channels: all channels of a frame are read from the same points (e.g. alpha1 and alpha3 of a
     raised arm nearly share an axis, so their noises are large and opposite while the arm's
-    points barely move). Raises one of :data:`IK_ERRORS` where the IK does."""
+    points barely move). Raises one of :data:`IK_ERRORS` where the IK does.
+
+    Computed in one call of the compiled kernel (``human_ik_noise_covariance`` of
+    src/human/human_model.hpp: the same 28 IK evaluations and operations, ~20x faster) when it is
+    built and the human-model backend is the compiled one; otherwise, and wherever the kernel
+    reports a failure (so that the error raised is the reference's), by
+    :func:`ik_noise_covariance_reference`."""
+    from safe_traj.human import kinematics_compiled as kc
+
+    if kc.IK_NOISE_AVAILABLE and kc.use_compiled(None):
+        C = kc.ik_noise_covariance(points, ALPHA1_CHART_LO, eps, sigma)
+        if C is not None:
+            return C
+    return ik_noise_covariance_reference(points, sigma, eps)
+
+
+def ik_noise_jacobian_reference(points: np.ndarray, eps: float = IK_NOISE_STEP_M) -> np.ndarray:
+    """(18, 27) forward-difference Jacobian of the IK outputs (12 joint values then the 6 lengths
+    in ``HumanDimensions.as_vector`` order) w.r.t. the 27 point coordinates (column 3 j + a:
+    coordinate a of point j), differences of the angles (DOFs 2..11) wrapped to [-pi, pi): the
+    numpy reference of the compiled kernel. Raises one of :data:`IK_ERRORS` where the IK does,
+    InputError on a non-finite derivative."""
     P = np.asarray(points, dtype=float)
     q0, d0 = _ik_fast(P)
     out0 = np.concatenate([q0, d0])
@@ -90,6 +111,13 @@ def ik_noise_covariance(points: np.ndarray, sigma: float, eps: float = IK_NOISE_
             J[:, 3 * j + a] = diff / eps
     if not np.all(np.isfinite(J)):
         raise InputError("IK noise covariance: non-finite IK derivative (singular skeleton)")
+    return J
+
+
+def ik_noise_covariance_reference(points: np.ndarray, sigma: float, eps: float = IK_NOISE_STEP_M) -> np.ndarray:
+    """:func:`ik_noise_covariance` in numpy: ``sigma^2 J J^T`` with J of
+    :func:`ik_noise_jacobian_reference` (28 calls of the IK)."""
+    J = ik_noise_jacobian_reference(points, eps)
     return (sigma * sigma) * (J @ J.T)
 
 
@@ -220,6 +248,9 @@ __all__ = [
     "gate_points",
     "gate_threshold",
     "ik_dependency",
+    "ik_noise_covariance",
+    "ik_noise_covariance_reference",
+    "ik_noise_jacobian_reference",
     "isotropic_gate_variance",
     "point_mahalanobis",
     "temporal_mahalanobis",
