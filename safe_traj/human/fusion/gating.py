@@ -78,7 +78,7 @@ def ik_noise_covariance(points: np.ndarray, sigma: float, eps: float = IK_NOISE_
     points barely move). Raises one of :data:`IK_ERRORS` where the IK does.
 
     Computed in one call of the compiled kernel (``human_ik_noise_covariance`` of
-    src/human/human_model.hpp: the same 28 IK evaluations and operations, ~20x faster) when it is
+    src/human/human_model.hpp: the same 28 IK evaluations and operations, ~30x faster) when it is
     built and the human-model backend is the compiled one; otherwise, and wherever the kernel
     reports a failure (so that the error raised is the reference's), by
     :func:`ik_noise_covariance_reference`."""
