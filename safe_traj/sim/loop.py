@@ -144,7 +144,8 @@ class ClosedLoop:
         self.horizon = occupancy_horizon(ctrl.braking_time, pred.period_s, dt)  # + the estimate's age
         # issue 14: the out-of-bounds monitor on the estimates and the Γ_POS fallback (sim/occupancy.py)
         self.occupancy = OccupancyStage(predictors, self.horizon, pred.period_s, bool(self.agents), occupancy_slices,
-                                        monitor=make_oob_monitor(pred.name, limits, sc.sensing.mode), fallback=oob_fallback)
+                                        monitor=make_oob_monitor(pred.name, limits, sc.sensing.mode, self.sensing.noise_sigma,
+                                                                 self.sensing.has_outliers), fallback=oob_fallback)
         self.oob_log = M.OobDelayLog(len(self.agents), self.horizon)
         safety = SafetyParameters(braking_time=ctrl.braking_time, safety_margin=ctrl.safety_margin)
         self.data = model.create_data()
@@ -219,7 +220,7 @@ class ClosedLoop:
         n.untracked_human_ticks += len(ests) < len(agents)
         # ---- 3. occupancy at the prediction rate (aged in between)
         t0, c0 = time.perf_counter(), time.thread_time()
-        occupancy, valid_for = self.occupancy.step(t, list(self.last_est.values()))
+        occupancy, valid_for = self.occupancy.step(t, list(self.last_est.values()), self.sensing.take_observations())
         self.occ_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.occ_ms.append((time.perf_counter() - t0) * 1e3)
         n.oob_detections, n.oob_fallback_ticks = self.occupancy.detections, self.occupancy.fallback_ticks

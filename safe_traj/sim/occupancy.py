@@ -155,7 +155,8 @@ class OobFallback:
                 raise ConfigurationError(f"OobFallback.{name} must be finite and >= {lo}, got {getattr(self, name)!r}")
 
 
-def make_oob_monitor(predictor: str, limits: HumanLimits, sensing_mode: str) -> OutOfBoundsMonitor:
+def make_oob_monitor(predictor: str, limits: HumanLimits, sensing_mode: str, noise_sigma: float | None = None,
+                     outliers: bool = False) -> OutOfBoundsMonitor:
     """The monitor for ``[predictor].name`` (module docstring of :mod:`safe_traj.human.occupancy.monitor`).
 
     Point speed / displacement: the tightest bound any of the predictor's models assumes
@@ -166,6 +167,14 @@ def make_oob_monitor(predictor: str, limits: HumanLimits, sensing_mode: str) -> 
     joint-rate bound. ``pos`` assumes only the trunk speed (2 m/s), checked on every point:
     conservative (it can only flag more, which only switches to the same Γ_POS set). ``js`` is
     checked against Table 1 (its own bounds are not loaded here).
+
+    With the fusion (``sensing_mode = "fusion"`` and ``noise_sigma``, the sensors' stated
+    per-coordinate point noise std, m) the measurement-side check 5 runs on the fusion's frames
+    (:class:`~safe_traj.human.fusion.tracker.FrameObservation`): the estimate cannot show motion
+    beyond Table 1 (saturation), the frames can. Its speed bound between frame and estimate is
+    the same ``v`` (the fusion's own bound assumes Table 1, so a point faster than Table 1 but
+    slower than ``v`` still breaks it, which check 5 sees). ``outliers`` (the rig has gross
+    single-frame errors): two successive inconsistent frames of a point are required.
     """
     cart = CartesianParameters.iso13855() if predictor == "iso" else CartesianParameters.pereira2017()
     if predictor in CARTESIAN_PREDICTORS or predictor in ("iso", "pos"):
@@ -176,8 +185,10 @@ def make_oob_monitor(predictor: str, limits: HumanLimits, sensing_mode: str) -> 
         v = table1_point_speed_bound(limits)
     a = cart.a_max_array() if predictor in ("acc", "cartesian", "combined") else None
     joint = predictor in ("ragaglia", "ragaglia_pos", "js", "combined") and sensing_mode == "truth"
+    innov = noise_sigma if sensing_mode == "fusion" else None
     return OutOfBoundsMonitor(MonitorParams(point_v_max=v, point_a_max=a, limits=limits if joint else None,
-                                            joint_rate_error=0.0 if joint else None, source=predictor))
+                                            joint_rate_error=0.0 if joint else None, innovation_sigma=innov,
+                                            innovation_confirm=2 if outliers else 1, source=predictor))
 
 
 def fallback_predictor(trunk_speed: float) -> CartesianPredictor:
@@ -229,10 +240,10 @@ class OccupancyStage:
         fb = self._fb_pred.get(human_id) if self.fallback.enabled else None
         return [fb] if fb is not None else self.predictors
 
-    def _monitor(self, t: float, estimates: Sequence[HumanEstimate]) -> bool:
-        """Run the monitor on this tick's estimates; True when a person's fallback starts or its
-        speed bound grows (re-predict now). Expired hold-offs end here."""
-        dets = self.monitor.update(estimates) if self.monitor is not None else []
+    def _monitor(self, t: float, estimates: Sequence[HumanEstimate], observations: Sequence[Any] = ()) -> bool:
+        """Run the monitor on this tick's estimates and frames; True when a person's fallback starts
+        or its speed bound grows (re-predict now). Expired hold-offs end here."""
+        dets = self.monitor.update(estimates, observations) if self.monitor is not None else []
         self.last_detections = dets
         fb, changed = self.fallback, False
         for d in dets:
@@ -272,12 +283,15 @@ class OccupancyStage:
                     slices[i] += pr.predict(e, age + float(self.edges[i]), age + float(self.edges[i + 1]))
         return TimedOccupancy(vols, self.edges, [one_per_group(s, models) for s in slices])
 
-    def step(self, t: float, estimates: Sequence[HumanEstimate]) -> tuple[TimedOccupancy, float]:
+    def step(self, t: float, estimates: Sequence[HumanEstimate],
+             observations: Sequence[Any] = ()) -> tuple[TimedOccupancy, float]:
         """The occupancy at tick ``t`` (times from now) and how long it stays valid (s; inf with no
-        humans in the scenario). ``estimates``: the latest estimate of every person."""
+        humans in the scenario). ``estimates``: the latest estimate of every person;
+        ``observations``: the fusion's frames that arrived this tick
+        (:meth:`~safe_traj.sim.sensing.Sensing.take_observations`, for the monitor's check 5)."""
         if not self.has_humans:
             return self._timed, math.inf
-        if self._monitor(t, estimates) or (t - self.t_pred >= self.period - 1e-9):
+        if self._monitor(t, estimates, observations) or (t - self.t_pred >= self.period - 1e-9):
             self.t_pred = t
             self._timed = self._predict(estimates)
         elapsed = t - self.t_pred

@@ -123,7 +123,9 @@ class Sensing:
         if self.tracker is None or self.rig is None:
             return None
         occl = (np.stack([data.r_a, data.r_b], axis=1), capsule_radii)
-        return warm_up(self.tracker, self.rig, agents, -WARMUP_MAX_S, dt, occl)
+        out = warm_up(self.tracker, self.rig, agents, -WARMUP_MAX_S, dt, occl)
+        self.tracker.take_observations()  # the warm-up's frames are not the loop's evidence
+        return out
 
     def step(self, t: float, agents: Sequence[HumanAgent], snapshots: Sequence[HumanSnapshot], data: RobotData,
              capsule_radii: np.ndarray) -> list[HumanEstimate]:
@@ -135,6 +137,21 @@ class Sensing:
         if self.truth is not None:
             return self.truth.step(t, snapshots)
         return []
+
+    def take_observations(self) -> list[Any]:
+        """The fusion's frames associated since the last call
+        (:meth:`~safe_traj.human.fusion.tracker.HumanTracker.take_observations`; [] in truth mode)."""
+        return self.tracker.take_observations() if self.tracker is not None else []
+
+    @property
+    def noise_sigma(self) -> float | None:
+        """The fusion's stated per-coordinate point noise std (m; the largest sensor's), None in truth mode."""
+        return self.tracker.model.params.point_noise_m if self.tracker is not None else None
+
+    @property
+    def has_outliers(self) -> bool:
+        """Whether the rig's sensors produce gross single-frame point errors (``outlier_prob > 0``)."""
+        return self.rig is not None and any(sp.outlier_prob > 0 for sp in self.rig.specs)
 
     def diagnostics(self) -> dict[str, Any] | None:
         """The fusion's counters for metrics.json (None in truth mode)."""

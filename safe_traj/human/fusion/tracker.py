@@ -50,7 +50,9 @@ sensor even though most of their points are visible.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -71,7 +73,9 @@ from safe_traj.human.fusion.kalman import (
     N_DOF,
     FusionModel,
     TrackData,
+    deterministic_bounds,
     initialise,
+    noise_std,
     predict,
     prior_share,
     reset_error_bound,
@@ -107,6 +111,39 @@ class TrackerDiagnostics:
     per_sensor_gated: dict[int, int] = field(default_factory=dict)
 
 
+class FrameObservation(NamedTuple):
+    """One sensor frame as the tracker associated it, BEFORE gating and saturation: the person
+    (``human_id``, the track's), the sensor, the capture time ``t`` (s), the measured points
+    ``points`` ((9, 3), m, the sensor's frame as received) and which of them the validity test
+    trusts (``trusted``, (9,) bool). It is the measurement side of the out-of-bounds evidence
+    (:mod:`safe_traj.human.occupancy.monitor`, check 5): a trusted point farther from the
+    estimate than the stated noise + the estimate's error bound + the motion possible in between
+    proves an assumption violated. Read-only arrays."""
+
+    human_id: int
+    sensor_id: int
+    t: float
+    points: np.ndarray
+    trusted: np.ndarray
+    #: (12,) per joint channel ``|z_c - q̂_c(t_e)| - b_c(t_e) - v̄_c |t - t_e|`` (NaN where the
+    #: frame does not measure the channel from trusted points): ``z`` the closed-form IK of the
+    #: frame's trusted points, ``q̂(t_e)``, ``b(t_e)`` the state and the deterministic (lag-bias)
+    #: bound of the estimate nearest in time, ``v̄`` the fusion's Table-1 joint speed (rad/s, m/s)
+    joint_residual: np.ndarray | None = None
+    #: (12,) ``sqrt(R_cc) + sqrt(c) sd_c``: the IK noise std of the frame plus the estimate's
+    #: noise-part std (``c`` the covariance inflation); residual > k times it proves an
+    #: assumption violated (:mod:`safe_traj.human.occupancy.monitor`, check 5)
+    joint_noise_sd: np.ndarray | None = None
+
+
+#: steps of estimate history kept per track to pair a frame with the estimate nearest its capture
+#: time (0.4 s at the 4 ms control rate; older frames use the oldest, with the speed term)
+HISTORY_STEPS = 100
+
+#: frames kept for :meth:`HumanTracker.take_observations` when nobody drains them (a bounded buffer)
+MAX_OBSERVATIONS = 256
+
+
 class Track:
     """One tracked person: filter data, model cache, per-sensor bookkeeping."""
 
@@ -126,6 +163,8 @@ class Track:
         self.point_last_ok = np.full((model.n_sensors, N_POINTS), -math.inf)  # capture time
         self.point_last_trusted = np.full((model.n_sensors, N_POINTS), -math.inf)
         self.prev_points = np.zeros((model.n_sensors, N_POINTS, 3))  # last accepted measurement per point
+        #: recent (t, joint state (12,), deterministic bound (12,), noise std (12,)) per step (FrameObservation)
+        self.hist: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=HISTORY_STEPS)
 
     def mismatch(self) -> np.ndarray:
         """(9,) largest learnt model mismatch |measured - FK| per point over the sensors (m)."""
@@ -162,6 +201,19 @@ class HumanTracker:
         self._next_id = 0
         self._t = -math.inf
         self._iso_base = model.params.point_noise_m**2 + model.model_error**2  # (9,)
+        self._obs: deque[FrameObservation] = deque(maxlen=MAX_OBSERVATIONS)
+        lim = model.limits.arrays()
+        vj = np.maximum(np.abs(lim["vel_min"]), np.abs(lim["vel_max"]))
+        vj[:2] = math.hypot(vj[0], vj[1])  # world-frame walking rates: a rotation of the body-frame ones
+        self._joint_speed = vj  # (12,) Table-1 speed per joint channel
+
+    def take_observations(self) -> list[FrameObservation]:
+        """The frames associated to a track since the last call (oldest first; at most
+        :data:`MAX_OBSERVATIONS`), as :class:`FrameObservation`: the measurement-side evidence for
+        the out-of-bounds monitor. Frozen, out-of-order and stale frames are not included."""
+        out = list(self._obs)
+        self._obs.clear()
+        return out
 
     # ------------------------------------------------------------------ frames
     def push(self, frame: SkeletonFrame) -> None:
@@ -323,6 +375,7 @@ class HumanTracker:
                     valid[:] = False
         self._store(data, sid, z, valid, tc, R)
         dg.frames_used += 1
+        self._observe(track, frame, trusted, pred, bias, z if n_gated == 0 else None, valid if n_gated == 0 else None, R)
         track.last_accept[valid] = np.maximum(track.last_accept[valid], tc)
         # lock-out recovery: points gated (and channels rejected) for too long although confident
         track.point_last_ok[sid, ok_pts] = tc
@@ -357,6 +410,39 @@ class HumanTracker:
                 dg.reinitialisations += int(idx.size)
                 # the state of these channels IS this frame: it must not enter them again
                 data.z_valid[sid, idx] = False
+
+    def _observe(self, track: Track, frame: SkeletonFrame, trusted: np.ndarray, pred: np.ndarray, bias: np.ndarray,
+                 z: np.ndarray | None, valid: np.ndarray | None, R: np.ndarray | None) -> None:
+        """Record the frame as a :class:`FrameObservation` with its joint-space evidence against the
+        estimate nearest its capture time (no gating: the evidence is what the gate may reject).
+        ``z``/``valid``/``R``: the frame's IK as stored when no point was gated (re-used), else None
+        (the IK of the trusted points is computed here, untrusted ones from the prediction)."""
+        model, tc = self.model, frame.timestamp
+        res = np.full(N_DOF, np.nan)
+        sd = np.full(N_DOF, np.nan)
+        if track.hist:
+            te, q_e, bp_e, sd_e = min(track.hist, key=lambda h: abs(h[0] - tc))
+            if z is None or R is None or valid is None:
+                raw = np.where(trusted[:, None], frame.points, pred + bias)
+                try:
+                    q_raw, _ = run_ik(track.models.model, raw)
+                except IK_ERRORS:
+                    q_raw = None
+                R = self._ik_noise(raw) if q_raw is not None and np.all(np.isfinite(q_raw)) else None
+                valid = channel_validity(frame.confidences, model.dependency, model.params.validity, trusted)
+                z = np.concatenate([q_raw, np.zeros(N_CHANNELS - N_DOF)]) if R is not None else None
+            if z is not None and R is not None:
+                d = z[:N_DOF] - q_e
+                d[2] = (d[2] + math.pi) % (2.0 * math.pi) - math.pi  # the heading is an angle
+                ok = valid[:N_DOF] & np.isfinite(d)
+                r = np.abs(d) - bp_e - self._joint_speed * abs(tc - te)
+                res[ok] = r[ok]
+                sd[ok] = (np.sqrt(np.maximum(np.diagonal(R)[:N_DOF], 0.0)) + sd_e)[ok]
+        pts_ro = np.array(frame.points, dtype=np.float64)
+        tr_ro = np.array(trusted, dtype=bool)
+        for a in (pts_ro, tr_ro, res, sd):
+            a.setflags(write=False)
+        self._obs.append(FrameObservation(track.human_id, frame.sensor_id, float(tc), pts_ro, tr_ro, res, sd))
 
     def _reacquire(
         self, track: Track, frame: SkeletonFrame, trusted: np.ndarray, reappear: np.ndarray, pred: np.ndarray, bias: np.ndarray,
@@ -455,6 +541,10 @@ class HumanTracker:
             hm = tr.models.get(data.S[N_DOF:, 0])
             est = make_estimate(self.model, data, hm, t, tr.human_id, tr.J2, tr.mismatch())
             tr.estimate = est
+            bp, _ = deterministic_bounds(self.model, data)
+            sdp, _ = noise_std(data)
+            tr.hist.append((t, data.S[:N_DOF, 0].copy(), bp[:N_DOF].copy(),
+                            math.sqrt(prm.covariance_inflation) * sdp[:N_DOF]))
             tr.points_ref = est.points
             out.append(est)
             keep.append(tr)
@@ -490,4 +580,4 @@ class HumanTracker:
         return None
 
 
-__all__ = ["HumanTracker", "Track", "TrackerDiagnostics", "N_POINTS"]
+__all__ = ["FrameObservation", "HumanTracker", "Track", "TrackerDiagnostics", "N_POINTS"]

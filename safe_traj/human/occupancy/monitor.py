@@ -23,6 +23,29 @@ against the detection. The checks, for point ``i`` with stated errors ``δp_i`` 
    know it (the loop enables it in truth sensing, where the joint rates are the delayed truth,
    ε = 0, and disables it with the Kalman fusion).
 
+5. measurement-side (``innovation``, when ``innovation_sigma`` is given): with a Kalman fusion the
+   estimate cannot show motion beyond Table 1 (the bounded-input filter saturates the joint
+   rates to Table 1, eqs. 59-65, and its lag-bias bound assumes Table-1 motion), but the
+   measurements do. For a frame captured at ``t_c`` (a
+   :class:`~safe_traj.human.fusion.tracker.FrameObservation`: the sensor's points before
+   gating and saturation) and the person's estimate ``e`` nearest in time, every trusted point
+   ``m_i`` with ``||m_i - ŷ_i(e)|| > k σ + δp_i(e) + v_max_i |t_c - t_e|`` proves an assumption
+   violated. By the triangle inequality ``||m_i - ŷ_i|| <= ||m_i - y_i(t_c)|| + ||y_i(t_c) -
+   y_i(t_e)|| + ||y_i(t_e) - ŷ_i||``: the first term is the sensor's noise, at most ``k σ``
+   (``σ`` the stated per-coordinate noise std, ``k = innovation_sigma``: for 3-D Gaussian noise
+   ``P(||n|| > k σ) = P(χ²₃ > k²)``, 1.3e-10 per point at the default 7); the second at most
+   ``v_max_i |t_c - t_e|`` while the speed bound holds; the third at most ``δp_i`` while the
+   fusion's bound holds, which it claims for all Table-1 motion (its noise part and its
+   lag-bias part, :mod:`safe_traj.human.fusion.bounds`). So the excess proves the point faster
+   than ``v_max_i``, or the fusion's bound (i.e. its Table-1 motion assumption) broken, or the
+   noise beyond ``k σ``: with the noise within its stated bound, a person within Table 1 and
+   ``v_max`` is never flagged. Gross single-frame errors (the sensors' outliers, a failure mode
+   outside the noise model) would flag once: ``innovation_confirm = n`` requires the same point
+   inconsistent in ``n`` successive frames of that person (any sensors; a consistent frame of the
+   point resets its count), set to 2 when the rig has outliers (an outlier is one frame's one
+   point). The latency is the sensing latency plus ``n - 1`` frames: the check fires on the tick
+   the (``n``-th) inconsistent frame arrives.
+
 **No false alarm by noise alone.** Each check's left side is a lower bound of the TRUE quantity
 whenever the estimate's errors are within its stated bounds, so a person within the bounds is
 never flagged (unless the estimator's bounds are violated, which the loop's ``estimate_error_vs_bound``
@@ -40,7 +63,8 @@ every rotation, its rate times the chain length from the rotation's centre to th
 check 1 with it never flags a Table-1 person. It is loose (the wrist bound is ~4 m/s): with
 truth sensing the joint check 4 is the sharp one.
 
-This module is estimate-side only: it reads estimates and parameters, never the simulator.
+This module reads estimates, the fusion's frames (check 5, duck-typed: no import of the fusion)
+and parameters, never the simulator.
 """
 
 from __future__ import annotations
@@ -78,7 +102,10 @@ class MonitorParams:
     check). ``limits``: the joint bounds (Table 1) for check 4, with ``joint_rate_error`` (rad/s,
     m/s for the walking DOFs) and ``joint_acc_error`` (rad/s², m/s²) bounding the estimate's
     joint-rate / acceleration errors; ``joint_rate_error = None`` skips check 4.
-    ``tol``: numerical tolerance added to every threshold.
+    ``tol``: numerical tolerance added to every threshold. ``innovation_sigma`` (m, per
+    coordinate; None skips check 5): the sensors' stated point-noise std, ``innovation_k`` its
+    multiple taken as the noise bound, ``innovation_confirm`` (>= 1) successive inconsistent frames
+    of a point needed (check 5 also needs ``point_v_max``).
     """
 
     point_v_max: np.ndarray | None = None
@@ -87,6 +114,9 @@ class MonitorParams:
     joint_rate_error: float | None = None
     joint_acc_error: float = 0.0
     tol: float = 1e-6
+    innovation_sigma: float | None = None
+    innovation_k: float = 7.0
+    innovation_confirm: int = 1
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -97,6 +127,19 @@ class MonitorParams:
             if not math.isfinite(v) or v < 0:
                 raise ConfigurationError(f"MonitorParams.{name} must be >= 0, got {getattr(self, name)!r}")
             object.__setattr__(self, name, v)
+        if self.innovation_sigma is not None:
+            v = float(self.innovation_sigma)
+            if not math.isfinite(v) or v < 0:
+                raise ConfigurationError(f"MonitorParams.innovation_sigma must be >= 0 or None, got {self.innovation_sigma!r}")
+            object.__setattr__(self, "innovation_sigma", v)
+            if self.point_v_max is None:
+                raise ConfigurationError("MonitorParams.innovation_sigma needs point_v_max (the speed between frame and estimate)")
+        k = float(self.innovation_k)
+        if not math.isfinite(k) or k <= 0:
+            raise ConfigurationError(f"MonitorParams.innovation_k must be finite and > 0, got {self.innovation_k!r}")
+        object.__setattr__(self, "innovation_k", k)
+        if isinstance(self.innovation_confirm, bool) or not isinstance(self.innovation_confirm, int) or self.innovation_confirm < 1:
+            raise ConfigurationError(f"MonitorParams.innovation_confirm must be an int >= 1, got {self.innovation_confirm!r}")
         if self.joint_rate_error is not None:
             v = float(self.joint_rate_error)
             if not math.isfinite(v) or v < 0:
@@ -146,12 +189,20 @@ def table1_point_speed_bound(limits: HumanLimits, model: HumanModel | None = Non
 
 class Detection(NamedTuple):
     """One flagged estimate: the person, the estimate's time (s), the checks that fired, and the
-    person's point speeds as observed plus their error bound, ``||v̂_i|| + δv_i`` (m/s, (9,))."""
+    person's point speeds as observed plus their error bound, ``||v̂_i|| + δv_i`` (m/s, (9,)).
+    ``t_frame``: for check 5 (``innovation``) the capture time (s) of the frame that fired it
+    (NaN otherwise); ``excess``: by how much its worst point exceeded the allowance (m, 0 otherwise)."""
 
     human_id: int
     t_est: float
     reasons: tuple[str, ...]
     speed_upper: np.ndarray
+    t_frame: float = math.nan
+    excess: float = 0.0
+
+
+#: estimates kept per person to pair a frame with the estimate nearest its capture time (s)
+HISTORY_S = 0.25
 
 
 class OutOfBoundsMonitor:
@@ -166,9 +217,75 @@ class OutOfBoundsMonitor:
         self._prev: dict[int, HumanEstimate] = {}
         arr = params.limits.arrays() if params.limits is not None else None
         self._jl = arr
+        self._hist: dict[int, list[HumanEstimate]] = {}  # person -> recent estimates (check 5)
+        self._streak: dict[int, np.ndarray] = {}  # person -> (9,) successive inconsistent frames per point
+        #: frames checked by check 5 and frames found inconsistent (before confirmation)
+        self.frames_checked = 0
+        self.frames_inconsistent = 0
 
     def reset(self) -> None:
         self._prev.clear()
+        self._hist.clear()
+        self._streak.clear()
+
+    def innovation_excess(self, points: np.ndarray, trusted: np.ndarray, t_frame: float,
+                          e: HumanEstimate) -> np.ndarray:
+        """(9,) ``||m_i - ŷ_i(e)|| - (k σ + δp_i(e) + v_max_i |t_frame - t_e|)`` for the trusted,
+        finite points (-inf for the others): > tol proves an assumption violated (check 5)."""
+        pr = self.params
+        assert pr.innovation_sigma is not None and pr.point_v_max is not None
+        ok = np.asarray(trusted, dtype=bool) & np.all(np.isfinite(points), axis=1)
+        d = np.linalg.norm(np.where(ok[:, None], points, 0.0) - e.points, axis=1)
+        allow = pr.innovation_k * pr.innovation_sigma + e.position_error() + pr.point_v_max * abs(t_frame - e.t)
+        return np.where(ok, d - allow, -np.inf)
+
+    def joint_excess(self, ob: object) -> np.ndarray:
+        """(12,) ``joint_residual - k joint_noise_sd`` of a frame (check 5b; -inf where the frame
+        carries no joint evidence): > tol proves an assumption violated."""
+        r = getattr(ob, "joint_residual", None)
+        sd = getattr(ob, "joint_noise_sd", None)
+        if r is None or sd is None:
+            return np.full(12, -np.inf)
+        ex = np.asarray(r, dtype=np.float64) - self.params.innovation_k * np.asarray(sd, dtype=np.float64)
+        return np.where(np.isfinite(ex), ex, -np.inf)
+
+    def _nearest(self, human_id: int, t: float) -> HumanEstimate | None:
+        hist = self._hist.get(human_id)
+        if not hist:
+            return None
+        return min(hist, key=lambda e: abs(e.t - t))
+
+    def check_frames(self, observations: Sequence[object]) -> list[Detection]:
+        """Check 5 on frames (objects with ``human_id``, ``t``, ``points``, ``trusted``:
+        :class:`~safe_traj.human.fusion.tracker.FrameObservation`), in their order, against the
+        estimates seen by :meth:`update`; one detection per person at most (its worst frame)."""
+        pr = self.params
+        if pr.innovation_sigma is None:
+            return []
+        best: dict[int, Detection] = {}
+        for ob in observations:
+            hid = int(ob.human_id)  # type: ignore[attr-defined]
+            e = self._nearest(hid, float(ob.t))  # type: ignore[attr-defined]
+            if e is None:
+                continue
+            ex = self.innovation_excess(ob.points, ob.trusted, float(ob.t), e)  # type: ignore[attr-defined]
+            ex = np.concatenate([ex, self.joint_excess(ob)])
+            self.frames_checked += 1
+            bad = ex > pr.tol
+            checked = np.isfinite(ex)
+            st = self._streak.setdefault(hid, np.zeros(ex.size, dtype=np.int64))
+            st[checked & ~bad] = 0
+            st[bad] += 1
+            if not bad.any():
+                continue
+            self.frames_inconsistent += 1
+            if np.any(st >= pr.innovation_confirm):
+                worst = float(ex[st >= pr.innovation_confirm].max())
+                if hid not in best or worst > best[hid].excess:
+                    best[hid] = Detection(hid, e.t, ("innovation",),
+                                          np.linalg.norm(e.point_velocities, axis=1) + e.velocity_error(),
+                                          float(ob.t), worst)  # type: ignore[attr-defined]
+        return list(best.values())
 
     def check(self, e: HumanEstimate, prev: HumanEstimate | None = None) -> tuple[str, ...]:
         """The checks of the module docstring that ``e`` (and ``prev``, an earlier estimate of the
@@ -201,16 +318,28 @@ class OutOfBoundsMonitor:
                     out.append(name)
         return tuple(out)
 
-    def update(self, estimates: Sequence[HumanEstimate]) -> list[Detection]:
-        """Check every estimate not seen before against the bounds and the person's previous one."""
-        found: list[Detection] = []
+    def update(self, estimates: Sequence[HumanEstimate], observations: Sequence[object] = ()) -> list[Detection]:
+        """Check every estimate not seen before against the bounds and the person's previous one,
+        then the frames ``observations`` that arrived since the last call (check 5) against the
+        estimates kept (the ones just given included). One detection per person and call (the
+        reasons of both merged; ``t_frame`` from check 5)."""
+        found: dict[int, Detection] = {}
         for e in estimates:
             prev = self._prev.get(e.human_id)
             if prev is not None and e.t <= prev.t:
                 continue  # no new estimate of this person
             reasons = self.check(e, prev)
             self._prev[e.human_id] = e
+            if self.params.innovation_sigma is not None:
+                h = self._hist.setdefault(e.human_id, [])
+                h.append(e)
+                while h and h[0].t < e.t - HISTORY_S:
+                    h.pop(0)
             if reasons:
-                found.append(Detection(e.human_id, e.t, reasons,
-                                       np.linalg.norm(e.point_velocities, axis=1) + e.velocity_error()))
-        return found
+                found[e.human_id] = Detection(e.human_id, e.t, reasons,
+                                              np.linalg.norm(e.point_velocities, axis=1) + e.velocity_error())
+        for d in self.check_frames(observations):
+            old = found.get(d.human_id)
+            found[d.human_id] = d if old is None else d._replace(reasons=old.reasons + d.reasons,
+                                                                  speed_upper=np.maximum(old.speed_upper, d.speed_upper))
+        return list(found.values())
