@@ -186,7 +186,7 @@ def make_oob_monitor(predictor: str, limits: HumanLimits, sensing_mode: str, noi
     a = cart.a_max_array() if predictor in ("acc", "cartesian", "combined") else None
     joint = predictor in ("ragaglia", "ragaglia_pos", "js", "combined") and sensing_mode == "truth"
     innov = noise_sigma if sensing_mode == "fusion" else None
-    return OutOfBoundsMonitor(MonitorParams(point_v_max=v, point_a_max=a, limits=limits if joint else None,
+    return OutOfBoundsMonitor(MonitorParams(point_v_max=v, point_a_max=a, limits=limits if joint or innov is not None else None,
                                             joint_rate_error=0.0 if joint else None, innovation_sigma=innov,
                                             innovation_confirm=2 if outliers else 1, source=predictor))
 

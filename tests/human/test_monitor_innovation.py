@@ -39,15 +39,15 @@ SIGMA = 0.02  # the paper rig's point noise std per coordinate (m)
 
 
 def _monitor(confirm: int = 1, sigma: float | None = SIGMA, **kw) -> OutOfBoundsMonitor:
-    return OutOfBoundsMonitor(MonitorParams(point_v_max=table1_point_speed_bound(LIM), innovation_sigma=sigma,
+    return OutOfBoundsMonitor(MonitorParams(point_v_max=table1_point_speed_bound(LIM), innovation_sigma=sigma, limits=LIM,
                                             innovation_confirm=confirm, **kw))
 
 
-def _fused_run(motion, duration: float, monitor: OutOfBoundsMonitor, seed: int = 10):
+def _fused_run(motion, duration: float, monitor: OutOfBoundsMonitor, seed: int = 10, sigma: float = SIGMA, **rig_kw):
     """Closed loop at the control rate: poll the rig, push, step the fusion, feed the monitor
     this tick's estimate and frames. Returns [(tick time, detections)] and the tracker."""
-    tracker = HumanTracker(FusionModel(HumanModel(), LIM, FusionParams(point_noise_m=SIGMA), n_sensors=2))
-    rig = default_two_sensor_rig(seed)
+    tracker = HumanTracker(FusionModel(HumanModel(), LIM, FusionParams(point_noise_m=sigma), n_sensors=2))
+    rig = default_two_sensor_rig(seed, noise_m=sigma, **rig_kw)
     out = []
     for k in range(int(round(duration / DT)) + 1):
         t = k * DT
@@ -58,11 +58,17 @@ def _fused_run(motion, duration: float, monitor: OutOfBoundsMonitor, seed: int =
     return out, tracker
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow)])
-def test_table1_bang_bang_with_paper_rig_noise_never_flags(seed) -> None:
-    mon = _monitor()
-    log, tracker = _fused_run(bang_bang_motion(seed), 6.0, mon, seed=seed + 10)
-    assert mon.frames_checked > 300  # ~2 x 30 Hz x 6 s frames, each up to 9 points
+#: the paper rig (Kinect v1 + Xtion: 2 cm, 30 Hz, 30 ms) and a motion-capture rig (0.5 mm, 120 Hz, 5 ms)
+PAPER = dict(sigma=SIGMA)
+MOCAP = dict(sigma=0.0005, rate_hz=120.0, latency_s=0.005)
+
+
+@pytest.mark.parametrize("seed,rig", [(0, PAPER), (0, MOCAP), pytest.param(1, PAPER, marks=pytest.mark.slow),
+                                      pytest.param(1, MOCAP, marks=pytest.mark.slow)])
+def test_table1_bang_bang_never_flags(seed, rig) -> None:
+    mon = _monitor(sigma=rig["sigma"])
+    log, tracker = _fused_run(bang_bang_motion(seed), 6.0, mon, seed=seed + 10, **rig)
+    assert mon.frames_checked > 300  # 2 sensors x 30 (120) Hz x 6 s frames, each 9 points + 3 channels
     assert tracker.diagnostics.frames_used >= mon.frames_checked
     assert mon.frames_inconsistent == 0
     assert not any(d for _, d in log)
@@ -126,9 +132,9 @@ def test_throw_through_the_fusion_is_seen_by_the_measurements_only() -> None:
 
     motion = throw_motion(HumanConfig(behaviour="throw", start=(1.0, 0.15), t_start_s=0.1, jitter=False), LIM, "[test]")
     est_only = _monitor(sigma=None)  # checks 1-3 only: what the monitor had before (the mutant)
-    both = _monitor()
-    log_e, _ = _fused_run(motion, 1.2, est_only)
-    log_b, _ = _fused_run(motion, 1.2, both)
+    both = _monitor(sigma=MOCAP["sigma"])
+    log_e, _ = _fused_run(motion, 1.2, est_only, **MOCAP)
+    log_b, _ = _fused_run(motion, 1.2, both, **MOCAP)
     assert THROW_FACTOR >= 2.0
     assert not any(d for _, d in log_e)  # the saturated estimate never proves the excess
     hits = [(t, d) for t, d in log_b if d]
@@ -137,7 +143,8 @@ def test_throw_through_the_fusion_is_seen_by_the_measurements_only() -> None:
     assert "innovation" in dets[0].reasons
     # detected on the tick the first inconsistent frame arrives (confirm = 1): that frame was
     # captured at most one sensing latency + one tick before
-    assert t_det - dets[0].t_frame <= 0.030 + 2 * DT + 1e-9
+    assert t_det - dets[0].t_frame <= MOCAP["latency_s"] + DT + 1e-9
+    assert 0.66 < dets[0].t_frame < 0.85  # the throw's onset is at ~0.70 s (3x Table 1 joint rates)
 
 
 def test_params_validation() -> None:
@@ -147,3 +154,10 @@ def test_params_validation() -> None:
         MonitorParams(point_v_max=2.0, innovation_sigma=0.02, innovation_confirm=0)
     with pytest.raises(ConfigurationError, match="innovation_k"):
         MonitorParams(point_v_max=2.0, innovation_sigma=0.02, innovation_k=-1.0)
+
+
+def test_mutant_without_the_noise_allowance_false_alarms() -> None:
+    """The no-false-alarm test can fail: with k = 1 (noise bound 1 sigma) the same Table-1 motion flags."""
+    mon = _monitor(sigma=SIGMA, innovation_k=1.0)
+    log, _ = _fused_run(bang_bang_motion(0), 2.0, mon, seed=10)
+    assert mon.frames_inconsistent > 0 and any(d for _, d in log)

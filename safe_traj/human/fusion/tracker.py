@@ -134,6 +134,11 @@ class FrameObservation(NamedTuple):
     #: noise-part std (``c`` the covariance inflation); residual > k times it proves an
     #: assumption violated (:mod:`safe_traj.human.occupancy.monitor`, check 5)
     joint_noise_sd: np.ndarray | None = None
+    #: (12,) the frame's IK joint values ``z`` and their first-order noise std ``sqrt(R_cc)`` (NaN
+    #: where not measured from trusted points): two frames of one sensor bound the true joint
+    #: rate from below (check 5c of the monitor), with no filter bound involved
+    joint_z: np.ndarray | None = None
+    joint_meas_sd: np.ndarray | None = None
 
 
 #: steps of estimate history kept per track to pair a frame with the estimate nearest its capture
@@ -420,6 +425,8 @@ class HumanTracker:
         model, tc = self.model, frame.timestamp
         res = np.full(N_DOF, np.nan)
         sd = np.full(N_DOF, np.nan)
+        zj = np.full(N_DOF, np.nan)
+        sdm = np.full(N_DOF, np.nan)
         if track.hist:
             te, q_e, bp_e, sd_e = min(track.hist, key=lambda h: abs(h[0] - tc))
             if z is None or R is None or valid is None:
@@ -437,12 +444,15 @@ class HumanTracker:
                 ok = valid[:N_DOF] & np.isfinite(d)
                 r = np.abs(d) - bp_e - self._joint_speed * abs(tc - te)
                 res[ok] = r[ok]
-                sd[ok] = (np.sqrt(np.maximum(np.diagonal(R)[:N_DOF], 0.0)) + sd_e)[ok]
+                sr = np.sqrt(np.maximum(np.diagonal(R)[:N_DOF], 0.0))
+                sd[ok] = (sr + sd_e)[ok]
+                zj[ok] = z[:N_DOF][ok]
+                sdm[ok] = sr[ok]
         pts_ro = np.array(frame.points, dtype=np.float64)
         tr_ro = np.array(trusted, dtype=bool)
-        for a in (pts_ro, tr_ro, res, sd):
+        for a in (pts_ro, tr_ro, res, sd, zj, sdm):
             a.setflags(write=False)
-        self._obs.append(FrameObservation(track.human_id, frame.sensor_id, float(tc), pts_ro, tr_ro, res, sd))
+        self._obs.append(FrameObservation(track.human_id, frame.sensor_id, float(tc), pts_ro, tr_ro, res, sd, zj, sdm))
 
     def _reacquire(
         self, track: Track, frame: SkeletonFrame, trusted: np.ndarray, reappear: np.ndarray, pred: np.ndarray, bias: np.ndarray,

@@ -201,6 +201,17 @@ class Detection(NamedTuple):
     excess: float = 0.0
 
 
+#: joint channels whose frame IK noise is close enough to its first-order Gaussian model for check 5b:
+#: the torso flexion and the elbows. NOT the shoulders (DOFs 4-6, 8-10): near the reach (flexion
+#: ~1.1 rad) the closed-form IK's noise is far from first order (Monte Carlo of 2 cm point noise:
+#: std 0.56 rad vs 0.21 first-order for alpha1, deviations up to 2.7 rad, and 1.07 rad = 10 sigma
+#: for the flexion), so a shoulder residual proves nothing; nor the walking DOFs (their evidence
+#: is the points'). The points' check 5a covers every point.
+JOINT_EVIDENCE_CHANNELS: tuple[int, ...] = (3, 7, 11)
+
+#: how far back (s) check 5c pairs a frame with earlier frames of the same sensor
+RATE_WINDOW_S = 0.25
+
 #: estimates kept per person to pair a frame with the estimate nearest its capture time (s)
 HISTORY_S = 0.25
 
@@ -218,7 +229,8 @@ class OutOfBoundsMonitor:
         arr = params.limits.arrays() if params.limits is not None else None
         self._jl = arr
         self._hist: dict[int, list[HumanEstimate]] = {}  # person -> recent estimates (check 5)
-        self._streak: dict[int, np.ndarray] = {}  # person -> (9,) successive inconsistent frames per point
+        self._streak: dict[int, np.ndarray] = {}  # person -> (21,) successive inconsistent frames per point/channel
+        self._frames: dict[tuple[int, int], list[tuple[float, np.ndarray, np.ndarray]]] = {}  # (person, sensor) -> frames (5c)
         #: frames checked by check 5 and frames found inconsistent (before confirmation)
         self.frames_checked = 0
         self.frames_inconsistent = 0
@@ -227,6 +239,7 @@ class OutOfBoundsMonitor:
         self._prev.clear()
         self._hist.clear()
         self._streak.clear()
+        self._frames.clear()
 
     def innovation_excess(self, points: np.ndarray, trusted: np.ndarray, t_frame: float,
                           e: HumanEstimate) -> np.ndarray:
@@ -247,7 +260,43 @@ class OutOfBoundsMonitor:
         if r is None or sd is None:
             return np.full(12, -np.inf)
         ex = np.asarray(r, dtype=np.float64) - self.params.innovation_k * np.asarray(sd, dtype=np.float64)
-        return np.where(np.isfinite(ex), ex, -np.inf)
+        ex = np.where(np.isfinite(ex), ex, -np.inf)
+        keep = np.zeros(ex.size, dtype=bool)
+        keep[list(JOINT_EVIDENCE_CHANNELS)] = True
+        return np.where(keep, ex, -np.inf)
+
+    def rate_excess(self, ob: object) -> np.ndarray:
+        """(12,) check 5c: the largest, over the earlier frames of the same person and sensor
+        within :data:`RATE_WINDOW_S`, of ``|z_c(t) - z_c(t')| - k sqrt(σ_c(t)² + σ_c(t')²) -
+        v_max_c (t - t')`` (-inf where not measured, or without ``limits``). > tol proves the true
+        rate beyond ``v_max_c`` somewhere in ``[t', t]`` (mean-value theorem) or a frame's noise
+        beyond ``k σ`` (the two frames' noises are independent Gaussians, first order of the IK,
+        trusted only on :data:`JOINT_EVIDENCE_CHANNELS`) or the sensor's systematic error not static
+        over the window (frames of one sensor only: a constant offset cancels). No filter bound
+        enters. The frame is then stored for the next ones."""
+        out = np.full(12, -np.inf)
+        z = getattr(ob, "joint_z", None)
+        sd = getattr(ob, "joint_meas_sd", None)
+        jl = self._jl
+        if z is None or sd is None:
+            return out
+        t = float(ob.t)  # type: ignore[attr-defined]
+        key = (int(ob.human_id), int(ob.sensor_id))  # type: ignore[attr-defined]
+        hist = self._frames.setdefault(key, [])
+        while hist and hist[0][0] < t - RATE_WINDOW_S:
+            hist.pop(0)
+        if jl is not None:
+            vmax = np.maximum(np.abs(jl["vel_min"]), np.abs(jl["vel_max"]))
+            idx = list(JOINT_EVIDENCE_CHANNELS)
+            for t0, z0, sd0 in hist:
+                if t - t0 <= 0:
+                    continue
+                ex = (np.abs(z[idx] - z0[idx]) - self.params.innovation_k * np.sqrt(sd[idx] ** 2 + sd0[idx] ** 2)
+                      - vmax[idx] * (t - t0))
+                ex = np.where(np.isfinite(ex), ex, -np.inf)
+                out[idx] = np.maximum(out[idx], ex)
+        hist.append((t, np.asarray(z, dtype=np.float64), np.asarray(sd, dtype=np.float64)))
+        return out
 
     def _nearest(self, human_id: int, t: float) -> HumanEstimate | None:
         hist = self._hist.get(human_id)
@@ -269,7 +318,7 @@ class OutOfBoundsMonitor:
             if e is None:
                 continue
             ex = self.innovation_excess(ob.points, ob.trusted, float(ob.t), e)  # type: ignore[attr-defined]
-            ex = np.concatenate([ex, self.joint_excess(ob)])
+            ex = np.concatenate([ex, np.maximum(self.joint_excess(ob), self.rate_excess(ob))])
             self.frames_checked += 1
             bad = ex > pr.tol
             checked = np.isfinite(ex)
