@@ -17,7 +17,9 @@ occupancy is aged by the elapsed time.
 
 **A person out of bounds** (issue 14). With a ``monitor``
 (:class:`~safe_traj.human.occupancy.monitor.OutOfBoundsMonitor`, built by :func:`make_oob_monitor`
-for the active predictor), every tick's new estimates are checked; when the monitor proves that a
+for the active predictor), every tick's new estimates are checked, and with the fusion also the
+frames that arrived this tick (the monitor's measurement-side check 5: data flows fusion ->
+sensing -> this stage, never back); when the monitor proves that a
 person moves beyond the predictor's bounds, that person's occupancy switches at once (a new
 prediction is made that tick) to the Γ_POS set of Pereira & Althoff (section III-B.4,
 :func:`fallback_predictor`): each arm within its length of the shoulder's reachable ball, head

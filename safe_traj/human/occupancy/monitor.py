@@ -26,23 +26,39 @@ against the detection. The checks, for point ``i`` with stated errors ``δp_i`` 
 5. measurement-side (``innovation``, when ``innovation_sigma`` is given): with a Kalman fusion the
    estimate cannot show motion beyond Table 1 (the bounded-input filter saturates the joint
    rates to Table 1, eqs. 59-65, and its lag-bias bound assumes Table-1 motion), but the
-   measurements do. For a frame captured at ``t_c`` (a
+   measurements do. Three tests per frame captured at ``t_c`` (a
    :class:`~safe_traj.human.fusion.tracker.FrameObservation`: the sensor's points before
-   gating and saturation) and the person's estimate ``e`` nearest in time, every trusted point
-   ``m_i`` with ``||m_i - ŷ_i(e)|| > k σ + δp_i(e) + v_max_i |t_c - t_e|`` proves an assumption
+   gating and saturation, their IK). (5a) with the person's estimate ``e`` nearest in time,
+   every trusted point ``m_i`` with ``||m_i - ŷ_i(e)|| > k σ + δp_i(e) + v_max_i |t_c - t_e|`` proves an assumption
    violated. By the triangle inequality ``||m_i - ŷ_i|| <= ||m_i - y_i(t_c)|| + ||y_i(t_c) -
    y_i(t_e)|| + ||y_i(t_e) - ŷ_i||``: the first term is the sensor's noise, at most ``k σ``
-   (``σ`` the stated per-coordinate noise std, ``k = innovation_sigma``: for 3-D Gaussian noise
+   (``σ = innovation_sigma`` the stated per-coordinate noise std, ``k = innovation_k``: for 3-D Gaussian noise
    ``P(||n|| > k σ) = P(χ²₃ > k²)``, 1.3e-10 per point at the default 7); the second at most
    ``v_max_i |t_c - t_e|`` while the speed bound holds; the third at most ``δp_i`` while the
    fusion's bound holds, which it claims for all Table-1 motion (its noise part and its
    lag-bias part, :mod:`safe_traj.human.fusion.bounds`). So the excess proves the point faster
    than ``v_max_i``, or the fusion's bound (i.e. its Table-1 motion assumption) broken, or the
    noise beyond ``k σ``: with the noise within its stated bound, a person within Table 1 and
-   ``v_max`` is never flagged. Gross single-frame errors (the sensors' outliers, a failure mode
+   ``v_max`` is never flagged. (5b) the same in joint space on the torso and elbow channels
+   (:data:`JOINT_EVIDENCE_CHANNELS`): ``|z_c - q̂_c| > k (σ_IK,c + σ_est,c) + b_c + v̄_c |t_c - t_e|``
+   with the frame's first-order IK noise ``σ_IK``, the estimate's noise-part std and lag-bias
+   bound ``b_c`` (:func:`~safe_traj.human.fusion.kalman.deterministic_bounds`) and the Table-1
+   rate ``v̄_c``: the filter's per-channel error bound, whose sum through the kinematics is
+   ``δp`` (the union of the two ``k``-sigma events). (5c) rates, with no filter bound at all:
+   two frames of the SAME sensor at ``t' < t`` within :data:`RATE_WINDOW_S` with
+   ``|z_c(t) - z_c(t')| > k sqrt(σ_c(t)² + σ_c(t')²) + v̄_c (t - t')`` prove the true rate beyond
+   ``v̄_c`` in ``[t', t]`` (mean-value theorem), or a noise beyond ``k σ``, or a systematic sensor
+   error that changed within the window (one sensor: a static offset cancels).
+   **Power** (measured): the bounded-input filter's positions follow a throw (the measurements
+   correct them; only the rates saturate), so 5a/5b see only what exceeds the fusion's error
+   bound, and 5c only a rate excess above the frames' noise: with the paper rig's 2 cm noise
+   (elbow IK noise ~0.17 rad per frame) a 3x throw is never proven (not flagged: the fusion's
+   bounds still contain the person in the loop); with a motion-capture rig (0.5 mm, 120 Hz)
+   it is, ~0.1 s after its true onset (``tests/sim/test_oob_fusion.py``).
+   Gross single-frame errors (the sensors' outliers, a failure mode
    outside the noise model) would flag once: ``innovation_confirm = n`` requires the same point
    inconsistent in ``n`` successive frames of that person (any sensors; a consistent frame of the
-   point resets its count), set to 2 when the rig has outliers (an outlier is one frame's one
+   point or channel resets its count), set to 2 when the rig has outliers (an outlier is one frame's one
    point). The latency is the sensing latency plus ``n - 1`` frames: the check fires on the tick
    the (``n``-th) inconsistent frame arrives.
 
