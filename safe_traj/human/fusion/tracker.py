@@ -41,6 +41,14 @@ Recovery (extensions of the paper, so that the gate cannot lock the filter out):
   mismatch re-learnt, and the channels no sensor measured meanwhile restart from the frame;
 - channels without measurements coast with decaying derivatives (``FusionParams.coast_after_s``).
 
+Every associated frame (frozen, stale and out-of-order ones excepted) is also recorded, BEFORE
+gating, as a :class:`FrameObservation` (its points, which are trusted, the IK joint values with
+their first-order noise, and the joint residual against the estimate nearest its capture time
+minus that estimate's lag-bias bound): :meth:`HumanTracker.take_observations` hands them on, the
+measurement-side evidence of the out-of-bounds monitor (data flows one way: this module knows no
+consumer). When a point of the frame was gated, the IK of the trusted points is computed once more
+for it (its failures count in ``diagnostics.ik_failures``).
+
 A track with no accepted measurement for ``track_timeout_s`` is dropped. Known limitation: the
 joint-level observation (eqs. 45-46) needs complete point sets for the IK, so while e.g. one
 shoulder is occluded the heading, the torso and, through them, the arms are not measured by that
