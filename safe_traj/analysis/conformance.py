@@ -829,7 +829,7 @@ class ConformanceResult:
 
     def frames_note(self, m: str) -> str:
         """Which frames a model was checked on."""
-        if m in EXPENSIVE:
+        if m in EXPENSIVE and self.config.expensive_stride > 1:
             return (f"every {self.config.expensive_stride}th usable frame and every volume frame "
                     f"(every {self.config.volume_stride}th)")
         return "every usable frame"

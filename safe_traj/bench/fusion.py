@@ -165,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
     n = args.ticks + warm
     frames_per_tick = [rig.poll(k * dt, motion) for k in range(n)]
 
-    from safe_traj.human.occupancy.cartesian import BACKENDS, default_backend
+    from safe_traj.human.occupancy.base import BACKENDS
+    from safe_traj.human.occupancy.cartesian import default_backend
 
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for b in backends:

@@ -187,7 +187,8 @@ def run(args: argparse.Namespace) -> int:
     )
     from safe_traj.human.estimation_offline import filter_recording
     from safe_traj.human.model import HumanModel
-    from safe_traj.human.occupancy.cartesian import BACKENDS, default_backend
+    from safe_traj.human.occupancy.base import BACKENDS
+    from safe_traj.human.occupancy.cartesian import default_backend
 
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for b in backends:

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from safe_traj.errors import InputError
+from safe_traj.errors import ConfigurationError, InputError
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.state import HumanEstimate
 
@@ -65,3 +65,21 @@ def occupancy_horizon(braking_time: float, prediction_period: float, dt: float) 
             raise InputError(f"occupancy_horizon: {name} must be a finite {'positive' if name == 'dt' else 'non-negative'} time (s), got {v!r}")
     n = max(1, math.ceil(float(prediction_period) / float(dt) - 1e-9))
     return float(braking_time) + n * float(dt)
+
+
+#: backends of the predictors with a compiled kernel: the C++ kernel of ``safe_traj._core`` and the
+#: module's numpy code, its reference oracle (tests hold the two equal)
+BACKENDS: tuple[str, ...] = ("compiled", "reference")
+
+
+def resolve_backend(backend: str | None, compiled_available: bool, what: str) -> str:
+    """``backend`` checked against :data:`BACKENDS`; None: ``"compiled"`` when the extension is
+    built, else ``"reference"``. ConfigurationError names ``what`` and the bad value."""
+    if backend is None:
+        return "compiled" if compiled_available else "reference"
+    if backend not in BACKENDS:
+        raise ConfigurationError(f"unknown {what} backend {backend!r} (compiled, reference)")
+    if backend == "compiled" and not compiled_available:
+        raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package: "
+                                 "pip install -e .)")
+    return backend

@@ -107,7 +107,7 @@ from safe_traj.errors import ConfigurationError, InputError
 from safe_traj.geometry.volume import MERGE_TOLERANCE_M, SweptVolume
 
 from safe_traj.human.model import POINTS
-from safe_traj.human.occupancy.base import check_interval
+from safe_traj.human.occupancy.base import check_interval, resolve_backend
 
 _P = {name: i for i, name in enumerate(POINTS)}
 
@@ -142,9 +142,6 @@ MODELS: tuple[str, ...] = ("acc", "vel", "pos")
 #: ISO 13855:2010 approach speed of the upper body used by Pereira & Althoff, m/s
 ISO13855_APPROACH_SPEED = 1.6
 
-#: backends of :class:`CartesianPredictor`: the C++ kernel of ``safe_traj._core``
-#: (``src/human/cartesian_occupancy.hpp``) and this module's numpy code, its reference oracle
-BACKENDS: tuple[str, ...] = ("compiled", "reference")
 
 try:  # the compiled extension is optional at import time (a source tree without a build)
     from safe_traj._core import CartesianCore as _CartesianCore
@@ -157,18 +154,11 @@ COMPILED_AVAILABLE: bool = _CartesianCore is not None
 
 def default_backend() -> str:
     """``"compiled"`` when ``safe_traj._core`` is built, else ``"reference"``."""
-    return "compiled" if COMPILED_AVAILABLE else "reference"
+    return resolve_backend(None, COMPILED_AVAILABLE, "Cartesian occupancy")
 
 
 def _resolve_backend(backend: str | None) -> str:
-    if backend is None:
-        return default_backend()
-    if backend not in BACKENDS:
-        raise ConfigurationError(f"unknown Cartesian occupancy backend {backend!r} (compiled, reference)")
-    if backend == "compiled" and not COMPILED_AVAILABLE:
-        raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package: "
-                                 "pip install -e .)")
-    return backend
+    return resolve_backend(backend, COMPILED_AVAILABLE, "Cartesian occupancy")
 
 
 class CartesianArrays(NamedTuple):

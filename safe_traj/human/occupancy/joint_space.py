@@ -61,7 +61,7 @@ from safe_traj.human.limits import DofBounds, HumanLimits
 from safe_traj.human.model import (
     L1, L2, L3, L4, R1, R2, R3, R4, RHO, THETA, HumanDimensions, HumanModel, PointIndex,
 )
-from safe_traj.human.occupancy.base import check_interval, group_name
+from safe_traj.human.occupancy.base import check_interval, group_name, resolve_backend
 from safe_traj.human.occupancy.ragaglia import arm_chain
 from safe_traj.geometry.sweep import DEFAULT_MAX_ARC, SweptSet
 from safe_traj.human.reachability.joint import pereira_intervals
@@ -73,9 +73,6 @@ try:  # the compiled extension is optional at import time (a source tree without
 except ImportError:  # pragma: no cover - depends on the build
     _JointSpaceCore = None
 
-#: backends of :class:`JointSpacePredictor`: the C++ kernel (``src/human/joint_space.hpp``) and
-#: this module's numpy code, its reference oracle
-BACKENDS: tuple[str, ...] = ("compiled", "reference")
 #: whether the compiled backend is importable
 COMPILED_AVAILABLE: bool = _JointSpaceCore is not None
 _FAST = not hasattr(SweptVolume, "__slots__")
@@ -83,18 +80,11 @@ _FAST = not hasattr(SweptVolume, "__slots__")
 
 def default_backend() -> str:
     """``"compiled"`` when ``safe_traj._core`` is built, else ``"reference"``."""
-    return "compiled" if COMPILED_AVAILABLE else "reference"
+    return resolve_backend(None, COMPILED_AVAILABLE, "joint-space occupancy")
 
 
 def _resolve_backend(backend: str | None) -> str:
-    if backend is None:
-        return default_backend()
-    if backend not in BACKENDS:
-        raise ConfigurationError(f"unknown joint-space occupancy backend {backend!r} (compiled, reference)")
-    if backend == "compiled" and not COMPILED_AVAILABLE:
-        raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package: "
-                                 "pip install -e .)")
-    return backend
+    return resolve_backend(backend, COMPILED_AVAILABLE, "joint-space occupancy")
 
 
 def _default_joint(i: int) -> DofBounds:

@@ -88,7 +88,7 @@ from safe_traj.human.model import (
     BODY_PART_POINT_INDICES, BODY_PARTS, L1, L2, L3, L4, R1, R2, R3, R4, RHO, THETA, X, Y, HumanDimensions, HumanModel,
     PointIndex,
 )
-from safe_traj.human.occupancy.base import check_interval, group_name
+from safe_traj.human.occupancy.base import check_interval, group_name, resolve_backend
 from safe_traj.geometry.sweep import (
     DEFAULT_MAX_ARC, hull_vertices, rotation_levels,
 )
@@ -97,9 +97,6 @@ from safe_traj.human.reachability.walking import base_displacement_polygon
 from safe_traj.human.state import HumanEstimate
 from safe_traj.geometry import sweep as _sweep
 
-#: backends of :class:`RagagliaPredictor`: the C++ kernel of ``safe_traj._core``
-#: (``src/human/ragaglia.hpp``) and this module's numpy code, its reference oracle
-BACKENDS: tuple[str, ...] = ("compiled", "reference")
 
 try:  # the compiled extension is optional at import time (a source tree without a build)
     from safe_traj._core import RagagliaCore as _RagagliaCore
@@ -117,18 +114,11 @@ _FAST = not hasattr(SweptVolume, "__slots__")
 
 def default_backend() -> str:
     """``"compiled"`` when ``safe_traj._core`` is built, else ``"reference"``."""
-    return "compiled" if COMPILED_AVAILABLE else "reference"
+    return resolve_backend(None, COMPILED_AVAILABLE, "Ragaglia occupancy")
 
 
 def _resolve_backend(backend: str | None) -> str:
-    if backend is None:
-        return default_backend()
-    if backend not in BACKENDS:
-        raise ConfigurationError(f"unknown Ragaglia occupancy backend {backend!r} (compiled, reference)")
-    if backend == "compiled" and not COMPILED_AVAILABLE:
-        raise ConfigurationError("backend='compiled' needs the extension safe_traj._core (build the package: "
-                                 "pip install -e .)")
-    return backend
+    return resolve_backend(backend, COMPILED_AVAILABLE, "Ragaglia occupancy")
 
 #: DOFs swept for each limb, innermost first (the base translation follows).
 LIMB_CHAINS: dict[str, tuple[int, ...]] = {
