@@ -165,18 +165,9 @@ def run(args: argparse.Namespace) -> int:
     n = args.ticks + warm
     frames_per_tick = [rig.poll(k * dt, motion) for k in range(n)]
 
-    from safe_traj.human.occupancy.base import BACKENDS
-    from safe_traj.human.occupancy.cartesian import default_backend
+    from safe_traj.bench import select_backends
 
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
-    for b in backends:
-        if b not in BACKENDS:
-            raise ConfigurationError(f"--backends: unknown backend {b!r} (compiled, reference)")
-    default = default_backend()
-    missing = [] if default == "compiled" else [b for b in backends if b == "compiled"]
-    backends = [b for b in backends if b not in missing]  # unbuilt extension: time what exists
-    if default not in backends:
-        backends.insert(0, default)
+    backends, missing, default = select_backends(args.backends)
     per = {b: _run_backend(args, b, frames_per_tick, warm) for b in backends}
     pcn, ttn = time.perf_counter_ns, time.thread_time_ns
     ow = [(lambda a, b, c, d: (d - a))(pcn(), ttn(), ttn(), pcn()) for _ in range(2000)]

@@ -181,24 +181,14 @@ def _strict(obj: Any) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from safe_traj.errors import ConfigurationError
     from safe_traj.analysis.conformance import (
         available_models, joint_estimate, make_expensive_predictor, median_dimensions,
     )
     from safe_traj.human.estimation_offline import filter_recording
     from safe_traj.human.model import HumanModel
-    from safe_traj.human.occupancy.base import BACKENDS
-    from safe_traj.human.occupancy.cartesian import default_backend
+    from safe_traj.bench import select_backends
 
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
-    for b in backends:
-        if b not in BACKENDS:
-            raise ConfigurationError(f"--backends: unknown backend {b!r} (compiled, reference)")
-    default = default_backend()
-    missing = [] if default == "compiled" else [b for b in backends if b == "compiled"]
-    backends = [b for b in backends if b not in missing]  # unbuilt extension: time what exists
-    if default not in backends:
-        backends.insert(0, default)
+    backends, missing, default = select_backends(args.backends)
     rec = _recording(args.recording)
     track = filter_recording(rec)
     usable = np.flatnonzero(track.frame_usable())
