@@ -4,7 +4,8 @@
   where the QP is infeasible: closed loops with ideal tracking, obstacles moving at their speed
   bound toward the robot, obstacles appearing mid-run outside the stop in force's reach; the
   occupancy is built in the test from the speed bound (time slices), contact is checked with
-  exact numpy distances at 5 sub-steps per tick (no coal, no code under test);
+  exact numpy distances at 5 sub-steps per tick (no coal, no code under test); the same loops
+  with speed scaling behind VerifiedStop (the claim is the wrapper's, whatever proposes);
 - issue 8's counterexample: the plain QP penetrates a static obstacle it knew about all along,
   the verified controller does not;
 - time slicing is tighter than the union, and a stop longer than the horizon is never verified;
@@ -174,10 +175,31 @@ def _occupancy(centres: np.ndarray) -> TimedOccupancy:
     return TimedOccupancy(slices[-1], EDGES, slices)
 
 
-def closed_loop(model, seed: int, ticks: int = 120, factory=SafeTrajectoryController) -> dict:
-    """One closed loop of ``factory(model)`` against adversarial balls (module docstring)."""
+class _LinePath:
+    """A straight TCP line at constant speed with a fixed tool orientation: the pre-programmed
+    path a :class:`ScalingController` scales (the ``TimedPath`` protocol)."""
+
+    def __init__(self, start: np.ndarray, end: np.ndarray, rotation: np.ndarray, speed: float = 0.5) -> None:
+        self.start, self.end, self.rotation = start.copy(), end.copy(), rotation.copy()
+        self._T = max(float(np.linalg.norm(end - start)) / speed, 1e-3)
+
+    @property
+    def duration(self) -> float:
+        return self._T
+
+    def position_velocity(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        s = min(max(t / self._T, 0.0), 1.0)
+        vel = (self.end - self.start) / self._T if 0.0 <= t < self._T else np.zeros(3)
+        return self.start + s * (self.end - self.start), vel
+
+
+def closed_loop(model, seed: int, ticks: int = 120, factory=SafeTrajectoryController, path_factory=None) -> dict:
+    """One closed loop of ``factory(model)`` against adversarial balls (module docstring).
+
+    ``path_factory(model, path)``, when given, builds a path-scaling controller instead: the path
+    is a straight TCP line from the start pose to the loop's target (the same target the QP's
+    reference pulls toward)."""
     rng = np.random.default_rng(seed)
-    ctrl = factory(model)
     data = model.create_data()
     lim = model.limits
     q = rng.uniform(np.maximum(lim.position_min, -2.0), np.minimum(lim.position_max, 2.0))
@@ -211,6 +233,11 @@ def closed_loop(model, seed: int, ticks: int = 120, factory=SafeTrajectoryContro
         v = np.zeros(6)
     appear_at = int(rng.integers(10, 60)) if rng.uniform() < 0.6 else None
     target = model.capsule_endpoints(data, q)[1][5] + rng.normal(size=3) * 0.3
+    if path_factory is None:
+        ctrl = factory(model)
+    else:
+        model.forward(data, q, np.zeros(6))
+        ctrl = path_factory(model, _LinePath(data.tcp_position, target, data.tcp_rotation))
     stats = dict(ticks=0, moving_contacts=0, infeasible=0, overrides=0, unverified=0, min_clear_moving=np.inf)
     visible = np.ones(len(centres), dtype=bool)
     pending = None
@@ -283,6 +310,45 @@ def test_robot_at_rest_before_any_contact_long(irb140, seed):
     s = closed_loop(irb140, seed, ticks=150)
     assert s["moving_contacts"] == 0, s
     assert s["unproved"] == 0, s
+
+
+def _verified_scaling(model, path):
+    return VerifiedStop(ScalingController(model, path))
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_verified_speed_scaling_is_at_rest_before_any_contact(irb140, seed):
+    """The claim is the wrapper's, not the QP's: speed scaling behind VerifiedStop, in the same
+    closed loops (adversarial balls at their speed bound, late appearances), never moves in contact."""
+    s = closed_loop(irb140, seed, ticks=100, path_factory=_verified_scaling)
+    assert s["moving_contacts"] == 0, s
+    assert s["unproved"] == 0, s
+
+
+class _BareScaling(ScalingController):
+    """Unverified speed scaling with the two attributes the harness reads."""
+
+    unverified_stops = 0
+    stop_in_force = None
+
+
+def test_verified_scaling_loops_bite_and_bare_scaling_fails_them(irb140):
+    """The scaling loops really exercise the wrapper (proposals overridden, obstacles close while
+    moving), and bare speed scaling (eq. 67 brake, rows only) does touch an obstacle while moving
+    in the same loops, so the property above can fail."""
+    over, closest = 0, np.inf
+    for seed in range(4):
+        s = closed_loop(irb140, seed, ticks=100, path_factory=_verified_scaling)
+        assert s["moving_contacts"] == 0, (seed, s)
+        over += s["overrides"]
+        closest = min(closest, s["min_clear_moving"])
+    assert over > 0 and closest < 0.3, (over, closest)
+    # seeds 10 and 18 (of 0-39, the only two) are loops where bare scaling moves into a ball
+    for seed in (10, 18):
+        assert closed_loop(irb140, seed, ticks=100, path_factory=_BareScaling)["moving_contacts"] > 0, seed
+        s = closed_loop(irb140, seed, ticks=100, path_factory=_verified_scaling)
+        assert s["moving_contacts"] == 0 and s["unproved"] == 0, (seed, s)
 
 
 def test_closed_loop_exercises_infeasible_ticks_and_overrides(irb140):
