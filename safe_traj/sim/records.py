@@ -35,8 +35,8 @@ class TickRecord:
     tcp_z: float
     tcp_speed: float  #: m/s
     path_deviation: float  #: distance of the TCP to the nominal path, m
-    stopped: bool  #: TCP at rest while the timing law asks for motion
-    in_dwell: bool  #: the task is dwelling at a pick/place pose
+    stopped: bool  #: TCP at rest while the task wants motion (timing law moving, or TCP away from its pose)
+    in_dwell: bool  #: the task is dwelling at a pick/place pose with the TCP there
     done: bool  #: the path clock reached the end of the task
     min_volume_distance: float  #: controller's minimum link-occupancy distance, m
     min_true_distance: float  #: ground-truth robot-body separation, m (<= 0: contact)

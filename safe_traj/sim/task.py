@@ -22,7 +22,9 @@ def polyline_distance(path: PickAndPlacePath, x: np.ndarray) -> float:
 
 @dataclass(frozen=True, slots=True)
 class TaskState:
-    """The task at one tick: dwelling, path deviation (m), stopped, done."""
+    """The task at one tick: dwelling at the pose (the timing law dwells and the TCP is within the
+    reach tolerance of its pose), path deviation (m), stopped (TCP at rest while the task wants
+    motion: the timing law moves, or the TCP is away from the pose the clock waits at), done."""
 
     in_dwell: bool
     deviation: float
@@ -68,7 +70,10 @@ class PickPlaceTracker:
             if self.picked[i] and not self.placed[i] and si in (pl, pl + 1) and np.linalg.norm(tcp - self.slots[i]) <= self.tol:
                 self.placed[i] = True
         dev = polyline_distance(path, tcp)
-        # stopped: null TCP velocity while the nominal timing law asks for motion here
-        nominal_speed = float(np.linalg.norm(path.position_velocity(path_time)[1]))
-        stopped = tcp_speed < STOP_TCP_SPEED <= nominal_speed
-        return TaskState(in_dwell, dev, stopped, path_time >= path.duration)
+        # the task wants motion when the timing law moves, or when the TCP is away from where the
+        # timing law says it should be (the progress clock waits at a pose for the TCP to arrive:
+        # a robot held still there by the occupancy is stopped, not dwelling)
+        x_nom, v_nom = path.position_velocity(path_time)
+        away = float(np.linalg.norm(tcp - x_nom)) > self.tol
+        stopped = tcp_speed < STOP_TCP_SPEED and (float(np.linalg.norm(v_nom)) >= STOP_TCP_SPEED or away)
+        return TaskState(in_dwell and not away, dev, stopped, path_time >= path.duration)
