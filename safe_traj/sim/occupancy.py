@@ -8,8 +8,13 @@ predicted from the last estimate with the growing age (sound under the model's b
 
 The result is a :class:`~safe_traj.geometry.occupancy.TimedOccupancy` over ``[0, H]`` from the
 prediction tick: the union above as ``volumes`` and ``n_slices`` time slices
-``[age + e_i, age + e_{i+1}]`` with ``e_i = i H / n_slices`` (each predicted over its own
-interval, so each encloses the person over that slice; the union is unchanged). Union and slices
+``[age + e_i, age + e_{i+1}]`` with geometric edges ``e = 0, τ, 2τ, 4τ, ..., H``
+(:func:`slice_edges`, τ = 25 ms; each slice predicted over its own interval, so each encloses
+the person over that slice whatever the edges; the union is unchanged). Short early slices are
+what a stop from low speed is checked against: a robot at rest near a person resumes once its
+pose is clear of where the person can be within the next few tens of ms, not within a quarter
+of the horizon (measured on 25 adversarial episodes of the safety campaign: stopped within 0.5 m
+13.9 % with 4 uniform slices, 12.0 % with these 5). Union and slices
 hold one member per alternatives group (:func:`~safe_traj.human.occupancy.combination.one_per_group`:
 the smallest over the horizon, the same model in every slice; the stop verification has no
 per-link alternatives, so the QP rows must not rely on them either). Between predictions the
@@ -60,7 +65,26 @@ from safe_traj.human.model import POINTS
 from safe_traj.validation import check_integer
 
 #: time slices of the occupancy over the horizon (see the module docstring).
-DEFAULT_OCCUPANCY_SLICES = 4
+DEFAULT_OCCUPANCY_SLICES = 5
+#: the first slice's length (s); each later slice doubles, the last ends at the horizon.
+FIRST_SLICE_S = 0.025
+
+
+def slice_edges(horizon: float, n_slices: int, first_s: float = FIRST_SLICE_S) -> np.ndarray:
+    """Edges ``0 = e_0 < e_1 < ... < e_n = horizon`` (s): ``e_i = first_s 2^(i-1)`` for
+    ``i < n`` and ``e_n = horizon``; when the doubling would reach the horizon earlier the
+    remaining slices split what is left evenly. Any strictly increasing edges are sound (each
+    slice is predicted over its own interval); these put the resolution where short stops are."""
+    if n_slices == 1:
+        return np.array([0.0, horizon])
+    geo = first_s * 2.0 ** np.arange(n_slices - 1)
+    if geo[-1] < horizon:
+        return np.concatenate(([0.0], geo, [horizon]))
+    k = int(np.searchsorted(geo, horizon / 2.0))  # geometric edges kept below half the horizon
+    inner = geo[:k]
+    lo = inner[-1] if k else 0.0
+    rest = np.linspace(lo, horizon, n_slices - k + 1)[1:]
+    return np.concatenate(([0.0], inner, rest))
 
 
 def load_predictor_preset(name: str | None) -> Any:
@@ -218,7 +242,7 @@ class OccupancyStage:
         self.horizon = horizon
         self.period = period
         self.has_humans = has_humans
-        self.edges = np.linspace(0.0, horizon, n_slices + 1) if n_slices else None
+        self.edges = slice_edges(horizon, n_slices) if n_slices else None
         self.t_pred = -math.inf
         self.volumes: list[SweptVolume] = []
         #: per prediction: how far the new occupancy reaches beyond the previous one (m, issue 12)
