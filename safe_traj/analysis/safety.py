@@ -191,6 +191,15 @@ def load_safety_campaign(path: str | Path) -> tuple[str, SafetyConfig]:
     return scen, cfg
 
 
+def select_controllers(cfg: SafetyConfig, names: str) -> SafetyConfig:
+    """``--controllers A,B``: the campaign with only these controllers (the first is the claimed one).
+    ConfigurationError names a bad or repeated name and lists the valid ones."""
+    sel = [c.strip() for c in names.split(",") if c.strip()]
+    if not sel or any(c not in CONTROLLERS for c in sel) or len(set(sel)) != len(sel):
+        raise ConfigurationError(f"--controllers: must be distinct names among {', '.join(CONTROLLERS)}; got {names!r}")
+    return replace(cfg, controllers=tuple(sel))
+
+
 def draw_human(cfg: SafetyConfig, index: int) -> tuple[str, HumanConfig]:
     """The person of episode ``index``: a behaviour by weight and its ranges, from ``SeedSequence([seed, index])``."""
     rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index]))

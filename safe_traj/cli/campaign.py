@@ -28,6 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, default=3, help="seeds per combination (default 3; grid campaigns)")
     parser.add_argument("--episodes", type=int, metavar="N",
                         help="safety campaigns ([safety] table): episodes per controller (default [safety].episodes, 1000)")
+    parser.add_argument("--controllers", metavar="A,B",
+                        help="safety campaigns: run only these controllers (comma-separated, the first is the one "
+                             "whose safety is claimed; default [safety].controllers). Episode i is the same person "
+                             "whatever the selection, so a selection pairs with the full campaign's first episodes")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--out", metavar="DIR",
                         help="output folder (default ./campaigns/<timestamp>); re-using it resumes an interrupted campaign")
@@ -64,8 +68,9 @@ def _run(args: argparse.Namespace, out: Path) -> int:
 
     if is_safety_campaign(args.config):
         return _run_safety(args, out)
-    if args.episodes is not None:
-        raise ConfigurationError(f"--episodes applies to safety campaigns (a [safety] table); {str(args.config)!r} has none")
+    for opt, val in (("--episodes", args.episodes), ("--controllers", args.controllers)):
+        if val is not None:
+            raise ConfigurationError(f"{opt} applies to safety campaigns (a [safety] table); {str(args.config)!r} has none")
     from safe_traj.analysis.campaign import load_campaign, make_specs, run_campaign
 
     text, camp = load_campaign(args.config)
@@ -82,11 +87,13 @@ def _run(args: argparse.Namespace, out: Path) -> int:
 def _run_safety(args: argparse.Namespace, out: Path) -> int:
     """The safety campaign (:mod:`safe_traj.analysis.safety`): exit 1 when the first controller listed
     (the one whose safety is claimed) has a robot-moving contact, a violation or a failed episode."""
-    from safe_traj.analysis.safety import load_safety_campaign, make_episodes, run_safety_campaign
+    from safe_traj.analysis.safety import load_safety_campaign, make_episodes, run_safety_campaign, select_controllers
 
     if args.episodes is not None and args.episodes < 1:
         raise ConfigurationError(f"--episodes must be >= 1, got {args.episodes}")
     text, cfg = load_safety_campaign(args.config)
+    if args.controllers is not None:
+        cfg = select_controllers(cfg, args.controllers)
     eps = make_episodes(text, repr(str(args.config)), cfg, args.episodes, base_dir=Path(args.config).resolve().parent)
     print(f"safe-traj campaign: safety, {len(eps) // len(cfg.controllers)} episodes x {len(cfg.controllers)} controllers "
           f"on {_where(args)} -> {out}", flush=True)

@@ -139,3 +139,21 @@ def test_relative_preset_resolves_against_the_campaign_folder(tmp_path, monkeypa
     assert Path(episode_scenario(ep).predictor.preset) == (camp / "fitted.toml").resolve()
     # without a base folder the path stays as written (relative to wherever the run happens)
     assert episode_scenario(replace(ep, base_dir="")).predictor.preset == "fitted.toml"
+
+
+def test_controller_selection_keeps_the_people_and_rejects_bad_names(tmp_path: Path, capsys) -> None:
+    """``--controllers``: the same person for episode i whatever the selection (pairing with the full
+    campaign), the first selected is the claimed one, and a bad name is a one-line error."""
+    from safe_traj.analysis.safety import select_controllers
+
+    text, cfg = load_safety_campaign(SAFETY)
+    full = make_episodes(text, str(SAFETY), cfg, 6)
+    sel = make_episodes(text, str(SAFETY), select_controllers(cfg, "scaling,qp"), 6)
+    assert [e.controller for e in sel[:2]] == ["scaling", "qp"] and len(sel) == 12
+    pick = {(e.index, e.controller): (e.behaviour, e.human, e.seed) for e in full}
+    assert all(pick[(e.index, e.controller)] == (e.behaviour, e.human, e.seed) for e in sel)
+    for bad in ("qp,bogus", "qp,qp", ","):
+        err = _one_line_error(capsys, ["campaign", str(SAFETY), "--controllers", bad, "--out", str(tmp_path / "o")])
+        assert "--controllers" in err and "qp-unverified" in err, err
+    err = _one_line_error(capsys, ["campaign", "default", "--controllers", "qp", "--out", str(tmp_path / "o")])
+    assert "safety campaigns" in err
