@@ -245,7 +245,7 @@ def make_episodes(scenario_toml: str, source: str, cfg: SafetyConfig, episodes: 
 
 #: metrics copied into each episode record
 _EPISODE_METRICS = ("pieces_placed", "pieces_total", "completed", "cycle_time_s", "stopped_fraction",
-                    "stopped_within_0p5m_fraction", "min_true_distance_m", "min_true_distance_moving_m", "contacts",
+                    "stopped_within_0p5m_fraction", "stopped_within_0p5m_body_at_arm_fraction", "min_true_distance_m", "min_true_distance_moving_m", "contacts",
                     "contacts_robot_moving", "contacts_robot_at_rest", "contacts_joint_moving", "violations",
                     "brake_ticks", "unverified_stops", "unproved_stops", "stop_overrides", "shield_overrides",
                     "human_out_of_bounds_ticks", "first_robot_moving_contact", "simulated_s", "partial",
@@ -378,6 +378,9 @@ def summarise(records: Any) -> dict[str, Any]:
         "completed_fraction": _mean([float(bool(r.get("completed"))) for r in scripted]),
         "stopped_within_0p5m_adversarial": _mean([r.get("stopped_within_0p5m_fraction") for r in adv]),
         "stopped_within_0p5m_scripted": _mean([r.get("stopped_within_0p5m_fraction") for r in scripted]),
+        # of the adversaries' stopped-near time: the part with the true body within 0.1 m of the arm
+        "stopped_within_0p5m_body_at_arm_adversarial": _mean([r.get("stopped_within_0p5m_body_at_arm_fraction")
+                                                               for r in adv]),
         "first_robot_moving_contacts": [{"episode": r["episode"], "seed": r["seed"], "behaviour": r["behaviour"],
                                          "contact": r.get("first_robot_moving_contact")}
                                         for r in ok if (r.get("contacts_robot_moving") or 0) > 0][:10],
@@ -400,10 +403,11 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     b.write("Contacts are ticks with the true body touching a robot capsule; *robot moving* = some link point in "
             "contact approaching the body (> 1 mm/s), *at rest* = a person walking into a robot at rest "
             "(ISO/TS 15066 allows it). Productivity on the scripted episodes; *stopped near* = fraction of time "
-            "stopped while the occupancy is within 0.5 m.\n\n")
+            "stopped while the occupancy is within 0.5 m; *of which body at the arm* = the part of it with the true "
+            "body within 0.1 m of a robot capsule.\n\n")
     b.write("| controller | episodes | robot-moving contacts | at-rest contacts | violations | brake ticks "
             "| unproved / unverified stops | out-of-bounds ticks | worst true distance moving [m] | pieces | cycle time [s] "
-            "| stopped near, adversaries [%] | stopped near, scripted [%] | failed |\n")
+            "| stopped near, adversaries [%] (of which body at the arm) | stopped near, scripted [%] | failed |\n")
     b.write("|---|" + "---|" * 13 + "\n")
     for c, s in summary["controllers"].items():
         b.write(f"| {c} | {s['episodes']} | {_f(s['contacts_robot_moving'], 'd')} ({s['episodes_with_robot_moving_contact']} ep.) "
@@ -411,7 +415,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
                 f"| {_f(s.get('unproved_stops'), 'd')} / {_f(s['unverified_stops'], 'd')} | {_f(s['human_out_of_bounds_ticks'], 'd')} "
                 f"| {_f(s['min_true_distance_moving_m'], '.3f')} "
                 f"| {_f(s['pieces_placed_mean'], '.2f')} / {_f(s['pieces_total'], '.0f')} | {_f(s['cycle_time_mean_s'], '.2f')} "
-                f"| {_f(s['stopped_within_0p5m_adversarial'], '.1f', 100)} | {_f(s['stopped_within_0p5m_scripted'], '.1f', 100)} "
+                f"| {_f(s['stopped_within_0p5m_adversarial'], '.1f', 100)} ({_f(s.get('stopped_within_0p5m_body_at_arm_adversarial'), '.1f', 100)}) "
+                f"| {_f(s['stopped_within_0p5m_scripted'], '.1f', 100)} "
                 f"| {s['failed_episodes']} |\n")
     b.write("\n## By behaviour\n\n| controller | behaviour | episodes | robot-moving contacts | at-rest contacts "
             "| violations | worst true distance moving [m] | stopped near [%] |\n|---|---|---|---|---|---|---|---|\n")

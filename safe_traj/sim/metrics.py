@@ -69,6 +69,8 @@ APPROACH_SPEED = 1e-3
 #: current path time is faster than it (a null velocity where the task wants motion; the slow
 #: starts and ends of the quintic segments do not count; a robot crawling at < 1 cm/s does no work).
 STOP_TCP_SPEED = 0.01
+#: the true body this close (m) to a robot capsule counts as at the arm (stopped-near breakdown)
+BODY_AT_ARM_DISTANCE = 0.1
 #: the paper's headline distance (m): fraction of time stopped while the occupancy is this close.
 NEAR_DISTANCE = 0.5
 
@@ -267,6 +269,12 @@ def summarise(cols: dict[str, np.ndarray], *, dt: float) -> dict[str, Any]:
     out["stopped_fraction"] = float(stopped.sum() / max(active.sum(), 1))
     near = active & (cols["min_volume_distance"] <= NEAR_DISTANCE)
     out["stopped_within_0p5m_fraction"] = float((stopped & near).sum() / near.sum()) if near.any() else None
+    # the part of it with the true body within 0.1 m of a robot capsule (a person at or inside the
+    # arm, e.g. walking into it): how much of the stopped-near time no controller that must be at
+    # rest before any contact could have spent moving, seen from the ground truth
+    touching = np.asarray(cols["min_true_distance"], float) <= BODY_AT_ARM_DISTANCE
+    out["stopped_within_0p5m_body_at_arm_fraction"] = (float((stopped & near & touching).sum() / near.sum())
+                                                       if near.any() else None)
     out["near_ticks"] = int(near.sum())
     dev = cols["path_deviation"]
     out["path_deviation_max_m"] = float(dev.max())

@@ -168,3 +168,22 @@ def test_metrics_file_exists_as_partial_while_running(tmp_path):
     run_simulation(near_worker(), 0, tmp_path, observer=peek, max_duration_s=0.1)
     assert seen["partial"] is True and "pieces_placed" not in seen
     assert json.loads((tmp_path / "metrics.json").read_text())["partial"] is False
+
+
+def test_stopped_near_fractions_and_the_body_at_arm_breakdown():
+    """summarise on hand-made columns: 10 active ticks near the occupancy, 6 stopped, of which 2
+    with the true body within 0.1 m; a dwell tick and a far tick do not count."""
+    from safe_traj.sim.metrics import summarise
+
+    n = 12
+    cols = {"t": np.arange(n) * 0.004, "in_dwell": np.zeros(n), "done": np.zeros(n), "stopped": np.zeros(n),
+            "min_volume_distance": np.full(n, 0.2), "min_true_distance": np.full(n, 0.4),
+            "path_deviation": np.zeros(n)}
+    cols["in_dwell"][10] = 1
+    cols["min_volume_distance"][11] = 0.9  # far: not near
+    cols["stopped"][[0, 1, 2, 3, 4, 5, 10, 11]] = 1
+    cols["min_true_distance"][[0, 1]] = [0.05, -0.02]  # at the arm, and inside it
+    cols["min_true_distance"][6] = 0.0  # at the arm but moving: not stopped
+    m = summarise(cols, dt=0.004)
+    assert m["stopped_within_0p5m_fraction"] == pytest.approx(6 / 10)
+    assert m["stopped_within_0p5m_body_at_arm_fraction"] == pytest.approx(2 / 10)
