@@ -73,3 +73,5 @@ set_target_properties(_core PROPERTIES
   SKIP_BUILD_RPATH ON)
 install(TARGETS _core LIBRARY DESTINATION safe_traj)
 target_sources(_core PRIVATE src/human/bind_human.cpp)
+# the simulator's ground truth and independent row re-check (safe_traj/sim/truth.py)
+target_sources(_core PRIVATE src/sim_check.cpp)

@@ -46,11 +46,15 @@ static Out view(T* data, std::initializer_list<size_t> shape, nb::handle owner) 
 }
 
 void bind_human(nb::module_& m);  // src/human/bind_human.cpp
+// ---- simulator checks (src/sim_check.cpp: ground truth + independent row re-check)
+void bind_sim(nb::module_& m);
 
 NB_MODULE(_core, m) {
   m.doc() = "safe_traj's compiled control tick (Pinocchio, coal, ProxQP and DAQP from C++).";
   m.attr("__version__") = SAFE_TRAJ_VERSION;
   bind_human(m);  // human-side kernels (src/human/bind_human.cpp)
+  // ---- simulator checks (src/sim_check.cpp)
+  bind_sim(m);
   m.attr("proxsuite_version") = PROXSUITE_VERSION;
   m.attr("DIAG_COUNT") = static_cast<int>(safe_traj::D_COUNT);
   m.attr("MAX_CORE_VERTICES") = safe_traj::kMaxCoreVertices;

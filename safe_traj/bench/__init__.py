@@ -3,7 +3,8 @@
 Targets (registered in :data:`safe_traj.cli.BENCH_TARGETS`): ``tick`` (the controller tick),
 ``occupancy`` (each predictor per frame), ``fusion`` (the Kalman fusion update) and ``cycle``
 (the whole closed-loop cycle of the default scenario, estimate + occupancy + controller, with
-truth and fusion sensing). Times are thread CPU (``time.thread_time``) beside wall time.
+truth and fusion sensing) and ``run`` (the simulator's own speed: ``safe-traj run``'s loop and
+its per-tick stage costs, truth checks and bookkeeping included). Times are thread CPU (``time.thread_time``) beside wall time.
 """
 
 

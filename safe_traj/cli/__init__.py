@@ -35,6 +35,7 @@ BENCH_TARGETS: dict[str, tuple[str, str]] = {
     "occupancy": ("safe_traj.bench.occupancy", "per-frame time of each occupancy predictor"),
     "fusion": ("safe_traj.bench.fusion", "Kalman fusion update time per tick"),
     "cycle": ("safe_traj.bench.cycle", "whole closed-loop cycle per tick (estimate + occupancy + controller), truth and fusion sensing"),
+    "run": ("safe_traj.bench.run", "simulator speed: safe-traj run's loop, per-tick stage costs (truth checks, sensing, occupancy, controller, bookkeeping)"),
 }
 
 

@@ -73,6 +73,7 @@ from safe_traj.sim.records import TICK_COLUMNS, TickRecord, extra_joint_columns,
 from safe_traj.sim.scenario import Scenario
 from safe_traj.sim.sensing import Sensing
 from safe_traj.sim.task import PickPlaceTracker, TaskState
+from safe_traj.sim.truth import CompiledRowChecker, TruthSeparation
 from safe_traj.validation import check_integer
 
 QP_FAILURE_STATUSES = {BRAKE_INFEASIBLE, BRAKE_SOLVER_FAILURE, BRAKE_VERIFICATION, BRAKE_NONFINITE, BRAKE_EXCEPTION}
@@ -117,7 +118,7 @@ class ClosedLoop:
     """One run's stages and state; :meth:`tick` is one 4 ms cycle (module docstring)."""
 
     def __init__(self, scenario: Scenario, seed: int, occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES,
-                 oob_fallback: OobFallback | None = None) -> None:
+                 oob_fallback: OobFallback | None = None, check_backend: str | None = None) -> None:
         self.dt = dt = scenario.run.dt
         ctrl, pred = scenario.controller, scenario.predictor
         rb = scenario.robot  # [robot]: preset / URDF / links file; the task fitted to its reach
@@ -153,8 +154,10 @@ class ClosedLoop:
         # sensing runs before the cycle; the robot starts once every track has converged
         self.warmup_s = self.sensing.warm_up(self.agents, self.data, model.capsule_radii, dt)
         lengths = np.linalg.norm(self.data.r_b - self.data.r_a, axis=1)
-        self.checker = M.RowChecker(model.capsule_radii, lengths, model.moving_capsules, safety.braking_time,
-                                    safety.safety_margin)
+        # the independent checks of every tick (sim/truth.py: compiled, numpy/coal reference as oracle)
+        self.checker = CompiledRowChecker(model.capsule_radii, lengths, model.moving_capsules, safety.braking_time,
+                                          safety.safety_margin, backend=check_backend)
+        self.truth = TruthSeparation(model.capsule_radii, backend=check_backend)
         self.task = PickPlaceTracker(sc, path)
         self.base_meta = {"controller": ctrl.name, "predictor": pred.name,
                           "predictor_preset": preset.name if preset is not None else None, "behaviour": sc.behaviour_label(),
@@ -175,6 +178,11 @@ class ClosedLoop:
         self.fus_cpu_ms: list[float] = []
         self.occ_cpu_ms: list[float] = []
         self.tick_cpu_ms: list[float] = []
+        #: the simulator's own per-tick work (bench run): ground truth + row re-check, the whole tick
+        self.truth_ms: list[float] = []
+        self.truth_cpu_ms: list[float] = []
+        self.total_ms: list[float] = []
+        self.total_cpu_ms: list[float] = []
         self.last_est: dict[int, HumanEstimate] = {}
         self.ratio_log = BoundRatioLog()  # issue 12: estimate error vs its stated bound, per body point
         self.done_at: float | None = None
@@ -182,10 +190,10 @@ class ClosedLoop:
     def tick(self, k: int, observer: Callable[[dict[str, Any]], None] | None = None) -> bool:
         """Simulate tick ``k``; True when the task is done and the robot at rest (stop the run)."""
         t, dt, data, n, agents = k * self.dt, self.dt, self.data, self.counters, self.agents
+        T0, C0 = time.perf_counter(), time.thread_time()
         # ---- 1. ground truth at this tick's state
         truth_pts = [a.points(t) for a in agents]
-        gaps = [M.true_separation(data.r_a, data.r_b, self.model.capsule_radii, body_volumes(p, i))
-                for i, p in enumerate(truth_pts)]
+        gaps = [self.truth.separation(data.r_a, data.r_b, p, i) for i, p in enumerate(truth_pts)]
         true_d = min([math.inf, *gaps])
         moving = bool(np.max(np.abs(self.v)) > M.STOP_SPEED)
         if moving:
@@ -206,6 +214,7 @@ class ClosedLoop:
         snaps, oobs = zip(*(a.snapshot(t, p, dt) for a, p in zip(agents, truth_pts))) if agents else ((), ())
         oob = any(oobs)
         n.human_out_of_bounds_ticks += oob
+        truth_ms, truth_cpu = (time.perf_counter() - T0) * 1e3, (time.thread_time() - C0) * 1e3
         # ---- 2. sensing + estimation
         t0, c0 = time.perf_counter(), time.thread_time()
         ests = self.sensing.step(t, agents, snaps, data, self.model.capsule_radii)
@@ -245,7 +254,10 @@ class ClosedLoop:
         # the induction invariant of the verified stop: a moving robot always executes a stop that was
         # verified against some occupancy still valid for it (0 under the assumptions)
         n.unproved_stops += bool(getattr(dg, "stop_kind", "") not in ("", "rest") and not getattr(dg, "stop_proved", True))
+        t0, c0 = time.perf_counter(), time.thread_time()
         viol = self.checker.max_violation(data.r_a, data.r_b, data.J_a, data.J_b, res.qdot_next, occupancy.volumes)
+        self.truth_ms.append(truth_ms + (time.perf_counter() - t0) * 1e3)
+        self.truth_cpu_ms.append(truth_cpu + (time.thread_time() - c0) * 1e3)
         violation = (viol > self.checker.tol) and not dg.brake
         n.violations += violation
         # ---- 5. the task's bookkeeping and the tick's record
@@ -267,6 +279,8 @@ class ClosedLoop:
         self.model.forward(data, self.q, self.v)
         if task.done and self.done_at is None:
             self.done_at = t
+        self.total_ms.append((time.perf_counter() - T0) * 1e3)
+        self.total_cpu_ms.append((time.thread_time() - C0) * 1e3)
         return task.done and bool(np.max(np.abs(self.v)) <= M.STOP_SPEED)
 
     def _record(self, t: float, pt: float, tcp: np.ndarray, tcp_speed: float, task: TaskState, true_d: float,
@@ -316,7 +330,8 @@ class ClosedLoop:
 def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None = None,
                    observer: Callable[[dict[str, Any]], None] | None = None, observe_every: int = 10,
                    max_duration_s: float | None = None, progress: bool = False,
-                   occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES, oob_fallback: OobFallback | None = None) -> RunResult:
+                   occupancy_slices: int = DEFAULT_OCCUPANCY_SLICES, oob_fallback: OobFallback | None = None,
+                   check_backend: str | None = None) -> RunResult:
     """Simulate one run (module docstring); write the run folder if ``out_dir`` is given.
 
     Raises ConfigurationError for a scenario that cannot be built (unknown predictor, replay
@@ -324,10 +339,12 @@ def run_simulation(scenario: Scenario, seed: int = 0, out_dir: str | Path | None
     files, marked ``partial: true``, then propagate. ``occupancy_slices``: time slices of the
     occupancy handed to the controller (:mod:`safe_traj.sim.occupancy`). ``oob_fallback``: the
     out-of-bounds fallback's parameters (default :class:`~safe_traj.sim.occupancy.OobFallback`;
-    ``enabled=False`` keeps only the monitor).
+    ``enabled=False`` keeps only the monitor). ``check_backend``: the ground-truth and row
+    re-check backend (:mod:`safe_traj.sim.truth`: ``"compiled"`` when built, ``"reference"``
+    = the numpy/coal oracles; same metrics).
     """
     seed = check_integer("run_simulation", "seed", seed, minimum=0)
-    loop = ClosedLoop(scenario, seed, occupancy_slices, oob_fallback)
+    loop = ClosedLoop(scenario, seed, occupancy_slices, oob_fallback, check_backend)
     dt = loop.dt
     t_end = scenario.run.max_duration_s if max_duration_s is None else float(max_duration_s)
     out = Path(out_dir) if out_dir is not None else None
