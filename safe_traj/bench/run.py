@@ -40,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="FILE", help="scenario TOML (default: the embedded scenario)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="cap the simulated seconds (default: the scenario's max_duration_s, ends when the task is done)")
+    parser.add_argument("--behaviour", metavar="NAME", help="override every worker's behaviour (as `safe-traj run --behaviour`)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--checks", default="compiled", metavar="B[,B]",
                         help="backends of the simulator's checks to time: compiled, reference (default compiled)")
@@ -102,7 +103,9 @@ def run(args: argparse.Namespace) -> int:
         if b not in BACKENDS:
             raise ConfigurationError(f"--checks: unknown backend {b!r} (compiled, reference)")
     sc = load_scenario(args.config)
-    out: dict[str, Any] = {"benchmark": "run", "scenario": args.config or "embedded default", "seed": args.seed,
+    if args.behaviour:
+        sc = sc.with_overrides(behaviour=args.behaviour)
+    out: dict[str, Any] = {"benchmark": "run", "scenario": args.config or "embedded default", "seed": args.seed, "behaviour": sc.behaviour_label(),
                            "sensing": sc.sensing.mode, "controller": sc.controller.name, "predictor": sc.predictor.name,
                            "python": platform.python_version(), "cpus": os.cpu_count(),
                            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None, "runs": {}}

@@ -107,4 +107,11 @@ class TimedOccupancy:
         keep = self.edges[1:] > el
         first = int(np.argmax(keep))
         edges = np.concatenate([[0.0], self.edges[first + 1:] - el])
-        return TimedOccupancy(self.volumes, edges, self.slices[first:])
+        # derived from a validated occupancy: the edges stay strictly increasing from 0 (those kept
+        # end after ``el``), the slices are a suffix; built without re-validating (every tick)
+        edges.setflags(write=False)
+        out = object.__new__(TimedOccupancy)
+        object.__setattr__(out, "volumes", self.volumes)
+        object.__setattr__(out, "edges", edges)
+        object.__setattr__(out, "slices", self.slices[first:])
+        return out

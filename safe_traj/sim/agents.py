@@ -79,17 +79,19 @@ class HumanAgent:
         if make is None:
             raise ConfigurationError(f"{where}.behaviour: {cfg.behaviour!r} has no motion")
         self.motion: MotionSource = make(cfg, limits, where, dt, rng if rng is not None else np.random.default_rng(index))
-        self._model = self.motion.model if isinstance(self.motion, JointMotionSource) else \
-            HumanModel(HumanDimensions.from_stature(cfg.stature_m))
+        # the protocol checks once (a runtime_checkable isinstance costs ~25 µs, and it was asked 4x a tick)
+        self._joint = isinstance(self.motion, JointMotionSource)
+        self._closed = isinstance(self.motion, ClosedLoopMotion)
+        self._model = self.motion.model if self._joint else HumanModel(HumanDimensions.from_stature(cfg.stature_m))
         self._last = None
         self._hist: deque[tuple[float, np.ndarray]] = deque(maxlen=3)
 
     @property
     def has_joint_state(self) -> bool:
-        return isinstance(self.motion, JointMotionSource)
+        return self._joint
 
     def state(self, t: float) -> JointState | None:
-        return self.motion.state(t) if isinstance(self.motion, JointMotionSource) else None
+        return self.motion.state(t) if self._joint else None
 
     def points(self, t: float) -> np.ndarray:
         if self.has_joint_state:
@@ -119,7 +121,7 @@ class HumanAgent:
                 return HumanSnapshot(pts, None, self.model(), nan, nan.copy()), False
             return HumanSnapshot(pts, r, self.model(), r[0], r[1]), self.out_of_bounds(r[0], r[1], r[2])
         # a closed-loop source's own report, and the independent check of its state
-        oob = bool(isinstance(self.motion, ClosedLoopMotion) and (self.motion.out_of_bounds or self.out_of_bounds(*js)))
+        oob = bool(self._closed and (self.motion.out_of_bounds or self.out_of_bounds(*js)))
         return HumanSnapshot(pts, (js[0], js[1], js[2], None), self.model(), js[0], js[1]), oob
 
     def react(self, t: float, dt: float, seg_a: np.ndarray, seg_b: np.ndarray, gap: float,
@@ -127,9 +129,8 @@ class HumanAgent:
         """After the robot moved: a closed-loop source takes its next step seeing the robot's link
         axes ``seg_a``-``seg_b`` (radii ``radii``, tool point ``tcp``) and the true gap ``gap`` (m).
         (The cautious adversary brakes below half its standoff itself; nobody is frozen.)"""
-        m = self.motion
-        if isinstance(m, ClosedLoopMotion):
-            m.advance(t, dt, seg_a, seg_b, gap, radii, tcp)
+        if self._closed:
+            self.motion.advance(t, dt, seg_a, seg_b, gap, radii, tcp)
 
     def replay_joint_state(self, t: float, pts: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, HumanDimensions] | None:
         """IK of the recorded points and finite-difference rates (replay only); None for a

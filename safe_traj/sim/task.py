@@ -20,6 +20,25 @@ def polyline_distance(path: PickAndPlacePath, x: np.ndarray) -> float:
     return float(d.min())
 
 
+class _Polyline:
+    """:func:`polyline_distance` with the segments' constant terms computed once (same operations,
+    same result to the bit: ``geometry.exact.points_segments_distance``)."""
+
+    def __init__(self, path: PickAndPlacePath) -> None:
+        w = path.waypoints
+        self.a = np.ascontiguousarray(w[:-1], dtype=float)
+        self.ab = w[1:] - self.a
+        L2 = np.einsum("...i,...i->...", self.ab, self.ab)
+        self.pos = L2 > 0
+        self.L2 = np.where(self.pos, L2, 1.0)
+
+    def distance(self, x: np.ndarray) -> float:
+        ap = np.broadcast_to(x, self.a.shape) - self.a
+        t = np.where(self.pos, np.einsum("...i,...i->...", ap, self.ab) / self.L2, 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        return float(np.linalg.norm(ap - t[..., None] * self.ab, axis=-1).min())
+
+
 @dataclass(frozen=True, slots=True)
 class TaskState:
     """The task at one tick: dwelling, path deviation (m), stopped, done."""
@@ -43,6 +62,7 @@ class PickPlaceTracker:
         self.picked = [False] * len(self.picks)
         self.placed = [False] * len(self.picks)
         self.tol = scenario.task.reach_tolerance
+        self._polyline = _Polyline(path)
 
     @property
     def pieces_total(self) -> int:
@@ -67,7 +87,7 @@ class PickPlaceTracker:
                 self.picked[i] = True
             if self.picked[i] and not self.placed[i] and si in (pl, pl + 1) and np.linalg.norm(tcp - self.slots[i]) <= self.tol:
                 self.placed[i] = True
-        dev = polyline_distance(path, tcp)
+        dev = self._polyline.distance(tcp)
         # stopped: null TCP velocity while the nominal timing law asks for motion here
         nominal_speed = float(np.linalg.norm(path.position_velocity(path_time)[1]))
         stopped = tcp_speed < STOP_TCP_SPEED <= nominal_speed

@@ -57,6 +57,7 @@ MARGIN = 1e-7
 #: groups of DOFs braked and verified together (index arrays into p)
 WALK = np.array([X, Y, THETA])
 ARMS = (np.arange(R1, R4 + 1), np.arange(L1, L4 + 1))
+_GROUPS = (WALK, np.array([RHO]), ARMS[0], ARMS[1])
 #: body sample points for distances: the 9 skeleton points + arm midpoints, with their Table 2 radii
 _SEGMENTS = (("r_upper_arm", PointIndex.R_SHOULDER, PointIndex.R_ELBOW), ("r_forearm", PointIndex.R_ELBOW, PointIndex.R_WRIST),
              ("l_upper_arm", PointIndex.L_SHOULDER, PointIndex.L_ELBOW), ("l_forearm", PointIndex.L_ELBOW, PointIndex.L_WRIST),
@@ -254,18 +255,18 @@ class BoundedHumanDynamics:
         # walking: the acceleration disc
         n = np.linalg.norm(A[:, :2], axis=1, keepdims=True)
         A[:, :2] *= np.minimum(1.0, self.a_walk / np.maximum(n, 1e-300))
-        brake = self.brake_acceleration(v)
-        groups = (WALK, np.array([RHO]), ARMS[0], ARMS[1])
-        for _ in range(2):  # second pass: groups replaced by their brake are re-checked (always pass)
-            P = p + dt * v + 0.5 * dt * dt * A
-            V = v + dt * A
-            ok = self._accept(P, V)
-            if ok.all():
-                break
-            for g, idx in enumerate(groups):
+        P = p + dt * v + 0.5 * dt * dt * A
+        V = v + dt * A
+        ok = self._accept(P, V)
+        if not ok.all():  # every group whose state or brake is not admissible brakes instead
+            brake = self.brake_acceleration(v)
+            for g, idx in enumerate(_GROUPS):
                 bad = ~ok[:, g]
                 if bad.any():
                     A[np.ix_(bad, idx)] = brake[idx]
+        # (a second _accept of the braked groups is not needed: each group is checked on its own DOFs
+        # only, a group's brake continues the brake verified at the previous tick, and re-checking it
+        # could only set the same brake again)
         P = p + dt * v + 0.5 * dt * dt * A
         V = v + dt * A
         return A, P, V
