@@ -34,6 +34,39 @@ from safe_traj.geometry.volume import SweptVolume
 
 
 @dataclass(frozen=True)
+class PackedVolumes:
+    """Volumes as flat arrays: what crosses into the compiled kernels (the controller tick, the
+    simulator's row re-check), packed once per occupancy instead of once per consumer.
+
+    ``vertices`` (K, 3) m, stacked volume by volume; ``counts`` (V,) vertices per volume;
+    ``radii`` (V,) m; ``groups`` (V,) alternatives-group id (``-1`` = mandatory; ids numbered in
+    order of first appearance). Every array is read-only.
+    """
+
+    vertices: np.ndarray
+    counts: np.ndarray
+    radii: np.ndarray
+    groups: np.ndarray
+
+    @classmethod
+    def from_volumes(cls, volumes: Sequence[SweptVolume]) -> "PackedVolumes":
+        n = len(volumes)
+        counts = np.empty(n, dtype=np.int64)
+        radii = np.empty(n)
+        groups = np.full(n, -1, dtype=np.int64)
+        ids: dict[str, int] = {}
+        for j, v in enumerate(volumes):
+            counts[j] = v.vertices.shape[0]
+            radii[j] = v.radius
+            if v.group:
+                groups[j] = ids.setdefault(v.group, len(ids))
+        V = np.ascontiguousarray(np.concatenate([v.vertices for v in volumes])) if n else np.zeros((0, 3))
+        for a in (V, counts, radii, groups):
+            a.setflags(write=False)
+        return cls(V, counts, radii, groups)
+
+
+@dataclass(frozen=True)
 class TimedOccupancy:
     """Human occupancy over ``[0, horizon]`` s from now: a union and time slices (module docstring).
 
@@ -59,6 +92,16 @@ class TimedOccupancy:
         object.__setattr__(self, "edges", e)
         object.__setattr__(self, "volumes", tuple(self.volumes))
         object.__setattr__(self, "slices", tuple(tuple(s) for s in self.slices))
+
+    def packed(self) -> PackedVolumes:
+        """The union :attr:`volumes` as :class:`PackedVolumes`, packed on first use and shared with
+        every :meth:`aged` copy (the union is immutable: a tuple of read-only volumes), so the
+        prediction reaches every compiled consumer in one hand-off."""
+        p = self.__dict__.get("_packed")
+        if p is None:
+            p = PackedVolumes.from_volumes(self.volumes)
+            object.__setattr__(self, "_packed", p)
+        return p
 
     @property
     def horizon(self) -> float:
@@ -114,4 +157,5 @@ class TimedOccupancy:
         object.__setattr__(out, "volumes", self.volumes)
         object.__setattr__(out, "edges", edges)
         object.__setattr__(out, "slices", self.slices[first:])
+        object.__setattr__(out, "_packed", self.packed())  # the same union: one packing per prediction
         return out

@@ -143,7 +143,9 @@ class CompiledRowChecker:
 
     def max_violation(self, ra: np.ndarray, rb: np.ndarray, Ja: np.ndarray, Jb: np.ndarray, w: np.ndarray,
                       volumes: Sequence[SweptVolume]) -> float:
-        """Largest normalised row excess (m) (:meth:`safe_traj.sim.metrics.RowChecker.max_violation`)."""
+        """Largest normalised row excess (m) (:meth:`safe_traj.sim.metrics.RowChecker.max_violation`).
+        The volumes are packed here, from the volume objects (not the occupancy's packing the
+        controller receives: an error there must not hide from the check)."""
         if self._core is None:
             return self.reference.max_violation(ra, rb, Ja, Jb, w, volumes)
         if not volumes:

@@ -266,11 +266,18 @@ class CompiledController:
 
         A :class:`TimedOccupancy` contributes its union ``volumes`` (the safety rows use the
         occupancy over the whole horizon); its arrays are packed once per occupancy, not per tick
-        (the union tuple is immutable and SweptVolume vertices are read-only)."""
+        (the union tuple is immutable and SweptVolume vertices are read-only):
+        :meth:`TimedOccupancy.packed`, shared by every consumer of that occupancy."""
         if isinstance(volumes, TimedOccupancy):
             union = volumes.volumes
-            if union is not self._packed_src:
+            if union is not self._packed_src:  # the occupancy's own arrays (packed once per prediction)
                 self._packed_src, self._packed = union, None
+                try:
+                    pk = volumes.packed()
+                except (AttributeError, TypeError, ValueError):  # not volumes: the reasons below say why
+                    pass
+                else:
+                    self._packed = VolumeArrays(pk.vertices, pk.counts, pk.radii, pk.groups) if union else _EMPTY
             volumes = union
         if self._core is None:
             return self._reference.step(q, qdot, volumes, reference)  # type: ignore[union-attr,arg-type]
