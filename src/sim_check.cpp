@@ -252,6 +252,115 @@ double segment_hull_distance(const double* p, const double* q, const double* V, 
   return std::max(lb, 0.0);
 }
 
+// ---------------------------------------------------------------- adversaries (sim/motion/bounded.py)
+// Both mirror the numpy expressions operation by operation (same order, no FMA: -ffp-contract=off),
+// so the adversaries' choices are the numpy ones; the numpy code stays the reference (tests).
+void points_capsules_distance(int N, const double* P, int m, const double* sa, const double* sb, const double* radii,
+                              double* out) {
+  std::vector<double> ab(3 * m), L2(m);
+  for (int c = 0; c < m; ++c) {
+    for (int i = 0; i < 3; ++i) ab[3 * c + i] = sb[3 * c + i] - sa[3 * c + i];
+    // np.einsum's order for a length-3 contraction: (x0 + x2) + x1 (its two-accumulator unrolling)
+    const double l2 = (ab[3 * c] * ab[3 * c] + ab[3 * c + 2] * ab[3 * c + 2]) + ab[3 * c + 1] * ab[3 * c + 1];
+    L2[c] = std::max(l2, 1e-12);
+  }
+  for (int k = 0; k < N; ++k) {
+    const double* p = P + 3 * k;
+    double best = kInf;
+    for (int c = 0; c < m; ++c) {
+      const double ap0 = p[0] - sa[3 * c], ap1 = p[1] - sa[3 * c + 1], ap2 = p[2] - sa[3 * c + 2];
+      const double t = ((ap0 * ab[3 * c] + ap2 * ab[3 * c + 2]) + ap1 * ab[3 * c + 1]) / L2[c];
+      const double s = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+      const double e0 = ap0 - s * ab[3 * c], e1 = ap1 - s * ab[3 * c + 1], e2 = ap2 - s * ab[3 * c + 2];
+      const double d = std::sqrt(e0 * e0 + e1 * e1 + e2 * e2) - radii[c];
+      if (d < best || std::isnan(d)) best = std::isnan(best) ? best : d;
+    }
+    out[k] = best;
+  }
+}
+
+namespace {
+constexpr double kPi = 3.141592653589793;
+constexpr double kD = kPi / 180.0;
+constexpr double kK = 180.0 / kPi;
+inline double sgn(double v) { return v > 0 ? 1.0 : (v < 0 ? -1.0 : v); }
+inline double stop_distance(double u, double b, double dt) {
+  const double n = std::floor(u / (b * dt));
+  const double r = u - n * b * dt;
+  const double t = n * dt;
+  return u * t - 0.5 * b * t * t + 0.5 * dt * r;
+}
+inline void cos_range(double a, double b, double& lo, double& hi) {
+  const double ca = std::cos(a), cb = std::cos(b);
+  lo = std::min(ca, cb);
+  hi = std::max(ca, cb);
+  const bool has_max = std::floor(b / (2 * kPi)) * 2 * kPi >= a;
+  const bool has_min = std::floor((b - kPi) / (2 * kPi)) * 2 * kPi + kPi >= a;
+  if (has_min) lo = -1.0;
+  if (has_max) hi = 1.0;
+}
+}  // namespace
+
+// BoundedHumanDynamics._accept for C states: ok (C, 4) = walking, rho, right arm, left arm.
+// lim: vel_lo, vel_hi, pos_lo, pos_hi, brake_acc (12 each), then vel_raw_lo[X], vel_raw_hi[X],
+// vel_raw_lo[Y], vel_raw_hi[Y], dt, margin.
+void adversary_accept(int C, const double* P, const double* V, const double* lim, uint8_t* ok) {
+  const double *vlo = lim, *vhi = lim + 12, *plo = lim + 24, *phi = lim + 36, *bacc = lim + 48;
+  const double vxlo = lim[60], vxhi = lim[61], vylo = lim[62], vyhi = lim[63], dt = lim[64], m = lim[65];
+  for (int c = 0; c < C; ++c) {
+    const double* p = P + 12 * c;
+    const double* v = V + 12 * c;
+    bool vin[12];
+    for (int i = 0; i < 12; ++i) vin[i] = (v[i] >= vlo[i]) && (v[i] <= vhi[i]);
+    double lo[12], hi[12];
+    for (int i = 0; i < 2; ++i) lo[i] = hi[i] = p[i];
+    for (int i = 2; i < 12; ++i) {
+      const double stop = p[i] + sgn(v[i]) * stop_distance(std::fabs(v[i]), bacc[i], dt);
+      lo[i] = std::min(p[i], stop);
+      hi[i] = std::max(p[i], stop);
+    }
+    bool inbox[12];
+    for (int i = 0; i < 12; ++i) inbox[i] = (lo[i] >= plo[i]) && (hi[i] <= phi[i]);
+    bool o[4];
+    o[0] = vin[2];
+    o[1] = vin[3] && inbox[3];
+    for (int g = 0; g < 2; ++g) {
+      const int i1 = 4 + 4 * g, i2 = i1 + 1, i3 = i1 + 2, i4 = i1 + 3;
+      bool good = vin[i1] && vin[i2] && vin[i3] && vin[i4];
+      good = good && inbox[i1] && inbox[i2] && inbox[i3] && inbox[i4];
+      good = good && (lo[i1] >= -9.0 * kD + m) && (hi[i1] <= 160.0 * kD - m);
+      good = good && (lo[i4] >= 20.0 * kD + m) && (hi[i4] <= 180.0 * kD - m);
+      const double l2 = -43.0 * kD + hi[i1] / 3.0, h2 = 153.0 * kD - hi[i1] / 6.0;
+      good = good && (lo[i2] >= l2 + m) && (hi[i2] <= h2 - m);
+      const double A1[4] = {lo[i1], lo[i1], hi[i1], hi[i1]}, A2[4] = {lo[i2], hi[i2], lo[i2], hi[i2]};
+      double l3 = -kInf, h3 = kInf;
+      for (int k = 0; k < 4; ++k) {
+        const double a1 = A1[k], a2 = A2[k];
+        const double lo3 = -90.0 * kD + 7.0 * a1 / 9.0 - a2 / 9.0 + (2.0 * kK / 810.0) * a1 * a2;
+        const double hi3 = 60.0 * kD + 4.0 * a1 / 9.0 - 5.0 * a2 / 9.0 + (5.0 * kK / 810.0) * a1 * a2;
+        l3 = std::max(l3, lo3);
+        h3 = std::min(h3, hi3);
+      }
+      good = good && (lo[i3] >= l3 + m) && (hi[i3] <= h3 - m);
+      o[2 + g] = good;
+    }
+    // _walk_ok
+    const double s = std::sqrt(v[0] * v[0] + v[1] * v[1]);
+    const double om = v[2];
+    const double dth = sgn(om) * stop_distance(std::fabs(om), bacc[2], dt);
+    const double psi0 = std::atan2(v[1], v[0]) - p[2];
+    const double a = std::min(psi0, psi0 - dth), b = std::max(psi0, psi0 - dth);
+    double cmin, cmax, smin, smax;
+    cos_range(a, b, cmin, cmax);
+    cos_range(a - 0.5 * kPi, b - 0.5 * kPi, smin, smax);
+    const double e = 1e-12;
+    bool w = (s * cmin >= vxlo - e) && (s * cmax <= vxhi + e) && (s * smin >= vylo - e) && (s * smax <= vyhi + e);
+    w = w || (s == 0.0);
+    o[0] = o[0] && w;
+    for (int g = 0; g < 4; ++g) ok[4 * c + g] = o[g] ? 1 : 0;
+  }
+}
+
 TruthResult true_separation(int L, const double* ra, const double* rb, const double* rr, int P, const double* V,
                             const int64_t* counts, const double* radii) {
   TruthResult out{kInf, -1, -1};
@@ -406,6 +515,29 @@ void bind_sim(nb::module_& m) {
         nb::arg("link_radii"), nb::arg("braking_time"), nb::arg("margin"), nb::arg("distance_slack"), nb::arg("vertices"), nb::arg("counts"),
         nb::arg("radii"), nb::arg("groups"),
         "Independent re-check of the rows of eqs. (12)-(16): the largest normalised excess (m).");
+  m.def("sim_points_capsules_distance",
+        [](In P, In sa, In sb, In radii, nb::ndarray<double, nb::c_contig, nb::device::cpu> out) {
+          const size_t N = numel(P) / 3, M = numel(radii);
+          need(numel(P) % 3 == 0 && numel(sa) == 3 * M && numel(sb) == 3 * M && M >= 1, "P (..., 3), segments (m, 3)");
+          size_t no = 1;
+          for (size_t i = 0; i < out.ndim(); ++i) no *= out.shape(i);
+          need(no == N, "out must have one entry per point");
+          points_capsules_distance(static_cast<int>(N), P.data(), static_cast<int>(M), sa.data(), sb.data(), radii.data(),
+                                   out.data());
+        },
+        nb::arg("P"), nb::arg("seg_a"), nb::arg("seg_b"), nb::arg("radii"), nb::arg("out"),
+        "bounded.points_to_capsules: per point, the least capsule-surface distance (m), into out.");
+  m.def("sim_adversary_accept",
+        [](In P, In V, In lim, nb::ndarray<uint8_t, nb::c_contig, nb::device::cpu> ok) {
+          const size_t C = numel(P) / 12;
+          need(numel(P) == 12 * C && numel(V) == 12 * C && numel(lim) == 66, "P, V (C, 12), lim (66,)");
+          size_t no = 1;
+          for (size_t i = 0; i < ok.ndim(); ++i) no *= ok.shape(i);
+          need(no == 4 * C, "ok must be (C, 4)");
+          adversary_accept(static_cast<int>(C), P.data(), V.data(), lim.data(), ok.data());
+        },
+        nb::arg("P"), nb::arg("V"), nb::arg("lim"), nb::arg("ok"),
+        "BoundedHumanDynamics._accept: (C, 4) group verdicts into ok (uint8).");
   m.def("sim_segment_hull_distance",
         [](In p, In q, In V) {
           need(numel(p) == 3 && numel(q) == 3 && numel(V) % 3 == 0 && numel(V) >= 3, "p, q (3,), vertices (k, 3)");

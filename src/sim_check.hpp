@@ -46,5 +46,10 @@ double row_check(int L, int n, const double* ra, const double* rb, const double*
                  double margin, double distance_slack, int P, const double* V, const int64_t* counts,
                  const double* radii, const int64_t* groups);
 
+// sim/motion/bounded.py kernels (same operations as the numpy reference, which stays the oracle)
+void points_capsules_distance(int N, const double* P, int m, const double* seg_a, const double* seg_b,
+                              const double* radii, double* out);
+void adversary_accept(int C, const double* P, const double* V, const double* lim, uint8_t* ok);
+
 }  // namespace sim
 }  // namespace safe_traj

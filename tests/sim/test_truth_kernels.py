@@ -217,3 +217,28 @@ def test_pack_volumes_groups_in_order_of_first_appearance():
             SweptVolume(np.ones((2, 3)) * [[1], [2]], 0.2, group="a"), SweptVolume(np.ones(3) * 2, 0.1, group="b")]
     V, counts, radii, groups = pack_volumes(vols)
     assert counts.tolist() == [1, 1, 2, 1] and groups.tolist() == [0, -1, 1, 0] and V.shape == (5, 3)
+
+
+# ---------------------------------------------------------------------------------------- adversaries
+@settings(max_examples=60, deadline=None)
+@given(SEEDS)
+def test_adversary_kernels_equal_numpy_to_the_bit(seed):
+    """The compiled _accept and points_to_capsules make the numpy reference's choices (bit-equal
+    distances, equal verdicts), so an adversary's trajectory does not depend on the backend."""
+    from safe_traj.human.limits import HumanLimits
+    from safe_traj.sim.motion import bounded as B
+    from safe_traj.sim.motion.keyframe import neutral_pose
+
+    rng = np.random.default_rng(seed)
+    dyn = B.BoundedHumanDynamics(HumanLimits.ragaglia2018(backward_speed=float(rng.choice([0.0, 0.5]))), 0.004,
+                                 neutral_pose(1.0, 0.0, float(rng.uniform(-3, 3))))
+    P = dyn.p + rng.normal(size=(24, 12)) * rng.choice([0.01, 0.1, 0.5, 1.5])
+    V = rng.normal(size=(24, 12)) * rng.choice([0.01, 0.3, 1.0, 3.0])
+    V[::3, :3] = 0.0
+    np.testing.assert_array_equal(dyn._accept(P, V), dyn._accept_reference(P, V))
+    S = rng.normal(size=(24, 14, 3))
+    sa = rng.normal(size=(7, 3))
+    sb = sa + rng.normal(size=(7, 3)) * 0.3
+    sb[2] = sa[2]
+    r = rng.uniform(0.0, 0.1, 7)
+    np.testing.assert_array_equal(B.points_to_capsules(S, sa, sb, r), B.points_to_capsules_reference(S, sa, sb, r))

@@ -82,8 +82,33 @@ def body_samples(pts: np.ndarray) -> np.ndarray:
     return np.concatenate([pts, np.stack(mids, axis=-2)], axis=-2)
 
 
+def _kernels():
+    """``safe_traj._core`` when it has the adversaries' kernels (src/sim_check.cpp), else None."""
+    try:
+        from safe_traj import _core
+    except ImportError:
+        return None
+    return _core if hasattr(_core, "sim_adversary_accept") else None
+
+
+#: the compiled kernels of :func:`points_to_capsules` and ``BoundedHumanDynamics._accept`` (the same
+#: operations in the same order as the numpy code below, which stays the reference; None: numpy)
+_CORE = _kernels()
+
+
 def points_to_capsules(P: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray, radii: np.ndarray) -> np.ndarray:
     """Distance (m) from points ``P (..., 3)`` to the nearest capsule surface, ``(...)`` (negative inside)."""
+    if _CORE is not None and len(radii):
+        P = np.ascontiguousarray(P, dtype=float)
+        out = np.empty(P.shape[:-1])
+        c = np.ascontiguousarray
+        _CORE.sim_points_capsules_distance(P, c(seg_a, dtype=float), c(seg_b, dtype=float), c(radii, dtype=float), out)
+        return out
+    return points_to_capsules_reference(P, seg_a, seg_b, radii)
+
+
+def points_to_capsules_reference(P: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """:func:`points_to_capsules` in numpy (the reference)."""
     ab = seg_b - seg_a  # (m, 3)
     L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
     ap = P[..., None, :] - seg_a  # (..., m, 3)
@@ -137,6 +162,10 @@ class BoundedHumanDynamics:
         self.a_walk = float(min(-self.acc_lo[X], self.acc_hi[X], -self.acc_lo[Y], self.acc_hi[Y]))
         if np.any(self.brake_acc[2:] <= 0) or self.a_walk <= 0:
             raise ConfigurationError("adversaries need acceleration bounds with acc_min < 0 < acc_max on every DOF")
+        # the compiled _accept's constants (src/sim_check.cpp, adversary_accept)
+        self._lim = np.concatenate([self.vel_lo, self.vel_hi, self.pos_lo, self.pos_hi, self.brake_acc,
+                                    [self.vel_raw_lo[X], self.vel_raw_hi[X], self.vel_raw_lo[Y], self.vel_raw_hi[Y],
+                                     self.dt, MARGIN]])
         self.p = np.array(p0, float).reshape(N_DOF)
         self.v = np.zeros(N_DOF) if v0 is None else np.array(v0, float).reshape(N_DOF)
         self.a = np.zeros(N_DOF)
@@ -173,6 +202,15 @@ class BoundedHumanDynamics:
         return np.minimum(p, stop), np.maximum(p, stop)
 
     def _accept(self, P: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """:meth:`_accept_reference` by the compiled kernel when it is built (same operations)."""
+        if _CORE is None:
+            return self._accept_reference(P, V)
+        ok = np.empty((P.shape[0], 4), dtype=np.uint8)
+        _CORE.sim_adversary_accept(np.ascontiguousarray(P, dtype=float), np.ascontiguousarray(V, dtype=float),
+                                   self._lim, ok)
+        return ok.astype(bool)
+
+    def _accept_reference(self, P: np.ndarray, V: np.ndarray) -> np.ndarray:
         """For states ``(C, 12)`` (next positions and velocities), whether each group's state and whole
         brake are admissible: ``(C, 4)`` bools for (walking, rho, right arm, left arm).
 
