@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from safe_traj.errors import ConfigurationError
+from safe_traj.errors import ConfigurationError, ModelError
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.robot.constraints.safety import SafetyParameters
 from safe_traj.robot.controller import ControllerParameters, QPController, SafeTrajectoryController, StepResult
@@ -89,13 +89,25 @@ def _qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopCo
 
 
 def _unverified_qp(model: RobotModel, path: PickAndPlacePath, scenario: Scenario) -> LoopController:
-    """The bare QP of eq. (66) (:class:`QPController`, no stop verification): for comparison only."""
-    qp = QPController(model, ControllerParameters(dt=scenario.run.dt, safety=_safety(scenario)))
+    """The bare QP of eq. (66) (no stop verification): for comparison only.
+
+    The compiled tick (:class:`~safe_traj.robot.controller.compiled.CompiledController`, the same
+    tick as the one behind ``qp``'s verified stop; tested equal to :class:`QPController` within
+    1e-9), or the numpy :class:`QPController` when the extension cannot load the robot."""
+    params = ControllerParameters(dt=scenario.run.dt, safety=_safety(scenario))
+    qp: QPController | object
+    try:
+        from safe_traj.robot.controller.compiled import CompiledController
+
+        qp = CompiledController(model, params)
+    except (ConfigurationError, ModelError):  # not built, or a model edited in memory: the numpy tick
+        qp = QPController(model, params)
     clock = _clock(path, scenario)
+    timed = not isinstance(qp, QPController)  # the compiled tick takes the occupancy (its union, packed once)
 
     def step(q, v, occupancy, valid_for, tcp, dt):
         ref = clock.reference(dt, tcp)
-        return ControlOutput(qp.step(q, v, occupancy.volumes, ref), clock.rate, False)
+        return ControlOutput(qp.step(q, v, occupancy if timed else occupancy.volumes, ref), clock.rate, False)
 
     return LoopController("qp-unverified", step, lambda: clock.t)
 
