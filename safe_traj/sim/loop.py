@@ -26,7 +26,9 @@ One tick at time ``t = k Δt``:
 5. **robot**: ideal tracking of the references of eqs. (68)-(69): the next state is the command's;
    a closed-loop human then reacts.
 
-Each tick is booked as one :class:`~safe_traj.sim.records.TickRecord` (a row of ``ticks.csv``);
+The tick's independent checks (ground truth, row re-check) run compiled (:mod:`.truth`); the
+per-stage wall and thread-CPU times of every tick are kept for ``safe-traj bench run``
+(:mod:`safe_traj.bench.run`). Each tick is booked as one :class:`~safe_traj.sim.records.TickRecord` (a row of ``ticks.csv``);
 the task's pick/place progress is :class:`~safe_traj.sim.task.PickPlaceTracker`'s, the files are
 :mod:`.output`'s.
 

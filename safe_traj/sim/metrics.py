@@ -25,6 +25,11 @@ executed next velocity ``w``: ``T_s v_aᵀ(r - r_a) <= f`` and
 + margin). A group of alternatives is violated only when every member is (any one suffices).
 A tick counts as a violation when some row is exceeded by more than ``tolerance`` (relative to
 the row's norm) while the controller was not braking.
+
+The loop runs both checks compiled (:mod:`safe_traj.sim.truth`, ``src/sim_check.cpp``: exact
+geometry, the body as arrays, its own GJK for the row check); :func:`true_separation` and
+:class:`RowChecker` here are the numpy/coal reference oracles the tests hold them to
+(``run_simulation(..., check_backend="reference")`` runs them in the loop).
 """
 
 from __future__ import annotations
