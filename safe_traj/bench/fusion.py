@@ -15,12 +15,16 @@ simulation runs before the timed loop (frames are pre-generated), so only estima
   ``fusion_tick_us`` the same numbers under the name of issue 11.
 
 Backends, timed in the same run on the same pre-generated frames: the top-level keys report the
-default (``"compiled"`` when ``safe_traj._core`` is built: the Kalman predict/update of
-:mod:`safe_traj.human.fusion.kalman_compiled` and the compiled human kinematics everywhere the tracker
-builds a ``HumanModel``), the numpy reference under ``reference`` (same keys). Every ``X_us`` is
-wall time (``perf_counter_ns``) with a twin ``X_cpu_us`` in thread CPU time
-(``CLOCK_THREAD_CPUTIME_ID``), both per sample (timer cost included, ``timer_overhead_us``).
-The saturation step and the rest of the tracker are numpy on both backends.
+default (``"compiled"`` when ``safe_traj._core`` is built: the whole filter tick of
+:mod:`safe_traj.human.fusion.fusion_compiled` -- predict, update with the error bound, saturation,
+output with its bounds -- and the compiled human kinematics everywhere the tracker builds a
+``HumanModel``), the numpy reference under ``reference`` (same keys). Each backend runs twice over
+the frames: once through the parts (``update_us``, ``kalman_us``, ``estimate_us``: the a-priori
+step + update, + saturation, the output estimate, each timed alone) and once through the product
+path, ``HumanTracker.push`` + ``HumanTracker.step`` (``ingest_us_per_frame``, ``tick_us`` =
+``fusion_tick_us``). Every ``X_us`` is wall time (``perf_counter_ns``) with a twin ``X_cpu_us`` in
+thread CPU time (``CLOCK_THREAD_CPUTIME_ID``), both per sample (timer cost included,
+``timer_overhead_us``). The ingest (gates, IK) is numpy + compiled kinematics on both backends.
 """
 
 from __future__ import annotations
@@ -70,27 +74,67 @@ def _strict(obj):
 
 
 def _run_backend(args: argparse.Namespace, backend: str, frames_per_tick: list, warm: int) -> dict:
-    """Time the filter on one backend over the pre-generated frames (wall and thread CPU)."""
-    from safe_traj.human.fusion import kalman_compiled
-    from safe_traj.human.fusion import kalman
+    """Time the filter on one backend over the pre-generated frames (wall and thread CPU): the
+    parts pass, then the product-path pass (module docstring)."""
+    from safe_traj.human.fusion import fusion_compiled, kalman
     from safe_traj.human.fusion.bounds import make_estimate
     from safe_traj.human.fusion.kalman import FusionModel, FusionParams
-    from safe_traj.human.fusion.saturation import saturate
     from safe_traj.human.fusion.tracker import HumanTracker
     from safe_traj.human.kinematics_compiled import using_backend
     from safe_traj.human.limits import HumanLimits
     from safe_traj.human.model import HumanModel
 
-    predict, update = ((kalman_compiled.predict, kalman_compiled.update) if backend == "compiled"
-                       else (kalman.predict, kalman.update))
     dt = 0.004
+    pc, tt = time.perf_counter_ns, time.thread_time_ns
+    T: dict[str, list[float]] = {k: [] for k in ("upd", "ing", "est", "tick", "kal", "upd_c", "ing_c", "est_c", "tick_c", "kal_c")}
+    n = len(frames_per_tick)
     with using_backend(backend):
         hm = HumanModel()
         fm = FusionModel(hm, HumanLimits.ragaglia2018(), FusionParams(dt=dt), n_sensors=2)
-        tracker = HumanTracker(fm)
-        n = len(frames_per_tick)
-        T: dict[str, list[float]] = {k: [] for k in ("upd", "ing", "est", "tick", "kal", "upd_c", "ing_c", "est_c", "tick_c", "kal_c")}
-        pc, tt = time.perf_counter_ns, time.thread_time_ns
+        # pass 1: the parts of the tick, each timed alone
+        tracker = HumanTracker(fm, backend=backend)
+        for k in range(n):
+            t = k * dt
+            for fr in frames_per_tick[k]:
+                tracker.push(fr)
+            if not tracker.tracks or not tracker.tracks[0].data.initialised:
+                tracker.step(t)
+                continue
+            tr = tracker.tracks[0]
+            data = tr.data
+            tracker._t = t
+            if backend == "compiled":
+                a, ac = pc(), tt()
+                if t > data.t:
+                    tr.core.predict(t)
+                used = tr.core.update(t)
+                kc, kw = tt(), pc()
+                fusion_compiled.tick_counters(data, used, t)
+                tracker.diagnostics.saturated_values += tr.core.saturate()
+                bc, b = tt(), pc()
+                e = tracker._output_compiled(tr, t)
+                cc, c = tt(), pc()
+            else:
+                a, ac = pc(), tt()
+                if t > data.t:
+                    kalman.predict(fm, data, t)
+                kalman.update(fm, data, t)
+                kc, kw = tt(), pc()
+                tracker.diagnostics.saturated_values += tracker._saturate(data)
+                bc, b = tt(), pc()
+                e = make_estimate(fm, data, tr.models.get(data.S[12:, 0]), t, tr.human_id, tr.J2, tr.mismatch())
+                cc, c = tt(), pc()
+            tr.estimate = e
+            tr.points_ref = e.points
+            if k >= warm:
+                T["kal"].append((kw - a) / 1e3)
+                T["kal_c"].append((kc - ac) / 1e3)
+                T["upd"].append((b - a) / 1e3)
+                T["upd_c"].append((bc - ac) / 1e3)
+                T["est"].append((c - b) / 1e3)
+                T["est_c"].append((cc - bc) / 1e3)
+        # pass 2: the product path, push + step
+        tracker = HumanTracker(fm, backend=backend)
         for k in range(n):
             t = k * dt
             t0, c0 = pc(), tt()
@@ -100,38 +144,15 @@ def _run_backend(args: argparse.Namespace, backend: str, frames_per_tick: list, 
                 tracker.push(fr)
                 bc, b = tt(), pc()
                 ing_k.append((b - a, bc - ac))
-            if not tracker.tracks or not tracker.tracks[0].data.initialised:
-                tracker.step(t)
-                continue
-            # the body of HumanTracker.step for the single track, timed in two parts
-            tr = tracker.tracks[0]
-            data = tr.data
-            a, ac = pc(), tt()
-            if t > data.t:
-                predict(fm, data, t)
-            update(fm, data, t)
-            kc, kw = tt(), pc()
-            dg_sat = saturate(tracker.bounds, data.S, dt)
-            tracker.diagnostics.saturated_values += dg_sat
-            bc, b = tt(), pc()
-            e = make_estimate(fm, data, tr.models.get(data.S[12:, 0]), t, tr.human_id, tr.J2)
+            tracker.step(t)
             cc, c = tt(), pc()
-            tr.estimate = e
-            tr.points_ref = e.points
-            tracker._t = t
             if k >= warm:
-                T["kal"].append((kw - a) / 1e3)
-                T["kal_c"].append((kc - ac) / 1e3)
-                T["upd"].append((b - a) / 1e3)
-                T["upd_c"].append((bc - ac) / 1e3)
-                T["est"].append((c - b) / 1e3)
-                T["est_c"].append((cc - bc) / 1e3)
                 T["ing"].extend(x[0] / 1e3 for x in ing_k)
                 T["ing_c"].extend(x[1] / 1e3 for x in ing_k)
                 T["tick"].append((c - t0) / 1e3)
                 T["tick_c"].append((cc - c0) / 1e3)
     dg = tracker.diagnostics
-    res: dict = {"backend": backend, "ticks": len(T["upd"])}
+    res: dict = {"backend": backend, "ticks": len(T["tick"])}
     for key, name in (("upd", "update_us"), ("kal", "kalman_us"), ("ing", "ingest_us_per_frame"),
                       ("est", "estimate_us"), ("tick", "tick_us")):
         res[name] = _stats(T[key])
@@ -143,6 +164,8 @@ def _run_backend(args: argparse.Namespace, backend: str, frames_per_tick: list, 
     res["glitch_frames"] = dg.glitch_frames
     res["saturated_values"] = dg.saturated_values
     res["final_state"] = tracker.tracks[0].data.S[:12, 0].tolist() if tracker.tracks else None
+    res["final_position_error_bound"] = (tracker.tracks[0].estimate.position_error().tolist()
+                                         if tracker.tracks and tracker.tracks[0].estimate is not None else None)
     return res
 
 
@@ -192,6 +215,8 @@ def run(args: argparse.Namespace) -> int:
     if len(per) > 1:
         fs = [np.asarray(r["final_state"]) for r in per.values() if r["final_state"] is not None]
         result["backends_final_state_max_diff"] = float(max(np.abs(f - fs[0]).max() for f in fs)) if fs else None
+        fb = [np.asarray(r["final_position_error_bound"]) for r in per.values() if r["final_position_error_bound"] is not None]
+        result["backends_final_bound_max_diff"] = float(max(np.abs(f - fb[0]).max() for f in fb)) if fb else None
     print(f"safe-traj bench fusion: {result['ticks']} ticks, {result['frames']} frames")
     print(f"{'backend':<10}{'part':<22}{'wall med us':>12}{'wall p99':>10}{'CPU med us':>12}{'CPU p99':>10}")
     for b in backends:

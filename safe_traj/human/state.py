@@ -71,6 +71,25 @@ class HumanEstimate:
             object.__setattr__(self, "p_cov", _ro(c))
 
     @classmethod
+    def _from_checked(cls, t: float, human_id: int, p: np.ndarray, pdot: np.ndarray, pddot: np.ndarray,
+                      dimensions: HumanDimensions, points: np.ndarray, point_velocities: np.ndarray,
+                      point_accelerations: np.ndarray, position_error_bound: np.ndarray,
+                      velocity_error_bound: np.ndarray, p_cov: np.ndarray | None = None) -> "HumanEstimate":
+        """Construction without the validation of ``__post_init__``, for producers that have
+        already checked everything it checks (the compiled fusion tick:
+        :mod:`safe_traj.human.fusion.fusion_compiled` verifies every value finite and the bounds
+        >= 0 in C++ and hands read-only float64 arrays of the right shapes; otherwise the
+        validating constructor runs and raises). The arrays are stored as given."""
+        self = object.__new__(cls)
+        for name, value in (("t", float(t)), ("human_id", int(human_id)), ("p", p), ("pdot", pdot), ("pddot", pddot),
+                            ("dimensions", dimensions), ("points", points), ("point_velocities", point_velocities),
+                            ("point_accelerations", point_accelerations),
+                            ("position_error_bound", position_error_bound),
+                            ("velocity_error_bound", velocity_error_bound), ("p_cov", p_cov)):
+            object.__setattr__(self, name, value)
+        return self
+
+    @classmethod
     def from_joint_state(
         cls,
         model: HumanModel,

@@ -8,6 +8,7 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -19,6 +20,7 @@
 #include "human/cartesian_occupancy.hpp"
 #include "human/human_model.hpp"
 #include "human/kalman.hpp"
+#include "human/fusion.hpp"
 #include "human/joint_space.hpp"
 #include "human/ragaglia.hpp"
 
@@ -741,6 +743,220 @@ long kalman_update_py(Out S, Out P, In z, Bools z_valid, In z_t, I64 z_reuse, Ou
                                          max_age);
 }
 
+
+// ---- fusion tick (src/human/fusion.hpp): FusionModelCore (constants of one FusionModel) and
+// FusionTrackCore (one TrackData's arrays, held by reference; no copy, no allocation per tick) ----
+using U8 = nb::ndarray<uint8_t, nb::c_contig, nb::device::cpu>;
+
+class FusionModelCore {
+ public:
+  // vec: named constant arrays (see safe_traj/human/fusion/fusion_compiled.py _model_core)
+  FusionModelCore(int n_sensors, int m, const std::vector<double>& sc, const std::vector<double>& FT,
+                  const std::vector<double>& FFT, const std::vector<double>& G, const std::vector<double>& q_design,
+                  const std::vector<double>& ch, const std::vector<double>& pts, const std::vector<double>& sat,
+                  const std::vector<double>& margin, const std::vector<double>& dirs, bool theta_periodic,
+                  bool coupled, bool once) {
+    auto need = [](const std::vector<double>& v, size_t n, const char* what) {
+      if (v.size() != n) throw std::invalid_argument(std::string("FusionModelCore: bad size of ") + what);
+    };
+    need(sc, 14, "scalars");
+    need(FT, 16, "FT");
+    need(FFT, 256, "FFT");
+    need(G, kFCh * 16, "G");
+    need(q_design, kDof, "q_design");
+    need(ch, 4 * kFCh, "channel arrays");
+    need(pts, 7 * kNPts, "point arrays");
+    need(sat, 6 * kDof + 12 + 8, "saturation arrays");
+    need(margin, 2 * 3 * kFCh, "margin boxes");
+    if (dirs.size() % 3 != 0 || dirs.empty()) throw std::invalid_argument("FusionModelCore: dirs (n, 3)");
+    if (n_sensors < 1 || m < 16) throw std::invalid_argument("FusionModelCore: n_sensors >= 1, m >= 16");
+    FusionConsts& c = c_;
+    c.n_sensors = n_sensors;
+    c.m = m;
+    double* dst[14] = {&c.dt, &c.sd_dim2, &c.coast_after, &c.coast_tau, &c.max_age, &c.theta_rate_bound,
+                       &c.k_sigma, &c.inflation, &c.vel_model_error, &c.shrink_p, &c.shrink_v, &c.shrink_time,
+                       &c.dirs_factor, &c.jdot_step};
+    for (int k = 0; k < 14; ++k) *dst[k] = sc[k];
+    std::copy(FT.begin(), FT.end(), c.FT);
+    std::copy(FFT.begin(), FFT.end(), c.FFT);
+    std::copy(G.begin(), G.end(), c.G);
+    std::copy(q_design.begin(), q_design.end(), c.q_design);
+    for (int k = 0; k < kFCh; ++k) {
+      c.sigma_z2[k] = ch[k];
+      c.angular_f[k] = ch[kFCh + k];
+      c.vel_bound[k] = ch[2 * kFCh + k];
+      c.acc_bound[k] = ch[3 * kFCh + k];
+    }
+    for (int k = 0; k < kNPts; ++k) c.model_error[k] = pts[k];
+    for (int k = 0; k < 6 * kNPts; ++k) c.length_dep[k] = pts[kNPts + k];
+    double* sd[6] = {c.plo, c.phi, c.vlo, c.vhi, c.alo, c.ahi};
+    for (int a = 0; a < 6; ++a)
+      for (int k = 0; k < kDof; ++k) sd[a][k] = sat[a * kDof + k];
+    for (int k = 0; k < 6; ++k) {
+      c.len_min[k] = sat[6 * kDof + k];
+      c.len_max[k] = sat[6 * kDof + 6 + k];
+    }
+    for (int k = 0; k < 4; ++k) {
+      c.walk_vel[k] = sat[6 * kDof + 12 + k];
+      c.walk_acc[k] = sat[6 * kDof + 16 + k];
+    }
+    for (int k = 0; k < 3 * kFCh; ++k) {
+      c.mlo[k] = margin[k];
+      c.mhi[k] = margin[3 * kFCh + k];
+    }
+    const size_t nd = dirs.size() / 3;
+    c.ux.resize(nd);
+    c.uy.resize(nd);
+    c.uz.resize(nd);
+    for (size_t k = 0; k < nd; ++k) {
+      c.ux[k] = dirs[3 * k];
+      c.uy[k] = dirs[3 * k + 1];
+      c.uz[k] = dirs[3 * k + 2];
+    }
+    c.theta_periodic = theta_periodic;
+    c.coupled = coupled;
+    c.once = once;
+  }
+  const FusionConsts& consts() const { return c_; }
+
+ private:
+  FusionConsts c_;
+};
+
+constexpr int kEstOut = 3 * kDof + 3 * 27 + 2 * kNPts + 2 * kDof;  // p v a, pos vel acc, dy dv, hist bp sd
+
+class FusionTrackCore {
+ public:
+  FusionTrackCore(const FusionModelCore& mc, Out S, Out P, Out Pn, Out Nf, Out Zc, Out ZG, Out z, U8 z_valid, Out z_t,
+                  I64 z_reuse, Out z_R, Out clv, Out input_scale, Out bound_p, Out bound_v, Out sc, Out bias)
+      : K_(mc.consts()), S_(S), P_(P), Pn_(Pn), Nf_(Nf), Zc_(Zc), ZG_(ZG), z_(z), zv_(z_valid), zt_(z_t),
+        zr_(z_reuse), zR_(z_R), clv_(clv), is_(input_scale), bp_(bound_p), bv_(bound_v), sc_(sc), bias_(bias) {
+    const FusionConsts& c = mc.consts();
+    const size_t ns = static_cast<size_t>(c.n_sensors);
+    if (S.size() != kFCh * 4 || P.size() != kFCh * 16 || Pn.size() != kFCh * 16 || Nf.size() != kFN * kFN ||
+        Zc.size() != kFCh * 2 || ZG.size() != size_t(kFCh * 2 * c.m) || z.size() != ns * kFCh ||
+        z_valid.size() != ns * kFCh || z_t.size() != ns || z_reuse.size() != ns || z_R.size() != ns * kFCh * kFCh ||
+        clv.size() != kFCh || input_scale.size() != kFCh || bound_p.size() != kNPts || bound_v.size() != kNPts ||
+        sc.size() != kScN || bias.size() != ns * 27)
+      throw std::invalid_argument("FusionTrackCore: TrackData array sizes do not match the FusionModelCore");
+    std::memset(out_, 0, sizeof out_);
+  }
+
+  // The filter part of one control tick of one track (tracker.step): the a-priori step only when
+  // t > data.t, the update at max(t, data.t), the saturation if asked. Returns (used,
+  // n_saturated, update time).
+  nb::tuple advance(double t, bool do_saturate) {
+    TrackView v = view();
+    if (t > v.sc[kScT]) K_.predict(v, t);
+    const double tu = t > v.sc[kScT] ? t : v.sc[kScT];
+    const long used = K_.update(v, tu);
+    const long nsat = do_saturate ? K_.saturate(v) : 0;
+    return nb::make_tuple(used, nsat, tu);
+  }
+  // The output of the tick into out_buffer() (bounds.make_estimate with the mismatch of the
+  // sensors in ready_mask, Track.mismatch). Returns 0, or 1 when a value is not finite.
+  int output(double t, In dims, long ready_mask) {
+    if (dims.size() != 6) throw std::invalid_argument("FusionTrackCore.output: dims (6,)");
+    TrackView v = view();
+    double mis[kNPts];
+    mismatch(ready_mask, mis);
+    EstimateOut o;
+    const int st = K_.estimate(v, t, dims.data(), mis, o);
+    pack(o);
+    return st;
+  }
+  int predict(double t) {
+    TrackView v = view();
+    return K_.predict(v, t);
+  }
+  long update(double t) {
+    TrackView v = view();
+    return K_.update(v, t);
+  }
+  long saturate() {
+    TrackView v = view();
+    return K_.saturate(v);
+  }
+  int estimate(double t, In dims, nb::object mismatch) {
+    if (dims.size() != 6) throw std::invalid_argument("FusionTrackCore.estimate: dims (6,)");
+    TrackView v = view();
+    double mis[kNPts];
+    const double* mp = nullptr;
+    if (!mismatch.is_none()) {
+      In m = nb::cast<In>(mismatch);
+      if (m.size() != kNPts) throw std::invalid_argument("FusionTrackCore.estimate: mismatch (9,)");
+      std::copy(m.data(), m.data() + kNPts, mis);
+      mp = mis;
+    }
+    EstimateOut o;
+    const int st = K_.estimate(v, t, dims.data(), mp, o);
+    pack(o);
+    return st;
+  }
+  void deterministic_bounds(Out bp, Out bv) {
+    if (bp.size() != kFCh || bv.size() != kFCh) throw std::invalid_argument("deterministic_bounds: (18,) each");
+    TrackView v = view();
+    K_.deterministic_bounds(v, bp.data(), bv.data());
+  }
+  double zonotope_norm_bound(In G) {
+    if (G.size() % 3 != 0) throw std::invalid_argument("zonotope_norm_bound: G (n, 3)");
+    return K_.zonotope_norm_bound(G.data(), static_cast<int>(G.size() / 3));
+  }
+  long saturate_state(Out S) {
+    if (S.size() != kFCh * 4) throw std::invalid_argument("saturate_state: S (18, 4)");
+    return K_.saturate_state(S.data());
+  }
+  nb::ndarray<nb::numpy, double> out_buffer(nb::handle self) {
+    size_t shape[1] = {kEstOut};
+    return nb::ndarray<nb::numpy, double>(out_, 1, shape, self);
+  }
+
+ private:
+  TrackView view() {
+    return TrackView{S_.data(),  P_.data(),  Pn_.data(),  Nf_.data(),  Zc_.data(),
+                     ZG_.data(), z_.data(),  zv_.data(),  zt_.data(),  zr_.data(),
+                     zR_.data(), clv_.data(), is_.data(), bp_.data(), bv_.data(), sc_.data()};
+  }
+  void mismatch(long mask, double* mis) const {
+    for (int i = 0; i < kNPts; ++i) mis[i] = 0.0;
+    const double* b = bias_.data();
+    bool first = true;
+    for (int s = 0; s < K_.consts().n_sensors; ++s) {
+      if (!((mask >> s) & 1L)) continue;
+      for (int i = 0; i < kNPts; ++i) {
+        const double* x = b + 27 * s + 3 * i;
+        const double n = std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+        mis[i] = first ? n : nan_max(mis[i], n);
+      }
+      first = false;
+    }
+  }
+  void pack(const EstimateOut& o) {
+    double* w = out_;
+    auto put = [&w](const double* x, int n) {
+      std::memcpy(w, x, sizeof(double) * n);
+      w += n;
+    };
+    put(o.p, kDof);
+    put(o.v, kDof);
+    put(o.a, kDof);
+    put(o.pos, 27);
+    put(o.vel, 27);
+    put(o.acc, 27);
+    put(o.dy, kNPts);
+    put(o.dv, kNPts);
+    put(o.hist_bp, kDof);
+    put(o.hist_sd, kDof);
+  }
+
+  FusionKernel K_;
+  Out S_, P_, Pn_, Nf_, Zc_, ZG_, z_;
+  U8 zv_;
+  Out zt_;
+  I64 zr_;
+  Out zR_, clv_, is_, bp_, bv_, sc_, bias_;
+  double out_[kEstOut];
+};
 }  // namespace
 
 void bind_human(nb::module_& m) {
@@ -852,4 +1068,37 @@ void bind_human(nb::module_& m) {
           nb::arg("points"), nb::arg("vertices"),
           "max_i d(points_i, conv(vertices)) (m), or -1 when the compiled hull cannot take the set")
       .def_prop_ro("qhull_calls", &HullDistance::qhull_calls, "sets handed to Qhull (own hull uncertain)");
+
+  // ---- fusion tick (fusion.hpp) ----
+  nb::class_<FusionModelCore>(m, "FusionModelCore",
+                              "Constants of one FusionModel ('limits' process model) for FusionTrackCore; built by "
+                              "safe_traj.human.fusion.fusion_compiled.")
+      .def(nb::init<int, int, const std::vector<double>&, const std::vector<double>&, const std::vector<double>&,
+                    const std::vector<double>&, const std::vector<double>&, const std::vector<double>&,
+                    const std::vector<double>&, const std::vector<double>&, const std::vector<double>&,
+                    const std::vector<double>&, bool, bool, bool>(),
+           nb::arg("n_sensors"), nb::arg("m"), nb::arg("scalars"), nb::arg("FT"), nb::arg("FFT"), nb::arg("G"),
+           nb::arg("q_design"), nb::arg("channels"), nb::arg("points"), nb::arg("saturation"), nb::arg("margin"),
+           nb::arg("dirs"), nb::arg("theta_periodic"), nb::arg("coupled"), nb::arg("once"));
+  nb::class_<FusionTrackCore>(m, "FusionTrackCore",
+                              "The compiled fusion tick of one track, in place on its TrackData's arrays.")
+      .def(nb::init<const FusionModelCore&, Out, Out, Out, Out, Out, Out, Out, U8, Out, I64, Out, Out, Out, Out, Out,
+                    Out, Out>(),
+           nb::arg("model"), nb::arg("S"), nb::arg("P"), nb::arg("Pn"), nb::arg("Nf"), nb::arg("Zc"), nb::arg("ZG"),
+           nb::arg("z"), nb::arg("z_valid"), nb::arg("z_t"), nb::arg("z_reuse"), nb::arg("z_R"),
+           nb::arg("channel_last_valid"), nb::arg("input_scale"), nb::arg("bound_p"), nb::arg("bound_v"),
+           nb::arg("scalars"), nb::arg("bias"))
+      .def("advance", &FusionTrackCore::advance, nb::arg("t"), nb::arg("do_saturate"),
+           "predict + update + saturate of one tick: (used, n_saturated, update time)")
+      .def("output", &FusionTrackCore::output, nb::arg("t"), nb::arg("dims"), nb::arg("ready_mask"),
+           "the tick's estimate into out_buffer(): 0, or 1 when not finite")
+      .def("predict", &FusionTrackCore::predict, nb::arg("t"))
+      .def("update", &FusionTrackCore::update, nb::arg("t"))
+      .def("saturate", &FusionTrackCore::saturate)
+      .def("estimate", &FusionTrackCore::estimate, nb::arg("t"), nb::arg("dims"), nb::arg("mismatch").none())
+      .def("deterministic_bounds", &FusionTrackCore::deterministic_bounds, nb::arg("bp"), nb::arg("bv"))
+      .def("zonotope_norm_bound", &FusionTrackCore::zonotope_norm_bound, nb::arg("G"))
+      .def("saturate_state", &FusionTrackCore::saturate_state, nb::arg("S"))
+      .def("out_buffer", [](nb::handle self) { return nb::cast<FusionTrackCore&>(self).out_buffer(self); },
+           nb::rv_policy::reference_internal);
 }

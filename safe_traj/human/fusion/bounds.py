@@ -304,6 +304,8 @@ class ModelCache:
         self.tol = tol_m
         self.vector = np.asarray(base.dimensions.as_vector(), dtype=float)
         self.model = base
+        #: (6,) the current model's dimensions (h, l_t, l_h, w, l_u, l_f), for the compiled tick
+        self.d = np.ascontiguousarray(base.dimensions.as_vector(), dtype=float)
 
     def get(self, lengths: np.ndarray) -> HumanModel:
         lengths = np.asarray(lengths, dtype=float)
@@ -311,6 +313,7 @@ class ModelCache:
             try:
                 self.model = HumanModel(make_dimensions(lengths))
                 self.vector = lengths.copy()
+                self.d = np.ascontiguousarray(self.model.dimensions.as_vector(), dtype=float)
             except (ConfigurationError, InputError):  # HumanDimensions rejects the lengths (<= 0, > 3 m):
                 # keep the last good model (conservative: no crash)
                 pass

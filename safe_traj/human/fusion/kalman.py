@@ -490,6 +490,9 @@ class TrackData:
     def __init__(self, model: FusionModel) -> None:
         n = model.n_sensors
         self.model = model
+        # the scalar state (t, nz, t_flush, bound_t, oldest_valid) in one array, so that the compiled
+        # tick (:mod:`safe_traj.human.fusion.fusion_compiled`) shares it in place; properties below
+        self._sc = np.array([-math.inf, float(_Z_BOX), -math.inf, -math.inf, -math.inf])
         self.S = np.zeros((N_CHANNELS, N_DERIVATIVES))
         self.P = np.zeros((N_CHANNELS, N_DERIVATIVES, N_DERIVATIVES))
         self.t = -math.inf
@@ -528,6 +531,51 @@ class TrackData:
         self.n_ticks = 0
         self.n_measurement_updates = 0
         self.last_update_t = -math.inf
+
+    @property
+    def t(self) -> float:
+        """Filter time (s)."""
+        return float(self._sc[0])
+
+    @t.setter
+    def t(self, value: float) -> None:
+        self._sc[0] = value
+
+    @property
+    def nz(self) -> int:
+        """Next free generator column of the zonotope ``ZG``."""
+        return int(self._sc[1])
+
+    @nz.setter
+    def nz(self, value: int) -> None:
+        self._sc[1] = value
+
+    @property
+    def t_flush(self) -> float:
+        """The input enclosure covers up to this time (s); later input is pending."""
+        return float(self._sc[2])
+
+    @t_flush.setter
+    def t_flush(self, value: float) -> None:
+        self._sc[2] = value
+
+    @property
+    def bound_t(self) -> float:
+        """Time of the last output bounds ``bound_p``, ``bound_v`` (s)."""
+        return float(self._sc[3])
+
+    @bound_t.setter
+    def bound_t(self, value: float) -> None:
+        self._sc[3] = value
+
+    @property
+    def oldest_valid(self) -> float:
+        """<= ``channel_last_valid.min()`` (lets predict skip the coasting test)."""
+        return float(self._sc[4])
+
+    @oldest_valid.setter
+    def oldest_valid(self, value: float) -> None:
+        self._sc[4] = value
 
     def state_vector(self) -> np.ndarray:
         """The paper's s = [p, p', p'', p''', pi] (54,) (eq. 43)."""
@@ -748,7 +796,7 @@ def flush_input(model: FusionModel, data: TrackData, t: float) -> None:
     cols[:, 0, 0] = a * T * T / 2.0
     cols[:, 1, 0] = a * T
     cols[:, 0, 1] = a * T * T / 4.0
-    data.input_scale = a
+    data.input_scale[:] = a  # in place: the compiled tick holds this array
     _add_generators(data, cols)
     data.t_flush = float(t)
 

@@ -65,6 +65,7 @@ from typing import NamedTuple
 import numpy as np
 
 from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.human.fusion import fusion_compiled
 from safe_traj.human.fusion.bounds import ModelCache, make_estimate, squared_jacobian
 from safe_traj.human.fusion.gating import (
     IK_ERRORS,
@@ -160,7 +161,9 @@ MAX_OBSERVATIONS = 256
 class Track:
     """One tracked person: filter data, model cache, per-sensor bookkeeping."""
 
-    def __init__(self, model: FusionModel, human_id: int) -> None:
+    def __init__(self, model: FusionModel, human_id: int, bounds: SaturationBounds | None = None) -> None:
+        """``bounds``: with the saturation bounds given, the track gets the compiled tick
+        (:mod:`.fusion_compiled`) bound to its arrays (``core``; None on the reference backend)."""
         self.human_id = human_id
         self.data = TrackData(model)
         self.models = ModelCache(model.human_model)
@@ -178,6 +181,16 @@ class Track:
         self.prev_points = np.zeros((model.n_sensors, N_POINTS, 3))  # last accepted measurement per point
         #: recent (t, joint state (12,), deterministic bound (12,), noise std (12,)) per step (FrameObservation)
         self.hist: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=HISTORY_STEPS)
+        self.core = None if bounds is None else fusion_compiled.track_core(model, bounds, self.data, self.bias)
+        self.core_out = None if self.core is None else self.core.out_buffer()
+
+    def ready_mask(self) -> int:
+        """Bit i set: sensor i's mismatch is learnt (the sensors :meth:`mismatch` takes)."""
+        m = 0
+        for i, r in enumerate(self.bias_ready):
+            if r:
+                m |= 1 << i
+        return m
 
     def mismatch(self) -> np.ndarray:
         """(9,) largest learnt model mismatch |measured - FK| per point over the sensors (m)."""
@@ -196,7 +209,10 @@ class HumanTracker:
         max_tracks: int = 1,
         association_radius_m: float = 0.8,
         track_timeout_s: float = 2.0,
+        backend: str | None = None,
     ) -> None:
+        """``backend``: ``"compiled"`` (the tick of :mod:`.fusion_compiled`), ``"reference"`` (the
+        numpy modules) or None (compiled when built and the process model is ``"limits"``)."""
         if not isinstance(max_tracks, int) or max_tracks < 1:
             raise ConfigurationError(f"max_tracks must be a positive int, got {max_tracks!r}")
         if not (association_radius_m > 0 and math.isfinite(association_radius_m)):
@@ -204,6 +220,7 @@ class HumanTracker:
         if not (track_timeout_s > 0):
             raise ConfigurationError(f"track_timeout_s must be positive, got {track_timeout_s!r}")
         self.model = model
+        self.backend = fusion_compiled.resolve_backend(backend, model)
         self.max_tracks = max_tracks
         self.association_radius_m = float(association_radius_m)
         self.track_timeout_s = float(track_timeout_s)
@@ -268,13 +285,16 @@ class HumanTracker:
         if best is not None and best_d <= self.association_radius_m:
             return best
         if len(self.tracks) < self.max_tracks and trusted.all():
-            tr = Track(self.model, self._next_id)
+            tr = self._new_track(self._next_id)
             self._next_id += 1
             self.tracks.append(tr)
             dg.tracks_created += 1
             return tr
         dg.unassociated_frames += 1
         return None
+
+    def _new_track(self, human_id: int) -> Track:
+        return Track(self.model, human_id, self.bounds if self.backend == "compiled" else None)
 
     def _ingest(self, track: Track, frame: SkeletonFrame, trusted: np.ndarray) -> None:
         model, dg, data = self.model, self.diagnostics, track.data
@@ -551,6 +571,13 @@ class HumanTracker:
             if t - float(tr.last_accept.max()) > self.track_timeout_s:
                 self.diagnostics.tracks_dropped += 1
                 continue
+            if tr.core is not None:
+                est = self._step_compiled(tr, t)
+                tr.estimate = est
+                tr.points_ref = est.points
+                out.append(est)
+                keep.append(tr)
+                continue
             if t > data.t:
                 predict(self.model, data, t)
             update(self.model, data, max(t, data.t))
@@ -568,6 +595,35 @@ class HumanTracker:
             keep.append(tr)
         self.tracks = keep
         return out
+
+    def _step_compiled(self, tr: Track, t: float) -> HumanEstimate:
+        """The body of :meth:`step` for one track on the compiled tick: the same predict, update,
+        saturation, output and history entry as the reference body (:mod:`.fusion_compiled`)."""
+        used, nsat, tu = tr.core.advance(t, self.model.params.saturate)
+        fusion_compiled.tick_counters(tr.data, used, tu)
+        self.diagnostics.saturated_values += nsat
+        return self._output_compiled(tr, t)
+
+    def _output_compiled(self, tr: Track, t: float) -> HumanEstimate:
+        """The output part of :meth:`_step_compiled` (the estimate and the history entry)."""
+        data = tr.data
+        hm = tr.models.get(data.S[N_DOF:, 0])
+        status = tr.core.output(t, tr.models.d, tr.ready_mask())
+        buf = tr.core_out.copy()
+        buf.setflags(write=False)
+        o = fusion_compiled.unpack(buf)
+        p_cov = np.diag(data.P[:N_DOF, 0, 0])
+        p_cov.setflags(write=False)
+        if status == 0:
+            est = HumanEstimate._from_checked(t, tr.human_id, o["p"], o["pdot"], o["pddot"], hm.dimensions, o["points"],
+                                              o["point_velocities"], o["point_accelerations"],
+                                              o["position_error_bound"], o["velocity_error_bound"], p_cov)
+        else:  # a non-finite value: the validating constructor raises the reference's InputError
+            est = HumanEstimate(t, tr.human_id, o["p"], o["pdot"], o["pddot"], hm.dimensions, o["points"],
+                                o["point_velocities"], o["point_accelerations"], o["position_error_bound"],
+                                o["velocity_error_bound"], p_cov)
+        tr.hist.append((t, o["p"], o["hist_bp"], o["hist_sd"]))
+        return est
 
     def _saturate(self, data: TrackData) -> int:
         """Eqs. (59)-(65) on the state; the known shift enters the error bound's zonotope centre
