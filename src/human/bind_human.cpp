@@ -893,6 +893,20 @@ class FusionTrackCore {
     pack(o);
     return st;
   }
+  // The outlier gates of one frame of sensor sid (FusionKernel::gate) into gate_buffer():
+  // pred (27), J2 (108), inside (9, 1.0 / 0.0). Returns 0, or 1 (singular system).
+  int gate(double dtc, In dims, In meas, int sid, In iso, In prev, In gap, double noise_var, double acc_max,
+           double thr) {
+    if (dims.size() != 6 || meas.size() != 27 || iso.size() != kNPts || prev.size() != 27 || gap.size() != kNPts ||
+        sid < 0 || sid >= K_.consts().n_sensors)
+      throw std::invalid_argument("FusionTrackCore.gate: dims (6,), meas (9, 3), iso (9,), prev (9, 3), gap (9,)");
+    return K_.gate(S_.data(), P_.data(), dtc, dims.data(), meas.data(), bias_.data() + 27 * sid, iso.data(),
+                   prev.data(), gap.data(), noise_var, acc_max, thr, gate_, gate_ + 27, gate_ + 27 + 108);
+  }
+  nb::ndarray<nb::numpy, double> gate_buffer(nb::handle self) {
+    size_t shape[1] = {27 + 108 + kNPts};
+    return nb::ndarray<nb::numpy, double>(gate_, 1, shape, self);
+  }
   void deterministic_bounds(Out bp, Out bv) {
     if (bp.size() != kFCh || bv.size() != kFCh) throw std::invalid_argument("deterministic_bounds: (18,) each");
     TrackView v = view();
@@ -956,6 +970,7 @@ class FusionTrackCore {
   I64 zr_;
   Out zR_, clv_, is_, bp_, bv_, sc_, bias_;
   double out_[kEstOut];
+  double gate_[27 + 108 + kNPts] = {};
 };
 }  // namespace
 
@@ -1100,5 +1115,10 @@ void bind_human(nb::module_& m) {
       .def("zonotope_norm_bound", &FusionTrackCore::zonotope_norm_bound, nb::arg("G"))
       .def("saturate_state", &FusionTrackCore::saturate_state, nb::arg("S"))
       .def("out_buffer", [](nb::handle self) { return nb::cast<FusionTrackCore&>(self).out_buffer(self); },
+           nb::rv_policy::reference_internal)
+      .def("gate", &FusionTrackCore::gate, nb::arg("dtc"), nb::arg("dims"), nb::arg("meas"), nb::arg("sid"),
+           nb::arg("iso"), nb::arg("prev"), nb::arg("gap"), nb::arg("noise_var"), nb::arg("acc_max"), nb::arg("thr"),
+           "the frame's prediction and outlier gates into gate_buffer(): 0, or 1 (singular)")
+      .def("gate_buffer", [](nb::handle self) { return nb::cast<FusionTrackCore&>(self).gate_buffer(self); },
            nb::rv_policy::reference_internal);
 }

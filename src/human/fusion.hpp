@@ -27,6 +27,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <utility>
 #include <vector>
 
 #include "human/human_model.hpp"
@@ -104,7 +105,7 @@ struct EstimateOut {
 
 class FusionKernel {
  public:
-  explicit FusionKernel(const FusionConsts& c) : c_(c) {}
+  explicit FusionKernel(const FusionConsts& c) : c_(c), avx2_(__builtin_cpu_supports("avx2")) {}
   const FusionConsts& consts() const { return c_; }
 
   // kalman.predict. Returns 0, or 1 when t < data.t (the caller raises).
@@ -390,21 +391,34 @@ class FusionKernel {
       tri += std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
     }
     if (n == 0) return 0.0;
-    double hmax = -INFINITY;
-    const double *ux = c_.ux.data(), *uy = c_.uy.data(), *uz = c_.uz.data();
-    constexpr int kB = 64;
-    for (int k0 = 0; k0 < nd; k0 += kB) {
-      const int kn = nd - k0 < kB ? nd - k0 : kB;
-      double h[kB];
-      for (int k = 0; k < kn; ++k) h[k] = 0.0;
-      for (int g = 0; g < n; ++g) {
-        const double a = G[3 * g], b = G[3 * g + 1], c = G[3 * g + 2];
-        for (int k = 0; k < kn; ++k) h[k] += std::fabs(a * ux[k0 + k] + b * uy[k0 + k] + c * uz[k0 + k]);
-      }
-      for (int k = 0; k < kn; ++k) hmax = nan_max(hmax, h[k]);
-    }
+    const double hmax = avx2_ ? support_max_avx2(G, n, c_.ux.data(), c_.uy.data(), c_.uz.data(), nd)
+                              : support_max(G, n, c_.ux.data(), c_.uy.data(), c_.uz.data(), nd);
     return nan_min(hmax * c_.dirs_factor, tri);
   }
+
+  // max over the directions u_k of sum_g |G_g . u_k| (the same arithmetic in both builds: no FMA)
+#define SAFE_TRAJ_SUPPORT_MAX_BODY                                                                   \
+  double hmax = -INFINITY;                                                                        \
+  constexpr int kB = 64;                                                                          \
+  for (int k0 = 0; k0 < nd; k0 += kB) {                                                           \
+    const int kn = nd - k0 < kB ? nd - k0 : kB;                                                   \
+    double h[kB];                                                                                 \
+    for (int k = 0; k < kn; ++k) h[k] = 0.0;                                                      \
+    for (int g = 0; g < n; ++g) {                                                                 \
+      const double a = G[3 * g], b = G[3 * g + 1], c = G[3 * g + 2];                              \
+      for (int k = 0; k < kn; ++k) h[k] += std::fabs(a * ux[k0 + k] + b * uy[k0 + k] + c * uz[k0 + k]); \
+    }                                                                                             \
+    for (int k = 0; k < kn; ++k) hmax = (hmax != hmax || hmax >= h[k]) ? hmax : h[k];             \
+  }                                                                                               \
+  return hmax;
+  static double support_max(const double* G, int n, const double* ux, const double* uy, const double* uz, int nd) {
+    SAFE_TRAJ_SUPPORT_MAX_BODY
+  }
+  __attribute__((target("avx2"))) static double support_max_avx2(const double* G, int n, const double* ux,
+                                                                 const double* uy, const double* uz, int nd) {
+    SAFE_TRAJ_SUPPORT_MAX_BODY
+  }
+#undef SAFE_TRAJ_SUPPORT_MAX_BODY
 
   // saturation.saturate on S (18, 4): number of values changed.
   long saturate_state(double* S) const {
@@ -422,7 +436,114 @@ class FusionKernel {
     return saturate_full(S);
   }
 
+  // tracker._ingest's prediction at a frame's capture time and its outlier gates
+  // (gating.point_mahalanobis, temporal_mahalanobis, gate_points): the Taylor row at dtc = t_c -
+  // data.t, the predicted joint values p_c (saturated positions, eq. 62) and variances h P hᵀ, the
+  // predicted points FK(p_c) and Jacobians; per point the chi-square test of the residual
+  // (measured - bias) - predicted against J diag(v) Jᵀ + iso I, and, where gap[j] is finite, of
+  // the displacement since the previous accepted measurement (module gating). Writes pred (9, 3),
+  // J2 (9, 12) = sum over x, y, z of J², inside (9) (1 inside both gates). Returns 0, or 1 when
+  // a 3x3 system is singular (the numpy reference raises there).
+  int gate(const double* S, const double* P, double dtc, const double* dims, const double* meas, const double* bias,
+           const double* iso, const double* prev, const double* gap, double noise_var, double acc_max, double thr,
+           double* pred, double* J2, double* inside) const {
+    const double row[4] = {1.0, dtc, 0.5 * dtc * dtc, std::pow(dtc, 3) / 6.0};
+    double pc[kDof], var[kDof], varv[kDof], vc[kDof];
+    for (int c = 0; c < kDof; ++c) {
+      double a = 0.0;
+      for (int k = 0; k < 4; ++k) a += S[4 * c + k] * row[k];
+      pc[c] = a;
+      double v = 0.0;
+      for (int i = 0; i < 4; ++i) {
+        double w = 0.0;
+        for (int j = 0; j < 4; ++j) w += P[16 * c + 4 * i + j] * row[j];
+        v += row[i] * w;
+      }
+      var[c] = v;
+      varv[c] = P[16 * c + 5];
+      vc[c] = (0.0 * S[4 * c] + 1.0 * S[4 * c + 1]) + row[1] * S[4 * c + 2] + row[2] * S[4 * c + 3];
+    }
+    double lo[kDof], hi[kDof];
+    saturate_positions(pc, lo, hi);
+    double axes[36], orig[36], RT[9], J[27 * kDof];
+    human_frames(dims, pc, pred, axes, orig, RT);
+    human_jacobians(pred, axes, orig, J);
+    bool any_gap = false;
+    for (int i = 0; i < kNPts; ++i) any_gap |= std::isfinite(gap[i]);
+    for (int i = 0; i < kNPts; ++i) {
+      const double* Ji = J + 3 * kDof * i;
+      for (int j = 0; j < kDof; ++j)
+        J2[kDof * i + j] = Ji[j] * Ji[j] + Ji[kDof + j] * Ji[kDof + j] + Ji[2 * kDof + j] * Ji[2 * kDof + j];
+      double sig[9], r[3];
+      for (int a = 0; a < 3; ++a) {
+        r[a] = (meas[3 * i + a] - bias[3 * i + a]) - pred[3 * i + a];
+        for (int b = 0; b < 3; ++b) {
+          double acc = 0.0;
+          for (int j = 0; j < kDof; ++j) acc += Ji[kDof * a + j] * var[j] * Ji[kDof * b + j];
+          sig[3 * a + b] = acc;
+        }
+      }
+      for (int a = 0; a < 3; ++a) sig[4 * a] += iso[i];
+      double d2;
+      if (!mahalanobis3(sig, r, d2)) return 1;
+      bool ok = std::isfinite(d2) && d2 <= thr;
+      if (any_gap) {
+        const bool has = std::isfinite(gap[i]);
+        const double g = has ? gap[i] : 0.0;
+        double C[9], v[3];
+        for (int a = 0; a < 3; ++a) {
+          double pv = 0.0;
+          for (int j = 0; j < kDof; ++j) pv += Ji[kDof * a + j] * vc[j];
+          v[a] = has ? (meas[3 * i + a] - prev[3 * i + a]) - pv * g : 0.0;
+          for (int b = 0; b < 3; ++b) {
+            double acc = 0.0;
+            for (int j = 0; j < kDof; ++j) acc += Ji[kDof * a + j] * varv[j] * Ji[kDof * b + j];
+            C[3 * a + b] = acc * (g * g);
+          }
+        }
+        const double q = 0.5 * acc_max * g * g;
+        for (int a = 0; a < 3; ++a) C[4 * a] += 2.0 * noise_var + q * q;
+        double d2t;
+        if (!mahalanobis3(C, v, d2t)) return 1;
+        ok = ok && std::isfinite(d2t) && d2t <= thr;
+      }
+      inside[i] = ok ? 1.0 : 0.0;
+    }
+    return 0;
+  }
+
  private:
+  // r^T A^{-1} r for a 3x3 A (row-major) by Gaussian elimination with partial pivoting (LAPACK
+  // dgesv's LU); false when A is singular.
+  static bool mahalanobis3(const double* A0, const double* r, double& out) {
+    double A[9], x[3];
+    for (int k = 0; k < 9; ++k) A[k] = A0[k];
+    for (int k = 0; k < 3; ++k) x[k] = r[k];
+    for (int k = 0; k < 3; ++k) {
+      int piv = k;
+      for (int i = k + 1; i < 3; ++i)
+        if (std::fabs(A[3 * i + k]) > std::fabs(A[3 * piv + k])) piv = i;
+      if (A[3 * piv + k] == 0.0) return false;
+      if (piv != k) {
+        for (int j = 0; j < 3; ++j) std::swap(A[3 * k + j], A[3 * piv + j]);
+        std::swap(x[k], x[piv]);
+      }
+      for (int i = k + 1; i < 3; ++i) {
+        const double f = A[3 * i + k] / A[3 * k + k];
+        for (int j = k; j < 3; ++j) A[3 * i + j] -= f * A[3 * k + j];
+        x[i] -= f * x[k];
+      }
+    }
+    double sol[3];
+    for (int i = 2; i >= 0; --i) {
+      double acc = x[i];
+      for (int j = i + 1; j < 3; ++j) acc -= A[3 * i + j] * sol[j];
+      sol[i] = acc / A[3 * i + i];
+    }
+    out = r[0] * sol[0] + r[1] * sol[1] + r[2] * sol[2];
+    return true;
+  }
+
   int nzof(const TrackView& d) const { return static_cast<int>(d.sc[kScNz]); }
 
   static void mat16(double* Pc, const double* FFT) {
@@ -653,20 +774,9 @@ class FusionKernel {
     return 2;
   }
 
-  // saturation._saturate_full
-  long saturate_full(double* S) const {
-    double before[kFCh * 3];
-    for (int ch = 0; ch < kFCh; ++ch)
-      for (int j = 0; j < 3; ++j) before[3 * ch + j] = S[4 * ch + j];
-    const double inv_dt = 1.0 / c_.dt;
-    double p[kDof], v[kDof], a[kDof];
-    for (int j = 0; j < kDof; ++j) {
-      p[j] = S[4 * j];
-      v[j] = S[4 * j + 1];
-      a[j] = S[4 * j + 2];
-    }
-    // 1. positions (saturate_positions)
-    double lo[kDof], hi[kDof];
+  // saturation.saturate_positions in place on p (12,): eq. (62) with the coupled shoulder (eq. 34)
+  // and the periodic heading; the bounds used into lo, hi.
+  void saturate_positions(double* p, double* lo, double* hi) const {
     if (c_.theta_periodic) {
       const double th = p[kTheta];
       if (!(-M_PI <= th && th < M_PI)) p[kTheta] = py_mod_positive(th + M_PI, 2.0 * M_PI) - M_PI;
@@ -693,6 +803,23 @@ class FusionKernel {
         hi[s + 2] = hi3;
       }
     }
+  }
+
+  // saturation._saturate_full
+  long saturate_full(double* S) const {
+    double before[kFCh * 3];
+    for (int ch = 0; ch < kFCh; ++ch)
+      for (int j = 0; j < 3; ++j) before[3 * ch + j] = S[4 * ch + j];
+    const double inv_dt = 1.0 / c_.dt;
+    double p[kDof], v[kDof], a[kDof];
+    for (int j = 0; j < kDof; ++j) {
+      p[j] = S[4 * j];
+      v[j] = S[4 * j + 1];
+      a[j] = S[4 * j + 2];
+    }
+    // 1. positions (saturate_positions)
+    double lo[kDof], hi[kDof];
+    saturate_positions(p, lo, hi);
     for (int l = 0; l < 6; ++l) S[4 * (kDof + l)] = nan_min(nan_max(S[4 * (kDof + l)], c_.len_min[l]), c_.len_max[l]);
     const double th = p[kTheta];
     // 2. velocities (eqs. 63-65)
@@ -724,6 +851,7 @@ class FusionKernel {
   }
 
   FusionConsts c_;
+  bool avx2_ = false;  // the support-function loop in 4-wide vectors (same results: no FMA)
   mutable double scratch_[kFN * kFN];
 };
 

@@ -114,7 +114,8 @@ def test_deterministic_term_is_needed_at_the_limits(monkeypatch):
         return z, z
 
     monkeypatch.setattr(B, "deterministic_bounds", no_motion_term)
-    log = run(make_tracker(2), default_two_sensor_rig(10), bang_bang_motion(0), 6.0)
+    # the numpy backend (the patch reaches it; the compiled tick equals it, tests/human/test_fusion_compiled.py)
+    log = run(make_tracker(2, backend="reference"), default_two_sensor_rig(10), bang_bang_motion(0), 6.0)
     rp, rv = _coverage(log)
     assert max(rp.max(), rv.max()) > 1.0
 

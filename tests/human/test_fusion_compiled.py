@@ -294,3 +294,54 @@ def test_backend_switch():
     assert HumanTracker(taylor).backend == "reference"
     with pytest.raises(ConfigurationError, match="taylor"):
         HumanTracker(taylor, backend="compiled")
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_gate_equals_reference(seed):
+    """The frame's prediction (saturated Taylor row, FK, Jacobians) and both chi-square gates:
+    predicted points within 1e-12, verdicts identical, on random states and frames with outliers
+    near and far from the gates' thresholds, tested and untested points."""
+    from safe_traj.human.fusion.bounds import squared_jacobian
+    from safe_traj.human.fusion.gating import gate_points, gate_threshold, point_mahalanobis, taylor_row, temporal_mahalanobis
+    from safe_traj.human.fusion.saturation import saturate_positions
+
+    rng = np.random.default_rng(seed)
+    fm = _model()
+    tracker = HumanTracker(fm, backend="reference")
+    d = _random_track(rng, fm)
+    d.P[:N_DOF] += np.einsum("cij->cij", np.stack([_spd(rng, 4, 0.05) for _ in range(N_DOF)]))
+    bias = np.ascontiguousarray(rng.normal(scale=0.03, size=(2, 9, 3)))
+    core = fc.track_core(fm, tracker.bounds, d, bias)
+    hm = HumanModel(kalman.make_dimensions(d.S[N_DOF:, 0]))
+    d6 = np.ascontiguousarray(hm.dimensions.as_vector())
+    prm = fm.params
+    dtc = float(rng.choice([0.0, -0.02, rng.uniform(-0.1, 0.05)]))
+    row = taylor_row(dtc)
+    p_sat = d.S[:N_DOF] @ row
+    saturate_positions(tracker.bounds, p_sat)
+    pred = np.asarray(hm.points(p_sat))
+    J = np.asarray(hm.point_jacobians(p_sat))
+    var_c = np.einsum("cij,i,j->c", d.P[:N_DOF], row, row)
+    sid = int(rng.integers(0, 2))
+    iso = prm.point_noise_m**2 + fm.model_error**2 + float(d.P[N_DOF:, 0, 0].sum())
+    scale = rng.choice([0.01, 0.05, 0.2, 1.0], size=(9, 1))
+    meas = pred + bias[sid] + rng.normal(size=(9, 3)) * scale
+    prev = meas - rng.normal(scale=0.05, size=(9, 3))
+    gap = np.where(rng.random(9) < 0.6, rng.uniform(0.005, 0.1, 9), np.nan)
+    d2 = point_mahalanobis(meas - bias[sid], pred, J, var_c, iso)
+    inside = gate_points(d2, prm.gate_probability)
+    v_c = d.S[:N_DOF] @ np.array([0.0, 1.0, row[1], row[2]])
+    d2t = temporal_mahalanobis(meas, prev, gap, J @ v_c, J, d.P[:N_DOF, 1, 1], prm.point_noise_m**2,
+                               prm.point_acceleration_max_mps2)
+    if np.isfinite(gap).any():
+        inside &= gate_points(d2t, prm.gate_probability)
+    thr = gate_threshold(prm.gate_probability)
+    near = np.abs(np.concatenate([d2, d2t]) - thr) < 1e-9 * thr
+    assert core.gate(dtc, d6, np.ascontiguousarray(meas), sid, iso, np.ascontiguousarray(prev), gap,
+                     prm.point_noise_m**2, prm.point_acceleration_max_mps2, thr) == 0
+    g = core.gate_buffer()
+    np.testing.assert_allclose(g[:27].reshape(9, 3), pred, **TOL)
+    np.testing.assert_allclose(g[27:135].reshape(9, 12), squared_jacobian(J), **TOL)
+    if not near.any():  # a verdict within rounding of the threshold may flip (never seen)
+        assert np.array_equal(g[135:] > 0.5, inside)

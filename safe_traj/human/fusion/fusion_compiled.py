@@ -73,6 +73,17 @@ def resolve_backend(backend: str | None, model: Any) -> str:
     return backend
 
 
+def unique_directions(U: np.ndarray) -> np.ndarray:
+    """The rows of ``U`` (n, 3) without exact repeats up to sign (the covering grid's cube faces
+    share their edges): the support function is even, h(-u) = h(u), so its maximum over the
+    rows is unchanged, bit for bit."""
+    U = np.asarray(U, dtype=float)
+    lead = U[np.arange(len(U)), np.argmax(U != 0.0, axis=1)]
+    canon = np.where(lead[:, None] < 0, -U, U)
+    _, first = np.unique(canon, axis=0, return_index=True)
+    return U[np.sort(first)]
+
+
 def _f(a: Any) -> list[float]:
     return [float(x) for x in np.asarray(a, dtype=float).ravel()]
 
@@ -103,7 +114,7 @@ def model_core(model: Any, bounds: Any) -> Any:
     lo, hi = _margin_boxes(bounds, prm.dt)
     core = _ModelCore(model.n_sensors, prm.zonotope_generators, [float(x) for x in scal], _f(model.FT4), _f(model.FFT),
                       _f(model.G_flat), _f(q), _f(ch), _f(pts), _f(sat), _f(np.concatenate([lo.ravel(), hi.ravel()])),
-                      _f(bmod._DIRS), bool(bounds.theta_periodic), bool(bounds.coupled_shoulder), prm.reuse == "once")
+                      _f(unique_directions(bmod._DIRS)), bool(bounds.theta_periodic), bool(bounds.coupled_shoulder), prm.reuse == "once")
     cache[key] = (bounds, core)
     return core
 

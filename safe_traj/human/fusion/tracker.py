@@ -70,6 +70,7 @@ from safe_traj.human.fusion.bounds import ModelCache, make_estimate, squared_jac
 from safe_traj.human.fusion.gating import (
     IK_ERRORS,
     gate_points,
+    gate_threshold,
     ik_noise_covariance,
     isotropic_gate_variance,
     point_mahalanobis,
@@ -183,6 +184,7 @@ class Track:
         self.hist: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=HISTORY_STEPS)
         self.core = None if bounds is None else fusion_compiled.track_core(model, bounds, self.data, self.bias)
         self.core_out = None if self.core is None else self.core.out_buffer()
+        self.core_gate = None if self.core is None else self.core.gate_buffer()
 
     def ready_mask(self) -> int:
         """Bit i set: sensor i's mismatch is learnt (the sensors :meth:`mismatch` takes)."""
@@ -336,24 +338,30 @@ class HumanTracker:
                 data.z_reuse[sid] = 1
             dg.frames_used += 1
             return
-        # prediction at the capture time (the same Taylor row as the filter)
-        row = taylor_row(tc - data.t)
-        p_c = data.S[:N_DOF] @ row
-        var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
         hm = track.models.get(data.S[N_DOF:, 0])
-        p_sat = p_c.copy()
-        saturate_positions(self.bounds, p_sat)  # FK of an admissible configuration
-        pred = np.asarray(hm.points(p_sat))
-        J = np.asarray(hm.point_jacobians(p_sat))
-        track.J2 = squared_jacobian(J)
         bias = track.bias[sid]
+        gap = tc - track.point_last_ok[sid]
+        gap = np.where((gap > 0.0) & (gap <= prm.temporal_gate_max_gap_s), gap, np.nan)
+        gated_c = self._gate_compiled(track, frame, gap) if track.core is not None else None
+        if gated_c is not None:
+            pred, inside = gated_c
+        else:
+            # prediction at the capture time (the same Taylor row as the filter)
+            row = taylor_row(tc - data.t)
+            p_c = data.S[:N_DOF] @ row
+            var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
+            p_sat = p_c.copy()
+            saturate_positions(self.bounds, p_sat)  # FK of an admissible configuration
+            pred = np.asarray(hm.points(p_sat))
+            J = np.asarray(hm.point_jacobians(p_sat))
+            track.J2 = squared_jacobian(J)
         # points reappearing after an occlusion: re-learn their mismatch, restart the channels that
         # nothing measured meanwhile (their coasted prediction is stale), then gate as usual
         reappear = trusted & (tc - track.point_last_trusted[sid] > prm.occlusion_reset_s)
         track.point_last_trusted[sid, trusted] = tc
         restarted = np.zeros(N_CHANNELS, dtype=bool)  # channels restarted from this frame
         if reappear.any() and track.bias_ready[sid]:
-            if self._reacquire(track, frame, trusted, reappear, pred, bias, restarted):
+            if self._reacquire(track, frame, trusted, reappear, pred, bias, restarted) and gated_c is None:
                 p_c = data.S[:N_DOF] @ row
                 var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
                 p_sat = p_c.copy()
@@ -361,18 +369,22 @@ class HumanTracker:
                 pred = np.asarray(hm.points(p_sat))
                 J = np.asarray(hm.point_jacobians(p_sat))
                 track.J2 = squared_jacobian(J)
-        iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())  # (9,)
-        d2 = point_mahalanobis(frame.points - bias, pred, J, var_c, iso)
-        inside = gate_points(d2, prm.gate_probability)
-        gap = tc - track.point_last_ok[sid]
-        gap = np.where((gap > 0.0) & (gap <= prm.temporal_gate_max_gap_s), gap, np.nan)
-        if np.isfinite(gap).any():
-            v_c = data.S[:N_DOF] @ np.array([0.0, 1.0, row[1], row[2]])  # predicted joint velocity at t_c
-            d2t = temporal_mahalanobis(
-                frame.points, track.prev_points[sid], gap, J @ v_c, J, data.P[:N_DOF, 1, 1],
-                prm.point_noise_m**2, prm.point_acceleration_max_mps2,
-            )
-            inside &= gate_points(d2t, prm.gate_probability)
+            if gated_c is not None:  # the bias (always) and the state (on a restart) may have moved
+                gated_c = self._gate_compiled(track, frame, gap)
+                if gated_c is None:  # pragma: no cover - the reference below raises
+                    raise InputError("outlier gate: singular covariance")
+                pred, inside = gated_c
+        if gated_c is None:
+            iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())  # (9,)
+            d2 = point_mahalanobis(frame.points - bias, pred, J, var_c, iso)
+            inside = gate_points(d2, prm.gate_probability)
+            if np.isfinite(gap).any():
+                v_c = data.S[:N_DOF] @ np.array([0.0, 1.0, row[1], row[2]])  # predicted joint velocity at t_c
+                d2t = temporal_mahalanobis(
+                    frame.points, track.prev_points[sid], gap, J @ v_c, J, data.P[:N_DOF, 1, 1],
+                    prm.point_noise_m**2, prm.point_acceleration_max_mps2,
+                )
+                inside &= gate_points(d2t, prm.gate_probability)
         gated = trusted & ~inside
         n_gated = int(gated.sum())
         if n_gated:
@@ -443,6 +455,22 @@ class HumanTracker:
                 dg.reinitialisations += int(idx.size)
                 # the state of these channels IS this frame: it must not enter them again
                 data.z_valid[sid, idx] = False
+
+    def _gate_compiled(self, track: Track, frame: SkeletonFrame, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The prediction at the frame's capture time and both outlier gates on the compiled
+        kernel (``FusionTrackCore.gate``: the same operations as the reference lines of
+        :meth:`_ingest`): ``(pred (9, 3), inside (9,) bool)``, ``track.J2`` set; None when a gate's
+        covariance is singular (the reference then runs and raises as before)."""
+        data, prm, sid = track.data, self.model.params, frame.sensor_id
+        iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())  # (9,)
+        st = track.core.gate(frame.timestamp - data.t, track.models.d, frame.points, sid, iso, track.prev_points[sid],
+                             gap, prm.point_noise_m**2, prm.point_acceleration_max_mps2,
+                             gate_threshold(prm.gate_probability))
+        if st:
+            return None
+        g = track.core_gate
+        track.J2 = g[27:135].reshape(N_POINTS, N_DOF).copy()
+        return g[:27].reshape(N_POINTS, 3).copy(), g[135:] > 0.5
 
     def _observe(self, track: Track, frame: SkeletonFrame, trusted: np.ndarray, pred: np.ndarray, bias: np.ndarray,
                  z: np.ndarray | None, valid: np.ndarray | None, R: np.ndarray | None) -> None:
