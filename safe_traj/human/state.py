@@ -81,12 +81,10 @@ class HumanEstimate:
         >= 0 in C++ and hands read-only float64 arrays of the right shapes; otherwise the
         validating constructor runs and raises). The arrays are stored as given."""
         self = object.__new__(cls)
-        for name, value in (("t", float(t)), ("human_id", int(human_id)), ("p", p), ("pdot", pdot), ("pddot", pddot),
-                            ("dimensions", dimensions), ("points", points), ("point_velocities", point_velocities),
-                            ("point_accelerations", point_accelerations),
-                            ("position_error_bound", position_error_bound),
-                            ("velocity_error_bound", velocity_error_bound), ("p_cov", p_cov)):
-            object.__setattr__(self, name, value)
+        self.__dict__.update(t=float(t), human_id=int(human_id), p=p, pdot=pdot, pddot=pddot, dimensions=dimensions,
+                             points=points, point_velocities=point_velocities, point_accelerations=point_accelerations,
+                             position_error_bound=position_error_bound, velocity_error_bound=velocity_error_bound,
+                             p_cov=p_cov)
         return self
 
     @classmethod

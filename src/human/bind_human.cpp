@@ -823,7 +823,7 @@ class FusionModelCore {
   FusionConsts c_;
 };
 
-constexpr int kEstOut = 3 * kDof + 3 * 27 + 2 * kNPts + 2 * kDof;  // p v a, pos vel acc, dy dv, hist bp sd
+constexpr int kEstOut = 3 * kDof + 3 * 27 + 2 * kNPts + 2 * kDof + kDof * kDof;  // p v a, pos vel acc, dy dv, hist bp sd, p_cov
 
 class FusionTrackCore {
  public:
@@ -907,6 +907,18 @@ class FusionTrackCore {
     size_t shape[1] = {27 + 108 + kNPts};
     return nb::ndarray<nb::numpy, double>(gate_, 1, shape, self);
   }
+  // bounds.ModelCache.get's test: every estimated length finite and one farther than tol from vec.
+  bool lengths_moved(In vec, double tol) {
+    if (vec.size() != 6) throw std::invalid_argument("lengths_moved: vec (6,)");
+    bool finite = true;
+    double mx = 0.0;
+    for (int l = 0; l < 6; ++l) {
+      const double x = S_.data()[4 * (kDof + l)];
+      finite &= std::isfinite(x);
+      mx = nan_max(mx, std::fabs(x - vec.data()[l]));
+    }
+    return finite && mx > tol;
+  }
   void deterministic_bounds(Out bp, Out bv) {
     if (bp.size() != kFCh || bv.size() != kFCh) throw std::invalid_argument("deterministic_bounds: (18,) each");
     TrackView v = view();
@@ -961,6 +973,7 @@ class FusionTrackCore {
     put(o.dv, kNPts);
     put(o.hist_bp, kDof);
     put(o.hist_sd, kDof);
+    put(o.p_cov, kDof * kDof);
   }
 
   FusionKernel K_;
@@ -1112,6 +1125,7 @@ void bind_human(nb::module_& m) {
       .def("saturate", &FusionTrackCore::saturate)
       .def("estimate", &FusionTrackCore::estimate, nb::arg("t"), nb::arg("dims"), nb::arg("mismatch").none())
       .def("deterministic_bounds", &FusionTrackCore::deterministic_bounds, nb::arg("bp"), nb::arg("bv"))
+      .def("lengths_moved", &FusionTrackCore::lengths_moved, nb::arg("vec"), nb::arg("tol"))
       .def("zonotope_norm_bound", &FusionTrackCore::zonotope_norm_bound, nb::arg("G"))
       .def("saturate_state", &FusionTrackCore::saturate_state, nb::arg("S"))
       .def("out_buffer", [](nb::handle self) { return nb::cast<FusionTrackCore&>(self).out_buffer(self); },

@@ -101,6 +101,7 @@ struct EstimateOut {
   double pos[27], vel[27], acc[27];
   double dy[kNPts], dv[kNPts];
   double hist_bp[kDof], hist_sd[kDof];
+  double p_cov[kDof * kDof];  // diag(P_pp) of the joint channels (HumanEstimate.p_cov)
 };
 
 class FusionKernel {
@@ -250,11 +251,19 @@ class FusionKernel {
     for (int ch = 0; ch < kFCh; ++ch) {
       const double* g0 = d.ZG + (2 * ch) * c_.m;
       const double* g1 = g0 + c_.m;
-      double s0 = 0.0, s1 = 0.0;
-      for (int g = 0; g < nz; ++g) {
-        s0 += std::fabs(g0[g]);
-        s1 += std::fabs(g1[g]);
+      // four partial sums per row (numpy's own sum is pairwise: either order is within rounding)
+      double a0[4] = {0.0, 0.0, 0.0, 0.0}, a1[4] = {0.0, 0.0, 0.0, 0.0};
+      int g = 0;
+      for (; g + 4 <= nz; g += 4)
+        for (int l = 0; l < 4; ++l) {
+          a0[l] += std::fabs(g0[g + l]);
+          a1[l] += std::fabs(g1[g + l]);
+        }
+      for (int l = 0; g < nz; ++g, ++l) {
+        a0[l] += std::fabs(g0[g]);
+        a1[l] += std::fabs(g1[g]);
       }
+      const double s0 = (a0[0] + a0[1]) + (a0[2] + a0[3]), s1 = (a1[0] + a1[1]) + (a1[2] + a1[3]);
       const double a = d.input_scale[ch];
       bp[ch] = (std::fabs(d.Zc[2 * ch]) + s0) + a * T * T / 2.0;
       bv[ch] = (std::fabs(d.Zc[2 * ch + 1]) + s1) + a * T;
@@ -373,6 +382,8 @@ class FusionKernel {
       o.hist_bp[j] = bp[j];
       o.hist_sd[j] = sc * std::sqrt(nan_max(Nf[kFN * j + j], 0.0));
     }
+    for (int k = 0; k < kDof * kDof; ++k) o.p_cov[k] = 0.0;
+    for (int j = 0; j < kDof; ++j) o.p_cov[kDof * j + j] = d.P[16 * j];
     bool finite = true;
     const double* all[] = {o.p, o.v, o.a};
     for (const double* x : all)

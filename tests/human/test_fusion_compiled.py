@@ -72,6 +72,7 @@ def assert_same_estimate(e, o: dict) -> None:
     np.testing.assert_allclose(e.point_accelerations, o["point_accelerations"], err_msg="acc", **TOL_ACC)
     np.testing.assert_allclose(e.position_error(), o["position_error_bound"], err_msg="dy", **TOL)
     np.testing.assert_allclose(e.velocity_error(), o["velocity_error_bound"], err_msg="dv", **TOL)
+    np.testing.assert_allclose(e.p_cov, o["p_cov"], err_msg="p_cov", **TOL)
 
 
 def _spd(rng: np.random.Generator, n: int, scale: float) -> np.ndarray:
@@ -345,3 +346,16 @@ def test_gate_equals_reference(seed):
     np.testing.assert_allclose(g[27:135].reshape(9, 12), squared_jacobian(J), **TOL)
     if not near.any():  # a verdict within rounding of the threshold may flip (never seen)
         assert np.array_equal(g[135:] > 0.5, inside)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(0.0, 0.02), min_size=1, max_size=120), st.floats(-0.5, 2.0))
+def test_nearest_history_entry_is_min(steps, tc):
+    """tracker._nearest (a walk back over the time-ordered history) == min by |t - tc|."""
+    from collections import deque
+
+    from safe_traj.human.fusion.tracker import _nearest
+
+    times = np.cumsum(np.round(np.asarray(steps), 3))  # repeats included (zero steps)
+    hist = deque(((float(t), i) for i, t in enumerate(times)), maxlen=100)
+    assert _nearest(hist, tc) is min(hist, key=lambda h: abs(h[0] - tc))

@@ -44,7 +44,7 @@ OUT_LAYOUT: dict[str, tuple[int, int, tuple[int, ...]]] = {}
 _o = 0
 for _name, _shape in (("p", (12,)), ("pdot", (12,)), ("pddot", (12,)), ("points", (9, 3)), ("point_velocities", (9, 3)),
                       ("point_accelerations", (9, 3)), ("position_error_bound", (9,)), ("velocity_error_bound", (9,)),
-                      ("hist_bp", (12,)), ("hist_sd", (12,))):
+                      ("hist_bp", (12,)), ("hist_sd", (12,)), ("p_cov", (12, 12))):
     _n = int(np.prod(_shape))
     OUT_LAYOUT[_name] = (_o, _o + _n, _shape)
     _o += _n
@@ -129,9 +129,12 @@ def track_core(model: Any, bounds: Any, data: Any, bias: np.ndarray) -> Any:
                       data.input_scale, data.bound_p, data.bound_v, data._sc, bias)
 
 
+_LAYOUT_ITEMS = tuple((k, a, b, shape if len(shape) > 1 else None) for k, (a, b, shape) in OUT_LAYOUT.items())
+
+
 def unpack(buf: np.ndarray) -> dict[str, np.ndarray]:
     """Views of a (read-only) copy of ``out_buffer()`` by :data:`OUT_LAYOUT` name."""
-    return {k: buf[a:b].reshape(shape) for k, (a, b, shape) in OUT_LAYOUT.items()}
+    return {k: (buf[a:b] if shape is None else buf[a:b].reshape(shape)) for k, a, b, shape in _LAYOUT_ITEMS}
 
 
 def tick_counters(data: Any, used: int, t_update: float) -> None:

@@ -59,7 +59,20 @@ IK_ERRORS: tuple[type[Exception], ...] = (InputError, ConfigurationError)
 def run_ik(model: HumanModel, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form IK of the human model (:func:`safe_traj.human.model.inverse_kinematics`):
     ``(p (12,), lengths (6,))``.  Raises one of :data:`IK_ERRORS` on a skeleton it cannot invert.
-    ``model`` is not read: the IK fits the segment lengths from the points themselves."""
+    ``model`` is not read: the IK fits the segment lengths from the points themselves.
+
+    On the compiled kinematics the kernel's output is returned directly when the lengths pass
+    ``HumanDimensions``' own test (finite, > 0, <= 3 m): the same values the reference path
+    gives, without building the dimensions object; anything else takes the reference path, which
+    raises its error."""
+    from safe_traj.human import kinematics_compiled as kc
+
+    if kc.AVAILABLE and kc.use_compiled(None):
+        out = kc.inverse_kinematics(points, ALPHA1_CHART_LO)
+        if out is not None:
+            q, d = out
+            if bool(np.all((d > 0.0) & (d <= 3.0))):  # NaN fails both comparisons
+                return q, d
     p, dims = inverse_kinematics(points)
     return np.asarray(p, dtype=float), np.asarray(dims.as_vector(), dtype=float)
 

@@ -159,6 +159,23 @@ HISTORY_STEPS = 100
 MAX_OBSERVATIONS = 256
 
 
+def _nearest(hist: deque, tc: float) -> tuple:
+    """``min(hist, key=lambda h: abs(h[0] - tc))`` for entries in non-decreasing time order (the
+    tracker appends one per step, and step times never go backwards): |t - tc| is then
+    non-increasing up to the nearest entry and non-decreasing after it, so a walk back from the
+    newest entry stops at the first larger distance; ``<=`` keeps the earliest of equal ones, as
+    ``min`` does."""
+    best = None
+    bd = math.inf
+    for h in reversed(hist):
+        d = abs(h[0] - tc)
+        if d <= bd:
+            best, bd = h, d
+        else:
+            break
+    return best
+
+
 class Track:
     """One tracked person: filter data, model cache, per-sensor bookkeeping."""
 
@@ -484,7 +501,7 @@ class HumanTracker:
         zj = np.full(N_DOF, np.nan)
         sdm = np.full(N_DOF, np.nan)
         if track.hist:
-            te, q_e, bp_e, sd_e = min(track.hist, key=lambda h: abs(h[0] - tc))
+            te, q_e, bp_e, sd_e = _nearest(track.hist, tc)
             if z is None or R is None or valid is None:
                 raw = np.where(trusted[:, None], frame.points, pred + bias)
                 try:
@@ -634,14 +651,13 @@ class HumanTracker:
 
     def _output_compiled(self, tr: Track, t: float) -> HumanEstimate:
         """The output part of :meth:`_step_compiled` (the estimate and the history entry)."""
-        data = tr.data
-        hm = tr.models.get(data.S[N_DOF:, 0])
-        status = tr.core.output(t, tr.models.d, tr.ready_mask())
+        data, mc = tr.data, tr.models
+        hm = mc.get(data.S[N_DOF:, 0]) if tr.core.lengths_moved(mc.vector, mc.tol) else mc.model  # ModelCache.get's test
+        status = tr.core.output(t, mc.d, tr.ready_mask())
         buf = tr.core_out.copy()
         buf.setflags(write=False)
         o = fusion_compiled.unpack(buf)
-        p_cov = np.diag(data.P[:N_DOF, 0, 0])
-        p_cov.setflags(write=False)
+        p_cov = o["p_cov"]
         if status == 0:
             est = HumanEstimate._from_checked(t, tr.human_id, o["p"], o["pdot"], o["pddot"], hm.dimensions, o["points"],
                                               o["point_velocities"], o["point_accelerations"],
