@@ -853,6 +853,25 @@ class FusionTrackCore {
     const long nsat = do_saturate ? K_.saturate(v) : 0;
     return nb::make_tuple(used, nsat, tu);
   }
+  // advance() and output() in one call when the estimated lengths are within tol of vec (the
+  // ModelCache's vector, dims its model's dimensions): (used, n_saturated, update time, status),
+  // status 0 / 1 as output(), 3 when the lengths moved (no output: the caller rebuilds its model
+  // and calls output()).
+  nb::tuple tick(double t, bool do_saturate, In vec, double tol, In dims, long ready_mask) {
+    if (vec.size() != 6 || dims.size() != 6) throw std::invalid_argument("FusionTrackCore.tick: vec, dims (6,)");
+    TrackView v = view();
+    if (t > v.sc[kScT]) K_.predict(v, t);
+    const double tu = t > v.sc[kScT] ? t : v.sc[kScT];
+    const long used = K_.update(v, tu);
+    const long nsat = do_saturate ? K_.saturate(v) : 0;
+    if (lengths_moved(vec, tol)) return nb::make_tuple(used, nsat, tu, 3);
+    double mis[kNPts];
+    mismatch(ready_mask, mis);
+    EstimateOut o;
+    const int st = K_.estimate(v, t, dims.data(), mis, o);
+    pack(o);
+    return nb::make_tuple(used, nsat, tu, st);
+  }
   // The output of the tick into out_buffer() (bounds.make_estimate with the mismatch of the
   // sensors in ready_mask, Track.mismatch). Returns 0, or 1 when a value is not finite.
   int output(double t, In dims, long ready_mask) {
@@ -1118,6 +1137,9 @@ void bind_human(nb::module_& m) {
            nb::arg("scalars"), nb::arg("bias"))
       .def("advance", &FusionTrackCore::advance, nb::arg("t"), nb::arg("do_saturate"),
            "predict + update + saturate of one tick: (used, n_saturated, update time)")
+      .def("tick", &FusionTrackCore::tick, nb::arg("t"), nb::arg("do_saturate"), nb::arg("vec"), nb::arg("tol"),
+           nb::arg("dims"), nb::arg("ready_mask"),
+           "advance + output when the lengths stayed within tol of vec: (used, n_saturated, update time, status)")
       .def("output", &FusionTrackCore::output, nb::arg("t"), nb::arg("dims"), nb::arg("ready_mask"),
            "the tick's estimate into out_buffer(): 0, or 1 when not finite")
       .def("predict", &FusionTrackCore::predict, nb::arg("t"))

@@ -228,11 +228,15 @@ def test_tick_equals_reference_on_fusion_run(motion_name):
         if tr is None or not est:
             continue
         core = fc.track_core(fm, ref.bounds, before, bias)
-        used, nsat, tu = core.advance(t, True)
+        if k % 2:  # the tracker's one-call tick (the reference's model cache after its step: same lengths)
+            used, nsat, tu, status = core.tick(t, True, tr.models.vector, tr.models.tol, tr.models.d, mask)
+            assert status == 0
+        else:
+            used, nsat, tu = core.advance(t, True)
+            assert core.output(t, tr.models.d, mask) == 0
         fc.tick_counters(before, used, tu)
         # the values are compared below; the count may differ by the entries within an ulp of a limit
         assert abs(nsat - (ref.diagnostics.saturated_values - sat_before)) <= 2
-        assert core.output(t, tr.models.d, mask) == 0
         assert_same_data(tr.data, before)
         assert_same_estimate(est[0], fc.unpack(core.out_buffer().copy()))
         q, bp, sd = tr.hist[-1][1:]

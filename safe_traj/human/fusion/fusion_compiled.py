@@ -129,6 +129,18 @@ def track_core(model: Any, bounds: Any, data: Any, bias: np.ndarray) -> Any:
                       data.input_scale, data.bound_p, data.bound_v, data._sc, bias)
 
 
+def views(buf: np.ndarray) -> tuple[np.ndarray, ...]:
+    """:func:`unpack` as a tuple in :data:`OUT_LAYOUT` order (p, pdot, pddot, points,
+    point_velocities, point_accelerations, position_error_bound, velocity_error_bound, hist_bp,
+    hist_sd, p_cov), the hot path's cheaper form."""
+    return (buf[0:12], buf[12:24], buf[24:36], buf[36:63].reshape(9, 3), buf[63:90].reshape(9, 3),
+            buf[90:117].reshape(9, 3), buf[117:126], buf[126:135], buf[135:147], buf[147:159],
+            buf[159:303].reshape(12, 12))
+
+
+assert [v[:2] for v in OUT_LAYOUT.values()] == [(0, 12), (12, 24), (24, 36), (36, 63), (63, 90), (90, 117), (117, 126),
+                                                (126, 135), (135, 147), (147, 159), (159, 303)]
+
 _LAYOUT_ITEMS = tuple((k, a, b, shape if len(shape) > 1 else None) for k, (a, b, shape) in OUT_LAYOUT.items())
 
 
@@ -146,4 +158,4 @@ def tick_counters(data: Any, used: int, t_update: float) -> None:
 
 
 __all__ = ["AVAILABLE", "BACKENDS", "OUT_LAYOUT", "model_core", "resolve_backend", "supports", "track_core",
-           "tick_counters", "unpack"]
+           "tick_counters", "unpack", "views"]

@@ -47,6 +47,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.human import kinematics_compiled as _kc
 from safe_traj.human.model import ALPHA1_CHART_LO, N_DOF, N_POINTS, HumanModel, inverse_kinematics
 
 #: what :func:`run_ik` raises on a skeleton it cannot invert: InputError for degenerate points
@@ -65,13 +66,11 @@ def run_ik(model: HumanModel, points: np.ndarray) -> tuple[np.ndarray, np.ndarra
     ``HumanDimensions``' own test (finite, > 0, <= 3 m): the same values the reference path
     gives, without building the dimensions object; anything else takes the reference path, which
     raises its error."""
-    from safe_traj.human import kinematics_compiled as kc
-
-    if kc.AVAILABLE and kc.use_compiled(None):
-        out = kc.inverse_kinematics(points, ALPHA1_CHART_LO)
+    if _kc.AVAILABLE and (_kc._DEFAULT[0] is None or _kc.use_compiled(None)):  # use_compiled(None), cheaply
+        out = _kc.inverse_kinematics(points, ALPHA1_CHART_LO)
         if out is not None:
             q, d = out
-            if bool(np.all((d > 0.0) & (d <= 3.0))):  # NaN fails both comparisons
+            if d.min() > 0.0 and d.max() <= 3.0:  # HumanDimensions' test (NaN fails it)
                 return q, d
     p, dims = inverse_kinematics(points)
     return np.asarray(p, dtype=float), np.asarray(dims.as_vector(), dtype=float)

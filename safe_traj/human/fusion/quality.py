@@ -16,7 +16,19 @@ def bound_ratios(estimate: HumanEstimate, true_points: np.ndarray,
                  true_velocities: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(9,) |point error| / position bound and (9,) |velocity error| / velocity bound (NaN where
     no true velocity is given). A zero bound with a non-zero error gives inf."""
-    ep = np.linalg.norm(np.asarray(estimate.points) - np.asarray(true_points, dtype=float), axis=1)
+    d = np.asarray(estimate.points) - np.asarray(true_points, dtype=float)
+    ep = np.sqrt((d * d).sum(axis=1))  # np.linalg.norm(d, axis=1), the same operations
+    bp, bv = estimate.position_error_bound, estimate.velocity_error_bound
+    if isinstance(bp, np.ndarray) and isinstance(bv, np.ndarray) and bp.min() > 0.0 and bv.min() > 0.0:
+        # the common case, without the error-state context: x / b is 0 where x is 0 (finite x)
+        rp = ep / bp
+        if true_velocities is None:
+            rv = np.full(len(ep), np.nan)
+        else:
+            dv = np.asarray(estimate.point_velocities) - np.asarray(true_velocities, dtype=float)
+            rv = np.sqrt((dv * dv).sum(axis=1)) / bv
+        if np.isfinite(rp).all() and (true_velocities is None or np.isfinite(rv).all()):
+            return rp, rv
     with np.errstate(divide="ignore", invalid="ignore"):
         rp = np.where(ep > 0, ep / estimate.position_error(), 0.0)
         if true_velocities is None:
@@ -44,7 +56,11 @@ class BoundRatioLog:
         self.inside_p += int(np.count_nonzero(rp <= 1.0))
         self.n_p += int(rp.size)
         ok = np.isfinite(rv)
-        if ok.any():
+        if ok.all():  # the common case: every point has a true velocity (same sums as below)
+            self.max_v = np.fmax(self.max_v, rv)
+            self.inside_v += int(np.count_nonzero(rv <= 1.0))
+            self.n_v += int(rv.size)
+        elif ok.any():
             self.max_v = np.fmax(self.max_v, np.where(ok, rv, 0.0))
             self.inside_v += int(np.count_nonzero(rv[ok] <= 1.0))
             self.n_v += int(ok.sum())

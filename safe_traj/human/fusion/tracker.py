@@ -202,6 +202,7 @@ class Track:
         self.core = None if bounds is None else fusion_compiled.track_core(model, bounds, self.data, self.bias)
         self.core_out = None if self.core is None else self.core.out_buffer()
         self.core_gate = None if self.core is None else self.core.gate_buffer()
+        self.mask = 0  # :meth:`ready_mask`, kept up to date by HumanTracker._init_bias
 
     def ready_mask(self) -> int:
         """Bit i set: sensor i's mismatch is learnt (the sensors :meth:`mismatch` takes)."""
@@ -576,6 +577,7 @@ class HumanTracker:
         if np.all(np.isfinite(r)):
             track.bias[frame.sensor_id] = r
             track.bias_ready[frame.sensor_id] = True
+            track.mask = track.ready_mask()
 
     def _ik_noise(self, points: np.ndarray) -> np.ndarray | None:
         """(18, 18) noise covariance of the IK of ``points`` (:func:`~.gating.ik_noise_covariance`
@@ -643,30 +645,38 @@ class HumanTracker:
 
     def _step_compiled(self, tr: Track, t: float) -> HumanEstimate:
         """The body of :meth:`step` for one track on the compiled tick: the same predict, update,
-        saturation, output and history entry as the reference body (:mod:`.fusion_compiled`)."""
-        used, nsat, tu = tr.core.advance(t, self.model.params.saturate)
-        fusion_compiled.tick_counters(tr.data, used, tu)
+        saturation, output and history entry as the reference body (:mod:`.fusion_compiled`), in
+        one call while the estimated lengths keep the track's human model (``ModelCache``)."""
+        data, mc = tr.data, tr.models
+        used, nsat, tu, status = tr.core.tick(t, self.model.params.saturate, mc.vector, mc.tol, mc.d, tr.mask)
+        if used:  # kalman.update's counters
+            data.n_measurement_updates += 1
+            data.last_update_t = tu
+        data.n_ticks += 1
         self.diagnostics.saturated_values += nsat
-        return self._output_compiled(tr, t)
+        if status == 3:  # the lengths moved: a new human model first (ModelCache.get)
+            hm = mc.get(data.S[N_DOF:, 0])
+            status = tr.core.output(t, mc.d, tr.mask)
+        else:
+            hm = mc.model
+        return self._estimate_from_buffer(tr, t, hm, status)
 
     def _output_compiled(self, tr: Track, t: float) -> HumanEstimate:
-        """The output part of :meth:`_step_compiled` (the estimate and the history entry)."""
-        data, mc = tr.data, tr.models
-        hm = mc.get(data.S[N_DOF:, 0]) if tr.core.lengths_moved(mc.vector, mc.tol) else mc.model  # ModelCache.get's test
-        status = tr.core.output(t, mc.d, tr.ready_mask())
+        """The output part of :meth:`_step_compiled` alone (the estimate and the history entry)."""
+        mc = tr.models
+        hm = mc.get(tr.data.S[N_DOF:, 0]) if tr.core.lengths_moved(mc.vector, mc.tol) else mc.model  # ModelCache.get's test
+        return self._estimate_from_buffer(tr, t, hm, tr.core.output(t, mc.d, tr.mask))
+
+    @staticmethod
+    def _estimate_from_buffer(tr: Track, t: float, hm: HumanModel, status: int) -> HumanEstimate:
         buf = tr.core_out.copy()
         buf.setflags(write=False)
-        o = fusion_compiled.unpack(buf)
-        p_cov = o["p_cov"]
+        p, v, a, pos, vel, acc, dy, dv, hbp, hsd, p_cov = fusion_compiled.views(buf)
         if status == 0:
-            est = HumanEstimate._from_checked(t, tr.human_id, o["p"], o["pdot"], o["pddot"], hm.dimensions, o["points"],
-                                              o["point_velocities"], o["point_accelerations"],
-                                              o["position_error_bound"], o["velocity_error_bound"], p_cov)
+            est = HumanEstimate._from_checked(t, tr.human_id, p, v, a, hm.dimensions, pos, vel, acc, dy, dv, p_cov)
         else:  # a non-finite value: the validating constructor raises the reference's InputError
-            est = HumanEstimate(t, tr.human_id, o["p"], o["pdot"], o["pddot"], hm.dimensions, o["points"],
-                                o["point_velocities"], o["point_accelerations"], o["position_error_bound"],
-                                o["velocity_error_bound"], p_cov)
-        tr.hist.append((t, o["p"], o["hist_bp"], o["hist_sd"]))
+            est = HumanEstimate(t, tr.human_id, p, v, a, hm.dimensions, pos, vel, acc, dy, dv, p_cov)
+        tr.hist.append((t, p, hbp, hsd))
         return est
 
     def _saturate(self, data: TrackData) -> int:
