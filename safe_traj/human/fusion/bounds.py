@@ -30,6 +30,10 @@ errors reach 2.8x their per-channel bound (k sigma_z plus the motion part), anti
 with the correlations the wrist's bounds on the paper rig drop from 0.184 m / 0.763 m/s to
 0.162 m / 0.651 m/s and stay honest.
 
+Compiled twin: :mod:`safe_traj.human.fusion.fusion_compiled` (``src/human/fusion.hpp``) computes
+:func:`make_estimate` with :func:`sound_error_bounds`, :func:`zonotope_norm_bound` and
+:func:`smooth_bounds` in C++, the same operations; these functions stay the reference.
+
 The statistical bound of the ``"taylor"`` model (the paper's filter):
 
     delta_y_j  = k * sqrt(c * (tr(J_j P_pp J_j^T) + sum var(pi))) + e_model_j + mismatch_j

@@ -6,8 +6,9 @@ Drop-in twins of :func:`safe_traj.human.fusion.kalman.predict` and
 same block-diagonal scalar updates with the stale-measurement row, saw-tooth R_k, wrapped angle
 innovations and eq. (58). The numpy functions stay the reference oracle
 (tests/human/test_compiled_kalman.py: states and covariances within 1e-12 over long random
-sequences). Not wired into the tracker here (that module has its own owner): a caller switches by
-importing these two functions instead.
+sequences). They cover the filter's state and covariance only, not the "limits" error bound
+(``Pn``, ``Nf``, zonotope): the tracker's compiled backend is the whole tick of
+:mod:`safe_traj.human.fusion.fusion_compiled`, which includes it.
 """
 
 from __future__ import annotations

@@ -17,6 +17,13 @@ untrusted points replaced by the prediction, and stores it in the track's slot f
 a-priori step, the update with all held frames (:mod:`.kalman`), the saturation fed back into
 the filter (:mod:`.saturation`) and builds the output with error bounds (:mod:`.bounds`).
 
+Backends (``HumanTracker(backend=...)``): ``"compiled"`` (default when ``safe_traj._core`` is built
+and the process model is ``"limits"``) runs each track's tick -- predict, update, error bound,
+saturation, output with its bounds -- in one call of :mod:`.fusion_compiled` and the frames'
+outlier gates in C++ (``FusionTrackCore.gate``); ``"reference"`` runs the numpy modules, the
+oracle the compiled code is tested against (tests/human/test_fusion_compiled.py). Both share one
+state layout (:class:`~.kalman.TrackData`, in place).
+
 Several people: one filter per tracked person. **Association is by nearest track**: a frame goes
 to the track whose predicted skeleton (at the frame's capture time) is nearest in mean distance
 over the frame's trusted points, if that distance is below ``association_radius_m``; otherwise a
