@@ -481,7 +481,9 @@ class FusionModel:
 class TrackData:
     """Mutable per-track data: state, covariance, held sensor frames, counters, scratch buffers.
 
-    Allocated once per track; the hot path (:func:`predict`, :func:`update`) works in place.
+    Allocated once per track; the hot path (:func:`predict`, :func:`update`) works in place. The
+    arrays are only ever modified in place, never rebound: the compiled tick
+    (:mod:`safe_traj.human.fusion.fusion_compiled`) holds references to them.
     Sensor slot i holds the latest accepted frame of sensor i converted to joint space:
     ``z[i]`` (18,) = [p (12), lengths (6)], ``z_valid[i]`` (18,) bool, ``z_t[i]`` capture time,
     ``z_reuse[i]`` how many ticks it has been used.
