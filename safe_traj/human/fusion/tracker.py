@@ -101,7 +101,7 @@ from safe_traj.human.fusion.kalman import (
 )
 from safe_traj.human.fusion.measurement import SkeletonFrame
 from safe_traj.human.fusion.saturation import SaturationBounds, saturate, saturate_positions
-from safe_traj.human.fusion.validity import channel_validity, trusted_points
+from safe_traj.human.fusion.validity import channel_score_ok, channel_validity, restrict_to_trusted, trusted_points
 from safe_traj.human.fusion.kalman import make_dimensions
 from safe_traj.human.model import N_POINTS, HumanModel
 from safe_traj.human.state import HumanEstimate
@@ -328,7 +328,8 @@ class HumanTracker:
         prm = model.params
         sid, tc = frame.sensor_id, frame.timestamp
         last = track.last_raw[sid]
-        if last is not None and np.array_equal(last[0], frame.points) and np.array_equal(last[1], frame.confidences):
+        # np.array_equal on two finite arrays of the frame's fixed shapes (SkeletonFrame zeroes non-finite points)
+        if last is not None and bool((last[0] == frame.points).all()) and bool((last[1] == frame.confidences).all()):
             dg.frozen_frames += 1
             return
         track.last_raw[sid] = (frame.points, frame.confidences)
@@ -363,7 +364,8 @@ class HumanTracker:
                 data.z_reuse[sid] = 1
             dg.frames_used += 1
             return
-        hm = track.models.get(data.S[N_DOF:, 0])
+        mc = track.models
+        hm = mc.model if track.core is not None and not track.core.lengths_moved(mc.vector, mc.tol) else mc.get(data.S[N_DOF:, 0])
         bias = track.bias[sid]
         gap = tc - track.point_last_ok[sid]
         gap = np.where((gap > 0.0) & (gap <= prm.temporal_gate_max_gap_s), gap, np.nan)
@@ -422,7 +424,8 @@ class HumanTracker:
             bias[ok_pts] += alpha * (frame.points[ok_pts] - pred[ok_pts] - bias[ok_pts])
         # untrusted points replaced by the prediction so the IK stays finite; their channels are invalid anyway
         pts = np.where(ok_pts[:, None], frame.points, pred + bias)
-        valid = channel_validity(frame.confidences, model.dependency, model.params.validity, ok_pts)
+        score_ok, dep_eff = channel_score_ok(frame.confidences, model.dependency, model.params.validity)
+        valid = restrict_to_trusted(score_ok, dep_eff, ok_pts)  # channel_validity(..., ok_pts)
         valid &= ~restarted  # their state is this frame already (its noise enters once)
         z = np.zeros(N_CHANNELS)
         R = None
@@ -451,7 +454,7 @@ class HumanTracker:
         track.point_last_ok[sid, ok_pts] = tc
         track.prev_points[sid, ok_pts] = frame.points[ok_pts]
         locked_pts = gated & (tc - track.point_last_ok[sid] > prm.reacquire_after_s)
-        confident = channel_validity(frame.confidences, model.dependency, model.params.validity, trusted)
+        confident = restrict_to_trusted(score_ok, dep_eff, trusted)  # channel_validity(..., trusted)
         locked = confident & ~valid & (tc - track.last_accept > prm.reacquire_after_s)
         if locked_pts.any():
             locked |= confident & model.dependency[:, locked_pts].any(axis=1)
@@ -504,10 +507,7 @@ class HumanTracker:
         ``z``/``valid``/``R``: the frame's IK as stored when no point was gated (re-used), else None
         (the IK of the trusted points is computed here, untrusted ones from the prediction)."""
         model, tc = self.model, frame.timestamp
-        res = np.full(N_DOF, np.nan)
-        sd = np.full(N_DOF, np.nan)
-        zj = np.full(N_DOF, np.nan)
-        sdm = np.full(N_DOF, np.nan)
+        res, sd, zj, sdm = np.full((4, N_DOF), np.nan)  # four rows, made read-only below
         if track.hist:
             te, q_e, bp_e, sd_e = _nearest(track.hist, tc)
             if z is None or R is None or valid is None:
@@ -529,9 +529,9 @@ class HumanTracker:
                 sd[ok] = (sr + sd_e)[ok]
                 zj[ok] = z[:N_DOF][ok]
                 sdm[ok] = sr[ok]
-        pts_ro = np.array(frame.points, dtype=np.float64)
+        pts_ro = frame.points  # already a read-only float64 copy (SkeletonFrame)
         tr_ro = np.array(trusted, dtype=bool)
-        for a in (pts_ro, tr_ro, res, sd, zj, sdm):
+        for a in (tr_ro, res, sd, zj, sdm):
             a.setflags(write=False)
         self._obs.append(FrameObservation(track.human_id, frame.sensor_id, float(tc), pts_ro, tr_ro, res, sd, zj, sdm))
 

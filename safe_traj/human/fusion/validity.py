@@ -90,22 +90,32 @@ def channel_validity(
     for all channels at once (``"sensor"``).
     """
     c = np.asarray(confidences, dtype=float)
-    dep = np.asarray(dependency, dtype=bool)
     if trusted is None:
         trusted = trusted_points(c, params)
-    if params.granularity == "sensor":
-        dep_eff = np.ones_like(dep)
-    else:
-        dep_eff = dep
+    ok, dep_eff = channel_score_ok(c, dependency, params)
+    return restrict_to_trusted(ok, dep_eff, trusted)
+
+
+def channel_score_ok(confidences: np.ndarray, dependency: np.ndarray, params: ValidityParams
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The confidence part of :func:`channel_validity`: (C,) bool, the rule's value is above the
+    threshold, and the (C, 9) effective dependency (all points for ``"sensor"``). Shared by the
+    calls of one frame with different trusted sets."""
+    c = np.asarray(confidences, dtype=float)
+    dep = np.asarray(dependency, dtype=bool)
+    dep_eff = np.ones_like(dep) if params.granularity == "sensor" else dep
     if params.rule == "product":
         score = np.where(dep_eff, c[None, :], 1.0).prod(axis=1)
     else:
         n = np.maximum(dep_eff.sum(axis=1), 1)
         score = np.where(dep_eff, c[None, :], 0.0).sum(axis=1) / n
-    ok = score > params.threshold
-    # a channel must not read any untrusted point (low confidence or gated outlier)
-    ok &= ~np.any(dep_eff & ~np.asarray(trusted, dtype=bool)[None, :], axis=1)
-    return ok
+    return score > params.threshold, dep_eff
+
+
+def restrict_to_trusted(ok: np.ndarray, dep_eff: np.ndarray, trusted: np.ndarray) -> np.ndarray:
+    """``ok`` without the channels that read an untrusted point (low confidence or gated outlier);
+    a new array."""
+    return ok & ~np.any(dep_eff & ~np.asarray(trusted, dtype=bool)[None, :], axis=1)
 
 
 def zero_invalid_innovations(innovation: np.ndarray, valid: np.ndarray) -> np.ndarray:
