@@ -250,10 +250,32 @@ def test_tick_equals_reference_on_fusion_run(motion_name):
     assert merged  # the ring of 512 generators was merged at least once
 
 
-def test_whole_runs_agree():
-    """The product path on both backends over the same frames: the estimates agree to far below a
-    micrometre (rounding differences may flip a threshold now and then, so not to 1e-12)."""
+def _occlude(frames, seconds=(0.6, 1.3)):
+    """The left elbow and wrist untrusted in every frame within ``seconds`` (an occlusion, then the
+    re-acquisition after occlusion_reset_s)."""
+    from safe_traj.human.fusion.measurement import SkeletonFrame
+
+    out = []
+    for frs in frames:
+        row = []
+        for fr in frs:
+            if seconds[0] <= fr.timestamp <= seconds[1]:
+                c = np.array(fr.confidences)
+                c[[7, 8]] = 0.0
+                fr = SkeletonFrame(fr.sensor_id, fr.timestamp, fr.points, c)
+            row.append(fr)
+        out.append(row)
+    return out
+
+
+@pytest.mark.parametrize("occluded", [False, True])
+def test_whole_runs_agree(occluded):
+    """The product path on both backends over the same frames (with an occlusion and its
+    re-acquisition, or without): the estimates agree to far below a micrometre (rounding
+    differences may flip a threshold now and then, so not to 1e-12), the diagnostics are equal."""
     frames = _run_frames("reach_and_turn", 2.0, seed=3)
+    if occluded:
+        frames = _occlude(frames)
     fm = FusionModel(HumanModel(), HumanLimits.ragaglia2018(), FusionParams(dt=0.004), n_sensors=2)
     a, b = HumanTracker(fm, backend="compiled"), HumanTracker(fm, backend="reference")
     worst = 0.0
@@ -269,6 +291,8 @@ def test_whole_runs_agree():
             assert not x.points.flags.writeable and not x.position_error_bound.flags.writeable
     assert worst < 1e-6
     assert a.diagnostics == b.diagnostics
+    if occluded:
+        assert a.diagnostics.reinitialisations > 0  # the re-acquisition path ran
 
 
 def test_comparison_detects_dropped_lag_bias(monkeypatch):
