@@ -30,6 +30,10 @@ errors reach 2.8x their per-channel bound (k sigma_z plus the motion part), anti
 with the correlations the wrist's bounds on the paper rig drop from 0.184 m / 0.763 m/s to
 0.162 m / 0.651 m/s and stay honest.
 
+Compiled twin: :mod:`safe_traj.human.fusion.fusion_compiled` (``src/human/fusion.hpp``) computes
+:func:`make_estimate` with :func:`sound_error_bounds`, :func:`zonotope_norm_bound` and
+:func:`smooth_bounds` in C++, the same operations; these functions stay the reference.
+
 The statistical bound of the ``"taylor"`` model (the paper's filter):
 
     delta_y_j  = k * sqrt(c * (tr(J_j P_pp J_j^T) + sum var(pi))) + e_model_j + mismatch_j
@@ -304,6 +308,8 @@ class ModelCache:
         self.tol = tol_m
         self.vector = np.asarray(base.dimensions.as_vector(), dtype=float)
         self.model = base
+        #: (6,) the current model's dimensions (h, l_t, l_h, w, l_u, l_f), for the compiled tick
+        self.d = np.ascontiguousarray(base.dimensions.as_vector(), dtype=float)
 
     def get(self, lengths: np.ndarray) -> HumanModel:
         lengths = np.asarray(lengths, dtype=float)
@@ -311,6 +317,7 @@ class ModelCache:
             try:
                 self.model = HumanModel(make_dimensions(lengths))
                 self.vector = lengths.copy()
+                self.d = np.ascontiguousarray(self.model.dimensions.as_vector(), dtype=float)
             except (ConfigurationError, InputError):  # HumanDimensions rejects the lengths (<= 0, > 3 m):
                 # keep the last good model (conservative: no crash)
                 pass

@@ -47,6 +47,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.human import kinematics_compiled as _kc
 from safe_traj.human.model import ALPHA1_CHART_LO, N_DOF, N_POINTS, HumanModel, inverse_kinematics
 
 #: what :func:`run_ik` raises on a skeleton it cannot invert: InputError for degenerate points
@@ -59,7 +60,18 @@ IK_ERRORS: tuple[type[Exception], ...] = (InputError, ConfigurationError)
 def run_ik(model: HumanModel, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form IK of the human model (:func:`safe_traj.human.model.inverse_kinematics`):
     ``(p (12,), lengths (6,))``.  Raises one of :data:`IK_ERRORS` on a skeleton it cannot invert.
-    ``model`` is not read: the IK fits the segment lengths from the points themselves."""
+    ``model`` is not read: the IK fits the segment lengths from the points themselves.
+
+    On the compiled kinematics the kernel's output is returned directly when the lengths pass
+    ``HumanDimensions``' own test (finite, > 0, <= 3 m): the same values the reference path
+    gives, without building the dimensions object; anything else takes the reference path, which
+    raises its error."""
+    if _kc.AVAILABLE and (_kc._DEFAULT[0] is None or _kc.use_compiled(None)):  # use_compiled(None), cheaply
+        out = _kc.inverse_kinematics(points, ALPHA1_CHART_LO)
+        if out is not None:
+            q, d = out
+            if d.min() > 0.0 and d.max() <= 3.0:  # HumanDimensions' test (NaN fails it)
+                return q, d
     p, dims = inverse_kinematics(points)
     return np.asarray(p, dtype=float), np.asarray(dims.as_vector(), dtype=float)
 

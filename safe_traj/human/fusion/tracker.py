@@ -17,6 +17,13 @@ untrusted points replaced by the prediction, and stores it in the track's slot f
 a-priori step, the update with all held frames (:mod:`.kalman`), the saturation fed back into
 the filter (:mod:`.saturation`) and builds the output with error bounds (:mod:`.bounds`).
 
+Backends (``HumanTracker(backend=...)``): ``"compiled"`` (default when ``safe_traj._core`` is built
+and the process model is ``"limits"``) runs each track's tick -- predict, update, error bound,
+saturation, output with its bounds -- in one call of :mod:`.fusion_compiled` and the frames'
+outlier gates in C++ (``FusionTrackCore.gate``); ``"reference"`` runs the numpy modules, the
+oracle the compiled code is tested against (tests/human/test_fusion_compiled.py). Both share one
+state layout (:class:`~.kalman.TrackData`, in place).
+
 Several people: one filter per tracked person. **Association is by nearest track**: a frame goes
 to the track whose predicted skeleton (at the frame's capture time) is nearest in mean distance
 over the frame's trusted points, if that distance is below ``association_radius_m``; otherwise a
@@ -65,10 +72,12 @@ from typing import NamedTuple
 import numpy as np
 
 from safe_traj.errors import ConfigurationError, InputError
+from safe_traj.human.fusion import fusion_compiled
 from safe_traj.human.fusion.bounds import ModelCache, make_estimate, squared_jacobian
 from safe_traj.human.fusion.gating import (
     IK_ERRORS,
     gate_points,
+    gate_threshold,
     ik_noise_covariance,
     isotropic_gate_variance,
     point_mahalanobis,
@@ -92,7 +101,7 @@ from safe_traj.human.fusion.kalman import (
 )
 from safe_traj.human.fusion.measurement import SkeletonFrame
 from safe_traj.human.fusion.saturation import SaturationBounds, saturate, saturate_positions
-from safe_traj.human.fusion.validity import channel_validity, trusted_points
+from safe_traj.human.fusion.validity import channel_score_ok, channel_validity, restrict_to_trusted, trusted_points
 from safe_traj.human.fusion.kalman import make_dimensions
 from safe_traj.human.model import N_POINTS, HumanModel
 from safe_traj.human.state import HumanEstimate
@@ -157,10 +166,29 @@ HISTORY_STEPS = 100
 MAX_OBSERVATIONS = 256
 
 
+def _nearest(hist: deque, tc: float) -> tuple:
+    """``min(hist, key=lambda h: abs(h[0] - tc))`` for entries in non-decreasing time order (the
+    tracker appends one per step, and step times never go backwards): |t - tc| is then
+    non-increasing up to the nearest entry and non-decreasing after it, so a walk back from the
+    newest entry stops at the first larger distance; ``<=`` keeps the earliest of equal ones, as
+    ``min`` does."""
+    best = None
+    bd = math.inf
+    for h in reversed(hist):
+        d = abs(h[0] - tc)
+        if d <= bd:
+            best, bd = h, d
+        else:
+            break
+    return best
+
+
 class Track:
     """One tracked person: filter data, model cache, per-sensor bookkeeping."""
 
-    def __init__(self, model: FusionModel, human_id: int) -> None:
+    def __init__(self, model: FusionModel, human_id: int, bounds: SaturationBounds | None = None) -> None:
+        """``bounds``: with the saturation bounds given, the track gets the compiled tick
+        (:mod:`.fusion_compiled`) bound to its arrays (``core``; None on the reference backend)."""
         self.human_id = human_id
         self.data = TrackData(model)
         self.models = ModelCache(model.human_model)
@@ -178,6 +206,18 @@ class Track:
         self.prev_points = np.zeros((model.n_sensors, N_POINTS, 3))  # last accepted measurement per point
         #: recent (t, joint state (12,), deterministic bound (12,), noise std (12,)) per step (FrameObservation)
         self.hist: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=HISTORY_STEPS)
+        self.core = None if bounds is None else fusion_compiled.track_core(model, bounds, self.data, self.bias)
+        self.core_out = None if self.core is None else self.core.out_buffer()
+        self.core_gate = None if self.core is None else self.core.gate_buffer()
+        self.mask = 0  # :meth:`ready_mask`, kept up to date by HumanTracker._init_bias
+
+    def ready_mask(self) -> int:
+        """Bit i set: sensor i's mismatch is learnt (the sensors :meth:`mismatch` takes)."""
+        m = 0
+        for i, r in enumerate(self.bias_ready):
+            if r:
+                m |= 1 << i
+        return m
 
     def mismatch(self) -> np.ndarray:
         """(9,) largest learnt model mismatch |measured - FK| per point over the sensors (m)."""
@@ -196,7 +236,10 @@ class HumanTracker:
         max_tracks: int = 1,
         association_radius_m: float = 0.8,
         track_timeout_s: float = 2.0,
+        backend: str | None = None,
     ) -> None:
+        """``backend``: ``"compiled"`` (the tick of :mod:`.fusion_compiled`), ``"reference"`` (the
+        numpy modules) or None (compiled when built and the process model is ``"limits"``)."""
         if not isinstance(max_tracks, int) or max_tracks < 1:
             raise ConfigurationError(f"max_tracks must be a positive int, got {max_tracks!r}")
         if not (association_radius_m > 0 and math.isfinite(association_radius_m)):
@@ -204,6 +247,7 @@ class HumanTracker:
         if not (track_timeout_s > 0):
             raise ConfigurationError(f"track_timeout_s must be positive, got {track_timeout_s!r}")
         self.model = model
+        self.backend = fusion_compiled.resolve_backend(backend, model)
         self.max_tracks = max_tracks
         self.association_radius_m = float(association_radius_m)
         self.track_timeout_s = float(track_timeout_s)
@@ -268,7 +312,7 @@ class HumanTracker:
         if best is not None and best_d <= self.association_radius_m:
             return best
         if len(self.tracks) < self.max_tracks and trusted.all():
-            tr = Track(self.model, self._next_id)
+            tr = self._new_track(self._next_id)
             self._next_id += 1
             self.tracks.append(tr)
             dg.tracks_created += 1
@@ -276,12 +320,16 @@ class HumanTracker:
         dg.unassociated_frames += 1
         return None
 
+    def _new_track(self, human_id: int) -> Track:
+        return Track(self.model, human_id, self.bounds if self.backend == "compiled" else None)
+
     def _ingest(self, track: Track, frame: SkeletonFrame, trusted: np.ndarray) -> None:
         model, dg, data = self.model, self.diagnostics, track.data
         prm = model.params
         sid, tc = frame.sensor_id, frame.timestamp
         last = track.last_raw[sid]
-        if last is not None and np.array_equal(last[0], frame.points) and np.array_equal(last[1], frame.confidences):
+        # np.array_equal on two finite arrays of the frame's fixed shapes (SkeletonFrame zeroes non-finite points)
+        if last is not None and bool((last[0] == frame.points).all()) and bool((last[1] == frame.confidences).all()):
             dg.frozen_frames += 1
             return
         track.last_raw[sid] = (frame.points, frame.confidences)
@@ -316,24 +364,31 @@ class HumanTracker:
                 data.z_reuse[sid] = 1
             dg.frames_used += 1
             return
-        # prediction at the capture time (the same Taylor row as the filter)
-        row = taylor_row(tc - data.t)
-        p_c = data.S[:N_DOF] @ row
-        var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
-        hm = track.models.get(data.S[N_DOF:, 0])
-        p_sat = p_c.copy()
-        saturate_positions(self.bounds, p_sat)  # FK of an admissible configuration
-        pred = np.asarray(hm.points(p_sat))
-        J = np.asarray(hm.point_jacobians(p_sat))
-        track.J2 = squared_jacobian(J)
+        mc = track.models
+        hm = mc.model if track.core is not None and not track.core.lengths_moved(mc.vector, mc.tol) else mc.get(data.S[N_DOF:, 0])
         bias = track.bias[sid]
+        gap = tc - track.point_last_ok[sid]
+        gap = np.where((gap > 0.0) & (gap <= prm.temporal_gate_max_gap_s), gap, np.nan)
+        gated_c = self._gate_compiled(track, frame, gap) if track.core is not None else None
+        if gated_c is not None:
+            pred, inside = gated_c
+        else:
+            # prediction at the capture time (the same Taylor row as the filter)
+            row = taylor_row(tc - data.t)
+            p_c = data.S[:N_DOF] @ row
+            var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
+            p_sat = p_c.copy()
+            saturate_positions(self.bounds, p_sat)  # FK of an admissible configuration
+            pred = np.asarray(hm.points(p_sat))
+            J = np.asarray(hm.point_jacobians(p_sat))
+            track.J2 = squared_jacobian(J)
         # points reappearing after an occlusion: re-learn their mismatch, restart the channels that
         # nothing measured meanwhile (their coasted prediction is stale), then gate as usual
         reappear = trusted & (tc - track.point_last_trusted[sid] > prm.occlusion_reset_s)
         track.point_last_trusted[sid, trusted] = tc
         restarted = np.zeros(N_CHANNELS, dtype=bool)  # channels restarted from this frame
         if reappear.any() and track.bias_ready[sid]:
-            if self._reacquire(track, frame, trusted, reappear, pred, bias, restarted):
+            if self._reacquire(track, frame, trusted, reappear, pred, bias, restarted) and gated_c is None:
                 p_c = data.S[:N_DOF] @ row
                 var_c = np.einsum("cij,i,j->c", data.P[:N_DOF], row, row)
                 p_sat = p_c.copy()
@@ -341,18 +396,22 @@ class HumanTracker:
                 pred = np.asarray(hm.points(p_sat))
                 J = np.asarray(hm.point_jacobians(p_sat))
                 track.J2 = squared_jacobian(J)
-        iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())  # (9,)
-        d2 = point_mahalanobis(frame.points - bias, pred, J, var_c, iso)
-        inside = gate_points(d2, prm.gate_probability)
-        gap = tc - track.point_last_ok[sid]
-        gap = np.where((gap > 0.0) & (gap <= prm.temporal_gate_max_gap_s), gap, np.nan)
-        if np.isfinite(gap).any():
-            v_c = data.S[:N_DOF] @ np.array([0.0, 1.0, row[1], row[2]])  # predicted joint velocity at t_c
-            d2t = temporal_mahalanobis(
-                frame.points, track.prev_points[sid], gap, J @ v_c, J, data.P[:N_DOF, 1, 1],
-                prm.point_noise_m**2, prm.point_acceleration_max_mps2,
-            )
-            inside &= gate_points(d2t, prm.gate_probability)
+            if gated_c is not None:  # the bias (always) and the state (on a restart) may have moved
+                gated_c = self._gate_compiled(track, frame, gap)
+                if gated_c is None:  # pragma: no cover - the reference below raises
+                    raise InputError("outlier gate: singular covariance")
+                pred, inside = gated_c
+        if gated_c is None:
+            iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())  # (9,)
+            d2 = point_mahalanobis(frame.points - bias, pred, J, var_c, iso)
+            inside = gate_points(d2, prm.gate_probability)
+            if np.isfinite(gap).any():
+                v_c = data.S[:N_DOF] @ np.array([0.0, 1.0, row[1], row[2]])  # predicted joint velocity at t_c
+                d2t = temporal_mahalanobis(
+                    frame.points, track.prev_points[sid], gap, J @ v_c, J, data.P[:N_DOF, 1, 1],
+                    prm.point_noise_m**2, prm.point_acceleration_max_mps2,
+                )
+                inside &= gate_points(d2t, prm.gate_probability)
         gated = trusted & ~inside
         n_gated = int(gated.sum())
         if n_gated:
@@ -365,7 +424,8 @@ class HumanTracker:
             bias[ok_pts] += alpha * (frame.points[ok_pts] - pred[ok_pts] - bias[ok_pts])
         # untrusted points replaced by the prediction so the IK stays finite; their channels are invalid anyway
         pts = np.where(ok_pts[:, None], frame.points, pred + bias)
-        valid = channel_validity(frame.confidences, model.dependency, model.params.validity, ok_pts)
+        score_ok, dep_eff = channel_score_ok(frame.confidences, model.dependency, model.params.validity)
+        valid = restrict_to_trusted(score_ok, dep_eff, ok_pts)  # channel_validity(..., ok_pts)
         valid &= ~restarted  # their state is this frame already (its noise enters once)
         z = np.zeros(N_CHANNELS)
         R = None
@@ -394,7 +454,7 @@ class HumanTracker:
         track.point_last_ok[sid, ok_pts] = tc
         track.prev_points[sid, ok_pts] = frame.points[ok_pts]
         locked_pts = gated & (tc - track.point_last_ok[sid] > prm.reacquire_after_s)
-        confident = channel_validity(frame.confidences, model.dependency, model.params.validity, trusted)
+        confident = restrict_to_trusted(score_ok, dep_eff, trusted)  # channel_validity(..., trusted)
         locked = confident & ~valid & (tc - track.last_accept > prm.reacquire_after_s)
         if locked_pts.any():
             locked |= confident & model.dependency[:, locked_pts].any(axis=1)
@@ -424,6 +484,22 @@ class HumanTracker:
                 # the state of these channels IS this frame: it must not enter them again
                 data.z_valid[sid, idx] = False
 
+    def _gate_compiled(self, track: Track, frame: SkeletonFrame, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The prediction at the frame's capture time and both outlier gates on the compiled
+        kernel (``FusionTrackCore.gate``: the same operations as the reference lines of
+        :meth:`_ingest`): ``(pred (9, 3), inside (9,) bool)``, ``track.J2`` set; None when a gate's
+        covariance is singular (the reference then runs and raises as before)."""
+        data, prm, sid = track.data, self.model.params, frame.sensor_id
+        iso = self._iso_base + float(data.P[N_DOF:, 0, 0].sum())  # (9,)
+        st = track.core.gate(frame.timestamp - data.t, track.models.d, frame.points, sid, iso, track.prev_points[sid],
+                             gap, prm.point_noise_m**2, prm.point_acceleration_max_mps2,
+                             gate_threshold(prm.gate_probability))
+        if st:
+            return None
+        g = track.core_gate
+        track.J2 = g[27:135].reshape(N_POINTS, N_DOF).copy()
+        return g[:27].reshape(N_POINTS, 3).copy(), g[135:] > 0.5
+
     def _observe(self, track: Track, frame: SkeletonFrame, trusted: np.ndarray, pred: np.ndarray, bias: np.ndarray,
                  z: np.ndarray | None, valid: np.ndarray | None, R: np.ndarray | None) -> None:
         """Record the frame as a :class:`FrameObservation` with its joint-space evidence against the
@@ -431,12 +507,9 @@ class HumanTracker:
         ``z``/``valid``/``R``: the frame's IK as stored when no point was gated (re-used), else None
         (the IK of the trusted points is computed here, untrusted ones from the prediction)."""
         model, tc = self.model, frame.timestamp
-        res = np.full(N_DOF, np.nan)
-        sd = np.full(N_DOF, np.nan)
-        zj = np.full(N_DOF, np.nan)
-        sdm = np.full(N_DOF, np.nan)
+        res, sd, zj, sdm = np.full((4, N_DOF), np.nan)  # four rows, made read-only below
         if track.hist:
-            te, q_e, bp_e, sd_e = min(track.hist, key=lambda h: abs(h[0] - tc))
+            te, q_e, bp_e, sd_e = _nearest(track.hist, tc)
             if z is None or R is None or valid is None:
                 raw = np.where(trusted[:, None], frame.points, pred + bias)
                 try:
@@ -456,9 +529,9 @@ class HumanTracker:
                 sd[ok] = (sr + sd_e)[ok]
                 zj[ok] = z[:N_DOF][ok]
                 sdm[ok] = sr[ok]
-        pts_ro = np.array(frame.points, dtype=np.float64)
+        pts_ro = frame.points  # already a read-only float64 copy (SkeletonFrame)
         tr_ro = np.array(trusted, dtype=bool)
-        for a in (pts_ro, tr_ro, res, sd, zj, sdm):
+        for a in (tr_ro, res, sd, zj, sdm):
             a.setflags(write=False)
         self._obs.append(FrameObservation(track.human_id, frame.sensor_id, float(tc), pts_ro, tr_ro, res, sd, zj, sdm))
 
@@ -511,6 +584,7 @@ class HumanTracker:
         if np.all(np.isfinite(r)):
             track.bias[frame.sensor_id] = r
             track.bias_ready[frame.sensor_id] = True
+            track.mask = track.ready_mask()
 
     def _ik_noise(self, points: np.ndarray) -> np.ndarray | None:
         """(18, 18) noise covariance of the IK of ``points`` (:func:`~.gating.ik_noise_covariance`
@@ -551,6 +625,13 @@ class HumanTracker:
             if t - float(tr.last_accept.max()) > self.track_timeout_s:
                 self.diagnostics.tracks_dropped += 1
                 continue
+            if tr.core is not None:
+                est = self._step_compiled(tr, t)
+                tr.estimate = est
+                tr.points_ref = est.points
+                out.append(est)
+                keep.append(tr)
+                continue
             if t > data.t:
                 predict(self.model, data, t)
             update(self.model, data, max(t, data.t))
@@ -568,6 +649,42 @@ class HumanTracker:
             keep.append(tr)
         self.tracks = keep
         return out
+
+    def _step_compiled(self, tr: Track, t: float) -> HumanEstimate:
+        """The body of :meth:`step` for one track on the compiled tick: the same predict, update,
+        saturation, output and history entry as the reference body (:mod:`.fusion_compiled`), in
+        one call while the estimated lengths keep the track's human model (``ModelCache``)."""
+        data, mc = tr.data, tr.models
+        used, nsat, tu, status = tr.core.tick(t, self.model.params.saturate, mc.vector, mc.tol, mc.d, tr.mask)
+        if used:  # kalman.update's counters
+            data.n_measurement_updates += 1
+            data.last_update_t = tu
+        data.n_ticks += 1
+        self.diagnostics.saturated_values += nsat
+        if status == 3:  # the lengths moved: a new human model first (ModelCache.get)
+            hm = mc.get(data.S[N_DOF:, 0])
+            status = tr.core.output(t, mc.d, tr.mask)
+        else:
+            hm = mc.model
+        return self._estimate_from_buffer(tr, t, hm, status)
+
+    def _output_compiled(self, tr: Track, t: float) -> HumanEstimate:
+        """The output part of :meth:`_step_compiled` alone (the estimate and the history entry)."""
+        mc = tr.models
+        hm = mc.get(tr.data.S[N_DOF:, 0]) if tr.core.lengths_moved(mc.vector, mc.tol) else mc.model  # ModelCache.get's test
+        return self._estimate_from_buffer(tr, t, hm, tr.core.output(t, mc.d, tr.mask))
+
+    @staticmethod
+    def _estimate_from_buffer(tr: Track, t: float, hm: HumanModel, status: int) -> HumanEstimate:
+        buf = tr.core_out.copy()
+        buf.setflags(write=False)
+        p, v, a, pos, vel, acc, dy, dv, hbp, hsd, p_cov = fusion_compiled.views(buf)
+        if status == 0:
+            est = HumanEstimate._from_checked(t, tr.human_id, p, v, a, hm.dimensions, pos, vel, acc, dy, dv, p_cov)
+        else:  # a non-finite value: the validating constructor raises the reference's InputError
+            est = HumanEstimate(t, tr.human_id, p, v, a, hm.dimensions, pos, vel, acc, dy, dv, p_cov)
+        tr.hist.append((t, p, hbp, hsd))
+        return est
 
     def _saturate(self, data: TrackData) -> int:
         """Eqs. (59)-(65) on the state; the known shift enters the error bound's zonotope centre
