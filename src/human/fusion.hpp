@@ -106,7 +106,11 @@ struct EstimateOut {
 
 class FusionKernel {
  public:
+#if defined(__x86_64__) || defined(__i386__)
   explicit FusionKernel(const FusionConsts& c) : c_(c), avx2_(__builtin_cpu_supports("avx2")) {}
+#else  // the 4-wide loop is an x86 build detail; elsewhere the portable loop (same arithmetic)
+  explicit FusionKernel(const FusionConsts& c) : c_(c), avx2_(false) {}
+#endif
   const FusionConsts& consts() const { return c_; }
 
   // kalman.predict. Returns 0, or 1 when t < data.t (the caller raises).
@@ -425,10 +429,17 @@ class FusionKernel {
   static double support_max(const double* G, int n, const double* ux, const double* uy, const double* uz, int nd) {
     SAFE_TRAJ_SUPPORT_MAX_BODY
   }
+#if defined(__x86_64__) || defined(__i386__)
   __attribute__((target("avx2"))) static double support_max_avx2(const double* G, int n, const double* ux,
                                                                  const double* uy, const double* uz, int nd) {
     SAFE_TRAJ_SUPPORT_MAX_BODY
   }
+#else
+  static double support_max_avx2(const double* G, int n, const double* ux, const double* uy, const double* uz,
+                                 int nd) {
+    SAFE_TRAJ_SUPPORT_MAX_BODY
+  }
+#endif
 #undef SAFE_TRAJ_SUPPORT_MAX_BODY
 
   // saturation.saturate on S (18, 4): number of values changed.
