@@ -114,10 +114,11 @@ def _joint_motion(n: int = 500, rate: float = 100.0, w4: float = 2 * np.pi * 1.2
 
 
 def test_joint_rates_and_walking_speed_are_recovered(tmp_path):
-    """Known motion: elbow rate amplitude a4 w4 = 3.77 rad/s, acceleration a4 w4² = 28.4 rad/s²,
-    forward walking 0.6 m/s in the body frame (heading 0.7 rad), no lateral motion."""
+    """Known motion: elbow rate amplitude a4 w4 = 3.77 rad/s, acceleration a4 w4² = 28.4 rad/s²
+    (the stage-1 need over horizons >= 0.1 s, uncalibrated), forward walking 0.6 m/s in the body
+    frame (heading 0.7 rad), no lateral motion."""
     f = _write(tmp_path, "j.csv", _joint_motion())
-    res = fit_recordings([f], FitConfig(quantile=1.0, margin=1.0, joint=True, joint_stride=1))
+    res = fit_recordings([f], FitConfig(quantile=1.0, margin=1.0, joint=True, joint_stride=1, calibrate=False))
     a4, w4 = 0.5, 2 * np.pi * 1.2
     assert res.dofs["r4"]["vel_max"] == pytest.approx(a4 * w4, rel=0.1)
     assert res.dofs["r4"]["vel_min"] == pytest.approx(-a4 * w4, rel=0.1)
