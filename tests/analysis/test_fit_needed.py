@@ -182,3 +182,24 @@ def test_calibrated_ragaglia_contains_its_training_frames(tmp_path):
     assert strict(pre.ragaglia) >= 0.99
     small = _ragaglia_params(res.dofs, cal["scale"] / 8.0, 1.0)
     assert strict(replace(small)) < strict(pre.ragaglia)
+
+
+def test_position_floor_absorbs_marker_jitter(tmp_path):
+    """A still elbow whose marker jitters by up to 4 mm (below the glitch detector) on one frame in
+    ten: without the fitted floor (mutant ``fit_position_floor=False``) Γ_ACC would need a_max of
+    tens of m/s² for it (2 e / t² at 10 ms), with it the floor covers the jitter and the elbow
+    needs almost nothing; the wrist's real acceleration is still recovered."""
+    pts, A, _ = _bang_bang(n=800)
+    e = POINTS.index("r_elbow")
+    rng = np.random.default_rng(3)
+    idx = np.arange(5, 800, 10)
+    pts[idx, e] += rng.uniform(-1.0, 1.0, (idx.size, 3)) * 0.004 / np.sqrt(3)
+    write_vicon(tmp_path / "j.csv", pts)
+    on = fit_recordings([tmp_path / "j.csv"], FitConfig(quantile=0.999, margin=1.5, joint=False))
+    off = fit_recordings([tmp_path / "j.csv"], FitConfig(quantile=0.999, margin=1.5, joint=False,
+                                                          fit_position_floor=False))
+    assert on.excluded["horizon"]["glitch"] == 0  # the detector did not flag the jitter
+    assert off.params.position_error_bound == 0.002 and off.params.r_elbow.a_max > 10.0
+    assert 0.003 < on.params.position_error_bound <= 1.5 * 0.0045
+    assert on.params.r_elbow.a_max < 0.2 * off.params.r_elbow.a_max
+    assert 0.85 * 1.5 * A <= on.params.r_wrist.a_max <= 1.15 * 1.5 * A
