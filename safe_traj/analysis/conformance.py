@@ -49,7 +49,8 @@ Models: ``acc``, ``vel``, ``pos`` (Cartesian, batched), ``iso`` (ISO 13855), ``s
 (baseline above), ``ragaglia``, ``ragaglia_pos`` and ``js`` (joint state from the closed-form
 IK of the filtered points and ``pdot = J⁺ ẋ`` as in Pereira's appendix, with one rigid model
 per recording (median IK dimensions) whose FK residual is added to the estimate's error
-bounds). Cartesian models are checked on every usable frame; the joint-space models on every
+bounds; those bounds start from the preset's floors δy, δẏ, as the Cartesian models' do).
+Cartesian models are checked on every usable frame; the joint-space models on every
 ``expensive_stride``-th usable frame (and every volume frame); the tables say which.
 ``cs`` is reported when acc, vel and pos are all run: Pereira's CS approach, contained only
 when every one of the three contains the points.
@@ -566,9 +567,13 @@ def _volume_excesses(vols: Sequence[Any], pred: Any, pts: np.ndarray) -> tuple[n
 # ---------------------------------------------------------------------------- joint state
 
 
-def joint_estimate(track: PointTrack, k: int, model: HumanModel, human_id: int = 0) -> HumanEstimate:
+def joint_estimate(track: PointTrack, k: int, model: HumanModel, human_id: int = 0,
+                   position_floor: float = 0.0, velocity_floor: float = 0.0) -> HumanEstimate:
     """Joint state at frame ``k`` for the joint-space predictors: closed-form IK of the filtered
-    points, ``pdot = J⁺ ẋ`` (Pereira appendix, least squares over all nine points)."""
+    points, ``pdot = J⁺ ẋ`` (Pereira appendix, least squares over all nine points). Error bounds:
+    ``max(floor, σ × filter std)`` plus the rigid model's residual, with the floors of the
+    preset's measurement error (δy, δẏ: Pereira & Althoff section IV, what the Cartesian models
+    use), so every model is checked under the same assumption about the recorded samples."""
     pts = track.positions[k]
     p, _ = inverse_kinematics(pts)
     J = model.point_jacobians(p).reshape(3 * N_POINTS, N_DOF)
@@ -579,8 +584,8 @@ def joint_estimate(track: PointTrack, k: int, model: HumanModel, human_id: int =
     vres = np.linalg.norm((J @ pdot).reshape(N_POINTS, 3) - track.velocities[k], axis=1)
     return HumanEstimate.from_joint_state(
         model, p, pdot, t=float(track.times[k]), human_id=human_id,
-        position_error_bound=track.sigma * track.position_std[k] + residual,
-        velocity_error_bound=track.sigma * track.velocity_std[k] + vres)
+        position_error_bound=np.maximum(position_floor, track.sigma * track.position_std[k]) + residual,
+        velocity_error_bound=np.maximum(velocity_floor, track.sigma * track.velocity_std[k]) + vres)
 
 
 def median_dimensions(track: PointTrack, usable: np.ndarray) -> HumanDimensions:
@@ -760,7 +765,8 @@ def check_recording(rec: Recording, cfg: ConformanceConfig, index: int = 0,
                 est = est_cache.get(k)
                 if est is None:
                     try:
-                        est = joint_estimate(track, k, jmodel)
+                        est = joint_estimate(track, k, jmodel, position_floor=cfg.cartesian.position_error_bound,
+                                             velocity_floor=cfg.cartesian.velocity_error_bound)
                     except (SafeTrajError, np.linalg.LinAlgError, ValueError) as exc:
                         est = "ik"
                         _ = exc

@@ -48,7 +48,7 @@ containment, in the predictor's own terms, over the horizons ``t_j = j dt``, ``j
      shape alone is larger than needed.
   2. *calibration*: one factor ``s`` on every acceleration bound of the shape, the smallest (by
      bisection in ``log s``) for which the ``ragaglia`` predictor's own-set strict containment
-     (:func:`safe_traj.analysis.conformance.check_recording`) on every ``calibration_stride``-th
+     (:func:`safe_traj.analysis.conformance.check_recording`, with the fitted floor δy below) on every ``calibration_stride``-th
      usable frame of the training recordings is at least ``quantile`` at every calibration
      interval (default [0, T_s] only: at the paper's intervals, <= 66.7 ms, the rates' term
      ``acc t²/2`` is below 2 cm for 10 rad/s² and containment is the error radii's, so they would
@@ -479,7 +479,7 @@ def _calibrate(recs: Sequence[Recording], res: FitResult, cfg: FitConfig) -> dic
     steps: list[tuple[float, float]] = []
 
     def frac(s: float) -> float:
-        c = ConformanceConfig(models=("ragaglia",), intervals=cfg.calibration_intervals,
+        c = ConformanceConfig(models=("ragaglia",), intervals=cfg.calibration_intervals, cartesian=res.params,
                               ragaglia=_ragaglia_params(res.dofs, s, 1.0), kalman=cfg.kalman,
                               expensive_stride=cfg.calibration_stride, volume_stride=10**9, volume_samples=16,
                               baseline=False)
@@ -661,7 +661,10 @@ def cross_validation_markdown(cv: CrossValidation) -> str:
                              f"{vf.get('mean_volume_body_m3', float('nan')):.3g} -> {vr.get('mean_volume_body_m3', float('nan')):.3g}")
             out.append(f"| {m} | " + " | ".join(cells) + " |")
         out.append("")
-    out += ["Fitted bounds (right wrist v_max m/s, a_max m/s²; ragaglia r4 vel_max rad/s) per left-out category: "
-            + "; ".join(f"{c}: {p.params.r_wrist.v_max:.2f}, {p.params.r_wrist.a_max:.1f}"
-                        + (f", {p.dofs['r4']['vel_max']:.2f}" if p.dofs else "") for c, p in cv.presets.items())]
+    out += ["Fitted bounds per left-out category (wrist v_max m/s, a_max m/s²; position floor δy mm; ragaglia "
+            "calibration factor s and r4 acc_max rad/s², Table 1: 0.471): "
+            + "; ".join(f"{c}: {p.params.r_wrist.v_max:.2f}, {p.params.r_wrist.a_max:.1f}, "
+                        f"{1000 * p.params.position_error_bound:.1f}"
+                        + (f", s = {p.calibration['scale']:.3g}" if p.calibration else "")
+                        + (f", {p.dofs['r4']['acc_max']:.2f}" if p.dofs else "") for c, p in cv.presets.items())]
     return "\n".join(out) + "\n"
