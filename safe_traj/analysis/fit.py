@@ -642,7 +642,7 @@ def cross_validation_markdown(cv: CrossValidation) -> str:
     out = ["# Cross-validation: leave one task category out", "",
            f"Each category is checked with a preset fitted on the others (q = {next(iter(cv.presets.values())).config.quantile}, "
            f"margin = {next(iter(cv.presets.values())).config.margin}) and with `{cv.reference_name}`. "
-           "Cells: own-set strict % / paper-style % / mean body volume m³, fitted -> reference.", ""]
+           "Cells: own-set strict % / paper-style % / mean volume m³ (both arms, whole body), fitted -> reference.", ""]
     for c in cv.categories:
         fr, rr = cv.fitted[c], cv.reference[c]
         t1f, t1r = fr.table1(), rr.table1()
@@ -658,7 +658,8 @@ def cross_validation_markdown(cv: CrossValidation) -> str:
                 vf, vr = t2f.get((m, b), {}), t2r.get((m, b), {})
                 cells.append(f"{100 * f['fraction_contained_strict']:.2f} -> {100 * r['fraction_contained_strict']:.2f} / "
                              f"{100 * f['fraction_contained']:.2f} -> {100 * r['fraction_contained']:.2f} / "
-                             f"{vf.get('mean_volume_body_m3', float('nan')):.3g} -> {vr.get('mean_volume_body_m3', float('nan')):.3g}")
+                             f"{vf.get('mean_volume_arms_m3', float('nan')):.3g}, {vf.get('mean_volume_body_m3', float('nan')):.3g}"
+                             f" -> {vr.get('mean_volume_arms_m3', float('nan')):.3g}, {vr.get('mean_volume_body_m3', float('nan')):.3g}")
             out.append(f"| {m} | " + " | ".join(cells) + " |")
         out.append("")
     out += ["Fitted bounds per left-out category (wrist v_max m/s, a_max m/s²; position floor δy mm; ragaglia "

@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cross-validate", action="store_true",
                         help="leave one task category (recording folder) out: fit a preset on the others "
                              "(--fit-quantile, --fit-margin), check the left-out one with it and with --preset; "
-                             "writes cross_validation.md")
+                             "writes cross_validation.md and, per left-out category, the fitted and reference tables and the preset")
     parser.add_argument("--fit-quantile", type=float, default=0.999, help="quantile for --cross-validate fits (default: %(default)s)")
     parser.add_argument("--fit-margin", type=float, default=1.5, help="safety factor for --cross-validate fits (default: %(default)s)")
     parser.add_argument("--max-frames", type=int, default=None, help="only the first N frames of each recording")
@@ -90,6 +90,12 @@ def run(args: argparse.Namespace) -> int:
         cv = cross_validate(args.paths, cfg, fcfg, workers=args.workers, show_progress=not args.quiet)
         text = cross_validation_markdown(cv)
         args.out.mkdir(parents=True, exist_ok=True)
+        for cat in cv.categories:  # every fold's full tables (exclusions, worst excesses) and its preset
+            from safe_traj.analysis.fit import write_preset
+
+            write_outputs(cv.fitted[cat], args.out / f"left_out_{cat}" / "fitted", make_plot=False)
+            write_outputs(cv.reference[cat], args.out / f"left_out_{cat}" / "reference", make_plot=False)
+            write_preset(cv.presets[cat], args.out / f"left_out_{cat}" / "preset.toml")
         write_text_atomic(args.out / "cross_validation.md", text)
         print(text)
         print(f"wrote {args.out / 'cross_validation.md'}")

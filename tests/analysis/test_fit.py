@@ -204,3 +204,7 @@ def test_cross_validation_leaves_each_category_out(tmp_path, capsys):
                  "--cross-validate", "--no-baseline", "--intervals", "0:200", "--volume-samples", "500",
                  "--fit-quantile", "1.0"]) == 0
     assert (out / "cross_validation.md").exists() and "left out" in capsys.readouterr().out
+    for cat in ("Fast", "Slow"):  # every fold's tables and preset are written
+        assert (out / f"left_out_{cat}" / "fitted" / "table1.md").exists()
+        assert (out / f"left_out_{cat}" / "reference" / "table2.csv").exists()
+        assert load_preset(out / f"left_out_{cat}" / "preset.toml").cartesian.r_wrist.v_max > 0
