@@ -48,8 +48,8 @@ containment, in the predictor's own terms, over the horizons ``t_j = j dt``, ``j
      shape alone is larger than needed.
   2. *calibration*: one factor ``s`` on every acceleration bound of the shape, the smallest (by
      bisection in ``log s``) for which the ``ragaglia`` predictor's own-set strict containment
-     (:func:`safe_traj.analysis.conformance.check_recording`, with the fitted floor δy below) on every ``calibration_stride``-th
-     usable frame of the training recordings is at least ``quantile`` at every calibration
+     (:func:`safe_traj.analysis.conformance.check_recording`, with the fitted floor δy above) on
+     every ``calibration_stride``-th usable frame of the training recordings is at least ``quantile`` at every calibration
      interval (default [0, T_s] only: at the paper's intervals, <= 66.7 ms, the rates' term
      ``acc t²/2`` is below 2 cm for 10 rad/s² and containment is the error radii's, so they would
      only push ``s`` to the end of its range). Then ``acc = margin × s × shape``.
@@ -120,7 +120,9 @@ class FitConfig:
     the joint-space model's bounds; ``joint_stride``: every N-th usable frame for the joint
     fit; ``joint_min_horizon`` (s): shortest horizon of the joint shape (module docstring);
     ``calibrate``: stage 2 of the ``ragaglia`` fit, on every ``calibration_stride``-th usable
-    frame at ``calibration_intervals`` (s); ``calibration_range``: the factor's search range."""
+    frame at ``calibration_intervals`` (s); ``calibration_range``: the factor's search range,
+    ``calibration_steps`` bisection steps in it; ``fit_position_floor``: fit δy (else the paper's
+    2 mm); ``pool_left_right``: fit each left/right point pair together."""
 
     quantile: float = 0.999
     margin: float = 1.5
