@@ -20,7 +20,7 @@ from safe_traj.human.occupancy.joint_space import JointSpaceParams
 from safe_traj.sim.loop import ClosedLoop
 from safe_traj.sim.occupancy import human_limits, load_predictor_preset, make_predictors
 from safe_traj.sim.scenario import load_scenario
-from tests.human.test_fit import _motion, _write
+from tests.analysis.test_fit import _motion, _write
 
 
 @pytest.fixture(scope="module")
