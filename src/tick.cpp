@@ -400,7 +400,7 @@ void Tick::separations(const double* verts, const int64_t* counts, const int64_t
         link_tf_set_[l] = 1;
       }
       result_.clear();
-      sep[li * nvol + j] = coal::distance(link_geoms_[l].get(), link_tf_[l], shape, *vtf, request_, result_);
+      sep[li * nvol + j] = coal::distance(link_geoms_[l].get(), link_tf_[l], shape, *vtf, request_, result_) - kCoalDistanceSlack;
       ++queries;
     }
   }

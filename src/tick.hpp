@@ -96,6 +96,10 @@ struct Params {
 
 // Most vertices of a volume the core takes (above: the Python reference runs the tick/check)
 constexpr int kMaxCoreVertices = 255;
+// subtracted from every coal (GJK) distance so that it is a lower bound of the exact one (m): coal
+// was measured up to 1.2e-6 m above the exact distance; the same constant as the reference's
+// safe_traj.geometry.distance.COAL_DISTANCE_SLACK_M (tighter rows, stricter stop verification)
+constexpr double kCoalDistanceSlack = 1e-5;
 
 // One reusable coal convex set of k <= kMaxCoreVertices points, no faces. k <= 32: coal's
 // brute-force support (as coal.Convex(points, []) from Python). k > 32: coal hill-climbs along

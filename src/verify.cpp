@@ -316,7 +316,7 @@ VerifyResult Tick::verify_stop(const double* q, const double* qd, const double* 
         const coal::Transform3s* htf = nullptr;
         const coal::CollisionGeometry* h = volume_shape_in(vslots_, j, verts, v_start_[j], counts[j], radii[j], htf);
         result_.clear();
-        const double d = coal::distance(robot, rtf, h, *htf, request_, result_);
+        const double d = coal::distance(robot, rtf, h, *htf, request_, result_) - kCoalDistanceSlack;
         ++queries;
         if (d <= v_margin_) {
           res.code = 3;

@@ -38,7 +38,7 @@ from safe_traj.geometry.volume import SweptVolume
 
 __all__ = [
     "BRUTE_FORCE_SUPPORT_MAX_POINTS", "FLAT_THICKENING_M", "LinkShapes", "VolumeCollisionCache", "VolumeShape",
-    "capsule_volume_distance", "rotation_z_to", "segment_transform",
+    "COAL_DISTANCE_SLACK_M", "capsule_volume_distance", "rotation_z_to", "segment_transform",
     # exact numpy geometry (safe_traj.geometry.exact)
     "point_hull_distance", "point_triangle_distance", "points_segments_distance", "segment_point_distance",
     "segment_segment_distance", "segment_triangle_distance", "segments_points_distance",
@@ -188,12 +188,25 @@ class LinkShapes:
         self.result = coal.DistanceResult()
 
 
-def capsule_volume_distance(links: LinkShapes, i: int, tf: coal.Transform3s, shape: VolumeShape) -> float:
-    """Signed distance (m) between link capsule ``i`` at ``tf`` and a volume, radii included.
+#: subtracted from every coal (GJK) distance so that it is a lower bound of the exact one (m).
+#: coal stops GJK at its tolerance (1e-6 by default) and was measured returning distances up to
+#: 1.2e-6 m above the exact segment-to-hull distance (the simulator's exact check,
+#: ``src/sim_check.cpp``); 1e-5 m covers that with a factor of 8 and errs toward a smaller
+#: separation, i.e. tighter safety rows and a stricter stop verification. The C++ tick and
+#: verifier subtract the same constant (``kCoalDistanceSlack`` in ``src/tick.hpp``).
+COAL_DISTANCE_SLACK_M = 1e-5
+
+
+def capsule_volume_distance(links: LinkShapes, i: int, tf: coal.Transform3s, shape: VolumeShape,
+                            lower_bound: bool = True) -> float:
+    """Signed distance (m) between link capsule ``i`` at ``tf`` and a volume, radii included,
+    minus :data:`COAL_DISTANCE_SLACK_M` (a lower bound of the exact distance; the controller's
+    use). ``lower_bound=False``: coal's own estimate (the simulator's independent row check).
 
     Positive: separation of the two sphere-swept sets; <= 0: they touch or overlap (coal's
     penetration estimate; the safety rows only use ``max(0, ·)``).
     """
     res = links.result
     res.clear()
-    return float(coal.distance(links.geometries[i], tf, shape.geometry, shape.transform, links.request, res))
+    d = float(coal.distance(links.geometries[i], tf, shape.geometry, shape.transform, links.request, res))
+    return d - COAL_DISTANCE_SLACK_M if lower_bound else d

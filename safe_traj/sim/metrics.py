@@ -242,7 +242,8 @@ class RowChecker:
                 na = np.maximum(np.linalg.norm(RA, axis=1), 1e-12)
                 nb = np.maximum(np.linalg.norm(RB, axis=1), 1e-12)
                 for j in live:
-                    d = capsule_volume_distance(self.links, int(l), tf, self.cache.get(volumes[j]))
+                    # coal's own distance, not the controller's lowered one: the check is independent of it
+                    d = capsule_volume_distance(self.links, int(l), tf, self.cache.get(volumes[j]), lower_bound=False)
                     f = max(d - self.margin, 0.0) ** 2  # d already includes both radii
                     s = slice(starts[j], starts[j] + counts[j])
                     exc[j] = max(float(np.max((la[s] - f) / na[s])), float(np.max((lb[s] - f) / nb[s])))

@@ -14,13 +14,13 @@ Two checks run every tick of :mod:`safe_traj.sim.loop`, both independent of the 
   ``src/sim_check.cpp``, with the link-volume distance ``d`` from that file's own GJK (segment
   vs ``conv(vertices)``, brute-force support; NOT the tick's row builder nor its coal shapes).
 
-**The distance slack.** The C++ distance is exact (GJK to 1e-12 relative; tested against the
-exact hull facets). The controller's own rows use coal's GJK (tolerance 1e-6), whose distances
-were measured up to 1.2e-6 m *above* the exact ones in the default scenario: a row built from
-them can exceed the exact eq. (1) by a few 1e-6 m (normalised) on ticks where it is active.
-That is the controller's numerical accuracy, not a modelling error, so the verdict adds
-:data:`DISTANCE_SLACK_M` to the exact distance before ``f`` (``distance_slack_m``, 0 = the
-strict check). A larger excess (a wrong margin, sign, Jacobian or radius) is still flagged.
+**No distance slack.** The C++ distance is exact (GJK to 1e-12 relative; tested against the
+exact hull facets). coal's GJK (tolerance 1e-6) was measured up to 1.2e-6 m *above* the exact
+distance, so the controller subtracts
+:data:`~safe_traj.geometry.distance.COAL_DISTANCE_SLACK_M` (1e-5 m) from every coal distance
+(rows and stop verification): its rows then hold against the exact distances, and this check
+is strict (``distance_slack_m`` = :data:`DISTANCE_SLACK_M` = 0; a positive value would excuse
+that much distance error). A wrong margin, sign, Jacobian or radius is flagged.
 
 The numpy implementations stay the reference oracles (:func:`safe_traj.sim.metrics.true_separation`,
 :class:`safe_traj.sim.metrics.RowChecker`); ``backend="reference"`` runs them, and the tests hold
@@ -42,8 +42,8 @@ from safe_traj.human.model import BODY_PART_POINT_INDICES, BODY_PARTS, TABLE2_RA
 from safe_traj.sim import metrics as M
 
 BACKENDS = ("compiled", "reference")
-#: the controller distances' stated accuracy (m) added to the exact distance in the row verdict (module docstring)
-DISTANCE_SLACK_M = 1e-5
+#: distance error (m) excused in the row verdict: 0, the controller's coal distances are lower bounds (module docstring)
+DISTANCE_SLACK_M = 0.0
 
 #: skeleton-point indices of the body parts, stacked in BODY_PARTS order, and per-part counts/radii
 BODY_INDEX = np.array([i for p in BODY_PARTS for i in BODY_PART_POINT_INDICES[p]], dtype=np.intp)

@@ -56,8 +56,14 @@ def test_rows_match_an_independent_eq1_formulation(irb140, seed):
     assert rows.n_rows == 2 * N
     np.testing.assert_allclose(rows.C[:N] @ w, r0, rtol=1e-6, atol=1e-8)
     np.testing.assert_allclose(rows.C[N:] @ w, r1, rtol=1e-6, atol=1e-8)
-    np.testing.assert_allclose(rows.f[:N], f, rtol=1e-5, atol=1e-8)
-    np.testing.assert_allclose(rows.f[N:], f, rtol=1e-5, atol=1e-8)
+    # f = max(d - margin, 0)²: the closed-form paths (ball, capsule) are exact; coal's hull distances
+    # are lowered by COAL_DISTANCE_SLACK_M (a lower bound of the exact distance), never raised
+    from safe_traj.geometry.distance import COAL_DISTANCE_SLACK_M
+
+    for fr in (rows.f[:N], rows.f[N:]):
+        gap = np.sqrt(fr) - np.sqrt(f)
+        assert np.all(gap <= 1e-7), gap.max()
+        assert np.all(gap >= -COAL_DISTANCE_SLACK_M - 1e-7), gap.min()
     assert np.count_nonzero(f > 0) > 0  # the bound really depends on the margin here
 
 
@@ -241,8 +247,12 @@ def test_closed_form_primitive_distances_equal_coal(irb140, seed):
         b = SafetyConstraintBuilder(irb140, replace(PARAMS, distance_backend=backend))
         rows = b.build(b.create_workspace(), b.link_shapes(), d, vols, -inf, inf, preprocess=False)
         out.append((rows.f.copy(), rows.min_distance))
-    np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-9)
-    assert out[0][1] == pytest.approx(out[1][1], abs=1e-7)
+    # coal's distances are lowered by COAL_DISTANCE_SLACK_M (a lower bound), the closed form is exact
+    from safe_traj.geometry.distance import COAL_DISTANCE_SLACK_M as SLACK
+
+    gap = np.sqrt(out[1][0]) - np.sqrt(out[0][0])
+    assert np.all(gap <= 1e-9) and np.all(gap >= -SLACK - 1e-9), (gap.min(), gap.max())
+    assert out[0][1] - SLACK - 1e-7 <= out[1][1] <= out[0][1] + 1e-7
 
 
 def test_far_obstacles_need_no_distance_query(irb140):

@@ -53,7 +53,7 @@ import coal
 import numpy as np
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.geometry.distance import VolumeCollisionCache, VolumeShape
+from safe_traj.geometry.distance import COAL_DISTANCE_SLACK_M, VolumeCollisionCache, VolumeShape
 from safe_traj.geometry.occupancy import TimedOccupancy
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.controller.stop import StopPlan
@@ -214,7 +214,7 @@ class StopVerifier:
                 shp = robot_shapes[(c, li)] = VolumeShape(SweptVolume(corners[c, li], float(rad[c, li])))
             h = shapes[j]
             self._res.clear()
-            d = float(coal.distance(shp.geometry, shp.transform, h.geometry, h.transform, self._req, self._res))
+            d = float(coal.distance(shp.geometry, shp.transform, h.geometry, h.transform, self._req, self._res)) - COAL_DISTANCE_SLACK_M
             queries += 1
             if d <= p.margin:
                 link = self.model.capsule_names[int(self._links[li])]
