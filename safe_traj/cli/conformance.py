@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-plot", action="store_true", help="skip conformance.png")
     parser.add_argument("--quiet", action="store_true", help="no progress (otherwise on stderr: a bar on a terminal, "
-                                                            "a line per 2 % when piped)")
+                                                            "a line per 2 %% when piped)")
 
 
 def _parse_intervals(text: str) -> tuple[tuple[float, float], ...]:
