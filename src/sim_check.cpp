@@ -7,7 +7,6 @@
 #endif
 
 #include <algorithm>
-#include <cstdio>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -234,9 +233,6 @@ double segment_hull_distance(const double* p, const double* q, const double* V, 
     const V3 w = support(-1.0 * x);
     const double xw = dot(x, w);  // every point y of M has x.y >= x.w: distance >= x.w / |x|
     lb = std::max(lb, xw / nx);
-#ifdef SIM_GJK_DEBUG
-    std::fprintf(stderr, "it %d m %d |x| %.15g lb %.15g\n", it, m, nx, lb);
-#endif
     if (xx - xw <= 1e-12 * xx) break;  // converged: |x| - lb <= 1e-12 |x|
     bool dup = false;
     for (int i = 0; i < m; ++i)
@@ -379,7 +375,7 @@ TruthResult true_separation(int L, const double* ra, const double* rb, const dou
 
 double row_check(int L, int n, const double* ra, const double* rb, const double* Ja, const double* Jb,
                  const double* w, int M, const int64_t* moving, const double* link_radii, double braking_time,
-                 double margin, double distance_slack, int P, const double* V, const int64_t* counts,
+                 double margin, int P, const double* V, const int64_t* counts,
                  const double* radii, const int64_t* groups) {
   if (P == 0) return -kInf;
   int G = 0;
@@ -390,7 +386,7 @@ double row_check(int L, int n, const double* ra, const double* rb, const double*
     starts[j] = s;
     s += counts[j];
   }
-  std::vector<double> gmin(G), rowa(n), rowb(n), abJa(n);
+  std::vector<double> gmin(G), abJa(n);
   const double Ts = braking_time;
   double worst = -kInf;
   for (int mi = 0; mi < M; ++mi) {
@@ -421,13 +417,8 @@ double row_check(int L, int n, const double* ra, const double* rb, const double*
       }
       double exc = -kInf;
       if (top > 0.0) {  // f >= 0 holds every row otherwise
-        const double d =
-            segment_hull_distance(ra + 3 * l, rb + 3 * l, Vj, k) - link_radii[l] - radii[j] + distance_slack;
-#ifdef SAFE_TRAJ_SIM_MUTANT
-        const double g = std::max(d + margin, 0.0);  // the mutant of issue 8 (tests must catch it)
-#else
+        const double d = segment_hull_distance(ra + 3 * l, rb + 3 * l, Vj, k) - link_radii[l] - radii[j];
         const double g = std::max(d - margin, 0.0);
-#endif
         const double f = g * g;
         for (int i = 0; i < k; ++i) {
           const V3 D = ld(Vj + 3 * i) - a;
@@ -498,7 +489,7 @@ void bind_sim(nb::module_& m) {
         nb::arg("ra"), nb::arg("rb"), nb::arg("rr"), nb::arg("vertices"), nb::arg("counts"), nb::arg("radii"),
         "Exact ground-truth separation (m) of link capsules and body parts: (separation, link, part).");
   m.def("sim_row_check",
-        [](In ra, In rb, In Ja, In Jb, In w, InI moving, In link_radii, double Ts, double margin, double slack, In V,
+        [](In ra, In rb, In Ja, In Jb, In w, InI moving, In link_radii, double Ts, double margin, In V,
            InI counts, In radii, InI groups) {
           const size_t L = numel(link_radii), n = numel(w), P = counts.shape(0);
           need(numel(ra) == 3 * L && numel(rb) == 3 * L, "ra, rb must be (L, 3)");
@@ -508,11 +499,11 @@ void bind_sim(nb::module_& m) {
           for (size_t i = 0; i < moving.shape(0); ++i)
             need(moving.data()[i] >= 0 && static_cast<size_t>(moving.data()[i]) < L, "moving link index out of range");
           return row_check(static_cast<int>(L), static_cast<int>(n), ra.data(), rb.data(), Ja.data(), Jb.data(), w.data(),
-                           static_cast<int>(moving.shape(0)), moving.data(), link_radii.data(), Ts, margin, slack,
+                           static_cast<int>(moving.shape(0)), moving.data(), link_radii.data(), Ts, margin,
                            static_cast<int>(P), V.data(), counts.data(), radii.data(), groups.data());
         },
         nb::arg("ra"), nb::arg("rb"), nb::arg("Ja"), nb::arg("Jb"), nb::arg("w"), nb::arg("moving"),
-        nb::arg("link_radii"), nb::arg("braking_time"), nb::arg("margin"), nb::arg("distance_slack"), nb::arg("vertices"), nb::arg("counts"),
+        nb::arg("link_radii"), nb::arg("braking_time"), nb::arg("margin"), nb::arg("vertices"), nb::arg("counts"),
         nb::arg("radii"), nb::arg("groups"),
         "Independent re-check of the rows of eqs. (12)-(16): the largest normalised excess (m).");
   m.def("sim_points_capsules_distance",

@@ -39,11 +39,11 @@ TruthResult true_separation(int L, const double* ra, const double* rb, const dou
 // Largest normalised row excess (m) over moving links and volumes, groups resolved by their best
 // member (see sim/metrics.RowChecker.max_violation). Ja, Jb: (L, 3, n) row-major; w: (n,).
 // groups: (P,) ids 0..G-1 in order of first appearance, -1 mandatory. -inf without volumes.
-// distance_slack (m, >= 0): added to the exact distance before f = max(d - margin, 0)^2: the stated
-// accuracy of the controller's own distances (coal's GJK), so that the verdict flags what exceeds it.
+// Strict: the exact distance enters f = max(d - margin, 0)^2 (the controller's coal distances are
+// lowered by COAL_DISTANCE_SLACK_M, so its rows hold against exact distances).
 double row_check(int L, int n, const double* ra, const double* rb, const double* Ja, const double* Jb,
                  const double* w, int M, const int64_t* moving, const double* link_radii, double braking_time,
-                 double margin, double distance_slack, int P, const double* V, const int64_t* counts,
+                 double margin, int P, const double* V, const int64_t* counts,
                  const double* radii, const int64_t* groups);
 
 // sim/motion/bounded.py kernels (same operations as the numpy reference, which stays the oracle)

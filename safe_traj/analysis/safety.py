@@ -144,10 +144,7 @@ def load_safety_campaign(path: str | Path) -> tuple[str, SafetyConfig]:
             raise ConfigurationError(f"{src}: [safety].{key}: must be within [{lo:g}, {hi:g}], got {v!r}")
         return v
 
-    ctrls = t.get("controllers", list(CONTROLLERS))
-    if not isinstance(ctrls, list) or not ctrls or any(c not in CONTROLLERS for c in ctrls) or len(set(ctrls)) != len(ctrls):
-        raise ConfigurationError(f"{src}: [safety].controllers: must be distinct names among {', '.join(CONTROLLERS)}; "
-                                 f"got {ctrls!r}")
+    ctrls = _check_controllers(t.get("controllers", list(CONTROLLERS)), f"{src}: [safety].controllers")
     pred = t.get("predictor", "ragaglia")
     if pred not in PREDICTORS:
         raise ConfigurationError(f"{src}: [safety].predictor: must be one of {', '.join(PREDICTORS)}; got {pred!r}")
@@ -191,12 +188,17 @@ def load_safety_campaign(path: str | Path) -> tuple[str, SafetyConfig]:
     return scen, cfg
 
 
+def _check_controllers(names: Any, where: str) -> list[str]:
+    """A non-empty list of distinct controller names; ConfigurationError at ``where`` otherwise."""
+    if not isinstance(names, list) or not names or any(c not in CONTROLLERS for c in names) or len(set(names)) != len(names):
+        raise ConfigurationError(f"{where}: must be distinct names among {', '.join(CONTROLLERS)}; got {names!r}")
+    return names
+
+
 def select_controllers(cfg: SafetyConfig, names: str) -> SafetyConfig:
     """``--controllers A,B``: the campaign with only these controllers (the first is the claimed one).
     ConfigurationError names a bad or repeated name and lists the valid ones."""
-    sel = [c.strip() for c in names.split(",") if c.strip()]
-    if not sel or any(c not in CONTROLLERS for c in sel) or len(set(sel)) != len(sel):
-        raise ConfigurationError(f"--controllers: must be distinct names among {', '.join(CONTROLLERS)}; got {names!r}")
+    sel = _check_controllers([c.strip() for c in names.split(",") if c.strip()], "--controllers")
     return replace(cfg, controllers=tuple(sel))
 
 

@@ -14,7 +14,8 @@ from safe_traj.sim.scenario import Scenario
 
 
 def polyline_distance(path: PickAndPlacePath, x: np.ndarray) -> float:
-    """Distance (m) from a point to the nominal TCP path (its straight segments), exact."""
+    """Distance (m) from a point to the nominal TCP path (its straight segments), exact: the
+    reference of :class:`_Polyline`, which the tracker uses per tick (tests hold them equal)."""
     w = path.waypoints
     d = segments_points_distance(w[:-1], w[1:], np.broadcast_to(x, (len(w) - 1, 3)))
     return float(d.min())

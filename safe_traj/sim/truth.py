@@ -19,8 +19,7 @@ exact hull facets). coal's GJK (tolerance 1e-6) was measured up to 1.2e-6 m *abo
 distance, so the controller subtracts
 :data:`~safe_traj.geometry.distance.COAL_DISTANCE_SLACK_M` (1e-5 m) from every coal distance
 (rows and stop verification): its rows then hold against the exact distances, and this check
-is strict (``distance_slack_m`` = :data:`DISTANCE_SLACK_M` = 0; a positive value would excuse
-that much distance error). A wrong margin, sign, Jacobian or radius is flagged.
+is strict (no distance error is excused). A wrong margin, sign, Jacobian or radius is flagged.
 
 The numpy implementations stay the reference oracles (:func:`safe_traj.sim.metrics.true_separation`,
 :class:`safe_traj.sim.metrics.RowChecker`); ``backend="reference"`` runs them, and the tests hold
@@ -42,8 +41,6 @@ from safe_traj.human.model import BODY_PART_POINT_INDICES, BODY_PARTS, TABLE2_RA
 from safe_traj.sim import metrics as M
 
 BACKENDS = ("compiled", "reference")
-#: distance error (m) excused in the row verdict: 0, the controller's coal distances are lower bounds (module docstring)
-DISTANCE_SLACK_M = 0.0
 
 #: skeleton-point indices of the body parts, stacked in BODY_PARTS order, and per-part counts/radii
 BODY_INDEX = np.array([i for p in BODY_PARTS for i in BODY_PART_POINT_INDICES[p]], dtype=np.intp)
@@ -126,20 +123,24 @@ class CompiledRowChecker:
     immutable and is handed over unchanged between predictions)."""
 
     def __init__(self, capsule_radii: np.ndarray, capsule_lengths: np.ndarray, moving: np.ndarray,
-                 braking_time: float, safety_margin: float, tolerance: float = 1e-6, backend: str | None = None,
-                 distance_slack_m: float = DISTANCE_SLACK_M) -> None:
+                 braking_time: float, safety_margin: float, tolerance: float = 1e-6, backend: str | None = None) -> None:
         self.backend, self._core = _resolve(backend, "CompiledRowChecker")
-        self.reference = M.RowChecker(capsule_radii, capsule_lengths, moving, braking_time, safety_margin, tolerance)
+        self._reference_args = (capsule_radii, capsule_lengths, moving, braking_time, safety_margin, tolerance)
+        self._reference: M.RowChecker | None = None
         self.radii = np.ascontiguousarray(capsule_radii, dtype=float)
         self.moving = np.ascontiguousarray(moving, dtype=np.int64)
         self.Ts = float(braking_time)
         self.margin = float(safety_margin)
         self.tol = float(tolerance)
-        self.slack = float(distance_slack_m)
-        if not (self.slack >= 0.0 and math.isfinite(self.slack)):
-            raise ConfigurationError(f"CompiledRowChecker.distance_slack_m must be finite and >= 0 m, got {distance_slack_m!r}")
         self._src: object = None
         self._packed: tuple[np.ndarray, ...] | None = None
+
+    @property
+    def reference(self) -> M.RowChecker:
+        """The numpy/coal checker (built on first use: it holds coal shapes)."""
+        if self._reference is None:
+            self._reference = M.RowChecker(*self._reference_args)
+        return self._reference
 
     def max_violation(self, ra: np.ndarray, rb: np.ndarray, Ja: np.ndarray, Jb: np.ndarray, w: np.ndarray,
                       volumes: Sequence[SweptVolume]) -> float:
@@ -158,4 +159,4 @@ class CompiledRowChecker:
             V, counts, radii, groups = self._packed
         c = np.ascontiguousarray
         return float(self._core.sim_row_check(c(ra), c(rb), c(Ja), c(Jb), c(w, dtype=float), self.moving, self.radii,
-                                              self.Ts, self.margin, self.slack, V, counts, radii, groups))
+                                              self.Ts, self.margin, V, counts, radii, groups))

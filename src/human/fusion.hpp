@@ -392,6 +392,7 @@ class FusionKernel {
     const double* all[] = {o.p, o.v, o.a};
     for (const double* x : all)
       for (int j = 0; j < kDof; ++j) finite &= std::isfinite(x[j]);
+    for (int j = 0; j < kDof; ++j) finite &= std::isfinite(o.p_cov[kDof * j + j]);  // the rest is 0
     for (int k = 0; k < 27; ++k) finite &= std::isfinite(o.pos[k]) && std::isfinite(o.vel[k]) && std::isfinite(o.acc[k]);
     for (int i = 0; i < kNPts; ++i) finite &= std::isfinite(o.dy[i]) && std::isfinite(o.dv[i]) && o.dy[i] >= 0.0 && o.dv[i] >= 0.0;
     return finite ? 0 : 1;

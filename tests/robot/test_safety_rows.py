@@ -60,10 +60,14 @@ def test_rows_match_an_independent_eq1_formulation(irb140, seed):
     # are lowered by COAL_DISTANCE_SLACK_M (a lower bound of the exact distance), never raised
     from safe_traj.geometry.distance import COAL_DISTANCE_SLACK_M
 
+    per_link = np.concatenate([np.full(len(v.vertices), len(v.vertices) > 2) for v in vols])  # rows per vertex
+    hull = np.tile(per_link, len(irb140.moving_capsules))  # oracle order: links, volumes, vertices
     for fr in (rows.f[:N], rows.f[N:]):
         gap = np.sqrt(fr) - np.sqrt(f)
-        assert np.all(gap <= 1e-7), gap.max()
-        assert np.all(gap >= -COAL_DISTANCE_SLACK_M - 1e-7), gap.min()
+        assert np.all(np.abs(gap[~hull]) <= 1e-7), gap[~hull]  # closed form: exact
+        assert np.all(gap[hull] <= 1e-7) and np.all(gap[hull] >= -COAL_DISTANCE_SLACK_M - 1e-7), gap[hull]
+        ff = f[hull] > 1e-6  # where the margin is not reached the slack shows: lowered once, not twice
+        assert np.all(np.abs(gap[hull][ff] + COAL_DISTANCE_SLACK_M) <= 2e-6), gap[hull][ff]
     assert np.count_nonzero(f > 0) > 0  # the bound really depends on the margin here
 
 

@@ -45,3 +45,13 @@ def test_moving_or_timing_law_moving():
     assert np.linalg.norm(v_nom) > 0.05
     assert tr.update(t, x_nom, 0.0).stopped  # at rest on the path while the law moves
     assert not tr.update(t, x_nom + np.array([0.0, 0.0, 0.2]), 0.2).stopped  # moving, even far away
+
+
+def test_per_tick_polyline_equals_the_reference_distance():
+    from safe_traj.sim.task import _Polyline, polyline_distance
+
+    _, path = _tracker()
+    poly = _Polyline(path)
+    rng = np.random.default_rng(0)
+    for x in rng.uniform(-1.5, 1.5, (200, 3)):
+        assert poly.distance(x) == polyline_distance(path, x)

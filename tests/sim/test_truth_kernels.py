@@ -169,7 +169,7 @@ def test_row_check_equals_independent_formulation(seed, n_vol):
     rng, ra, rb, rr, Ja, Jb, w, moving, vols = _state(seed, n_vol)
     Ts, margin = 0.38, float(rng.choice([0.0, 0.05, 0.2]))
     lengths = np.linalg.norm(rb - ra, axis=1)
-    chk = CompiledRowChecker(rr, lengths, moving, Ts, margin, distance_slack_m=0.0)
+    chk = CompiledRowChecker(rr, lengths, moving, Ts, margin)
     got = chk.max_violation(ra, rb, Ja, Jb, w, tuple(vols))
     ref = _independent_max_violation(ra, rb, Ja, Jb, w, moving, rr, Ts, margin, vols)
     assert got == pytest.approx(ref, abs=1e-9, rel=1e-9)
@@ -194,7 +194,7 @@ def test_row_check_flags_a_violated_row_and_respects_groups():
     d = 1.0 - 0.05 - 0.1
     Ts, margin = 0.4, 0.05
     f = (d - margin) ** 2
-    chk = CompiledRowChecker(rr, np.array([0.3]), np.array([0]), Ts, margin, distance_slack_m=0.0)
+    chk = CompiledRowChecker(rr, np.array([0.3]), np.array([0]), Ts, margin)
     for speed, sign in ((f / Ts * 1.01, 1), (f / Ts * 0.99, -1)):
         w = np.array([speed, 0.0, 0.0])
         ex = chk.max_violation(ra, rb, Ja, Jb, w, (ball,))
@@ -207,9 +207,6 @@ def test_row_check_flags_a_violated_row_and_respects_groups():
     g2 = SweptVolume(v * 3.0, 0.1, group="h0/head")
     assert chk.max_violation(ra, rb, Ja, Jb, w, (g1,)) > 0
     assert chk.max_violation(ra, rb, Ja, Jb, w, (g1, g2)) <= 0
-    # the slack (the controller's distance accuracy) only tolerates excesses of its size
-    loose = CompiledRowChecker(rr, np.array([0.3]), np.array([0]), Ts, margin)
-    assert loose.max_violation(ra, rb, Ja, Jb, w, (g1,)) > loose.tol
 
 
 def test_pack_volumes_groups_in_order_of_first_appearance():

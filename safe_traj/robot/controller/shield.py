@@ -41,7 +41,7 @@ import coal
 import numpy as np
 
 from safe_traj.errors import ConfigurationError
-from safe_traj.geometry.distance import VolumeCollisionCache, VolumeShape
+from safe_traj.geometry.distance import COAL_DISTANCE_SLACK_M, VolumeCollisionCache, VolumeShape
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.controller.brake import brake_command
 from safe_traj.robot.controller.base import Status, StepResult
@@ -172,7 +172,7 @@ class FailsafeShield:
                 verts, r, _ = chunk_vols[i]
                 shp = shapes[i] = VolumeShape(SweptVolume(verts, r))
             self._res.clear()
-            d = float(coal.distance(shp.geometry, shp.transform, hv[j].geometry, hv[j].transform, self._req, self._res))
+            d = float(coal.distance(shp.geometry, shp.transform, hv[j].geometry, hv[j].transform, self._req, self._res)) - COAL_DISTANCE_SLACK_M
             queries += 1
             if d <= p.margin:
                 return Verification(False, d, duration, len(chunk_vols), queries,
