@@ -36,6 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from safe_traj.errors import ConfigurationError
+from safe_traj.geometry.occupancy import PackedVolumes
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.human.model import BODY_PART_POINT_INDICES, BODY_PARTS, TABLE2_RADII
 from safe_traj.sim import metrics as M
@@ -100,19 +101,11 @@ class TruthSeparation:
 
 def pack_volumes(volumes: Sequence[SweptVolume]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Stacked vertices ``(K, 3)``, counts, radii and alternatives-group ids (``-1`` mandatory, ids
-    in order of first appearance) of ``volumes``; the checker's own packing."""
-    n = len(volumes)
-    counts = np.empty(n, dtype=np.int64)
-    radii = np.empty(n)
-    groups = np.full(n, -1, dtype=np.int64)
-    ids: dict[str, int] = {}
-    for j, v in enumerate(volumes):
-        counts[j] = v.vertices.shape[0]
-        radii[j] = v.radius
-        if v.group:
-            groups[j] = ids.setdefault(v.group, len(ids))
-    V = np.ascontiguousarray(np.concatenate([v.vertices for v in volumes])) if n else np.zeros((0, 3))
-    return V, counts, radii, groups
+    in order of first appearance) of ``volumes``: the checker packs the volume objects itself
+    (:meth:`~safe_traj.geometry.occupancy.PackedVolumes.from_volumes`), not the arrays the
+    occupancy handed the controller, so an error in those cannot hide from the check."""
+    pk = PackedVolumes.from_volumes(volumes)
+    return pk.vertices, pk.counts, pk.radii, pk.groups
 
 
 class CompiledRowChecker:

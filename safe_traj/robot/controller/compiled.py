@@ -47,7 +47,7 @@ from typing import Sequence
 import numpy as np
 
 from safe_traj.errors import ConfigurationError, ModelError
-from safe_traj.geometry.occupancy import TimedOccupancy
+from safe_traj.geometry.occupancy import PackedVolumes, TimedOccupancy
 from safe_traj.geometry.volume import SweptVolume
 from safe_traj.robot.constraints.safety import SafetyConstraintBuilder, SafetyRows
 from safe_traj.robot.controller import controller as _ref
@@ -120,25 +120,13 @@ class VolumeArrays:
     @classmethod
     def from_volumes(cls, volumes: Sequence[SweptVolume]) -> "VolumeArrays":
         """Stack :class:`SweptVolume` objects (raises TypeError on anything else)."""
-        nv = len(volumes)
-        if nv == 0:
+        if len(volumes) == 0:
             return _EMPTY
-        counts = np.empty(nv, dtype=np.int64)
-        radii = np.empty(nv)
-        groups = np.full(nv, -1, dtype=np.int64)
-        ids: dict[str, int] = {}
-        verts = []
         for j, v in enumerate(volumes):
             if not isinstance(v, SweptVolume):
                 raise TypeError(f"obstacle {j} is a {type(v).__name__}, not a SweptVolume")
-            a = v.vertices
-            verts.append(a)
-            counts[j] = a.shape[0]
-            radii[j] = v.radius
-            if v.group:
-                groups[j] = ids.setdefault(v.group, len(ids))
-        V = np.concatenate(verts) if nv > 1 else np.ascontiguousarray(verts[0], dtype=np.float64)
-        return cls(V, counts, radii, groups)
+        pk = PackedVolumes.from_volumes(volumes)
+        return cls(pk.vertices, pk.counts, pk.radii, pk.groups)
 
 
 _EMPTY = VolumeArrays(np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64))
