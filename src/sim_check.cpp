@@ -1,6 +1,8 @@
 // The simulator's independent checks (sim_check.hpp) and their nanobind bindings (bind_sim).
 #include "sim_check.hpp"
 
+#include "human/limits.hpp"
+
 #ifndef SIM_CHECK_NO_BINDINGS
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -278,7 +280,6 @@ void points_capsules_distance(int N, const double* P, int m, const double* sa, c
 namespace {
 constexpr double kPi = 3.141592653589793;
 constexpr double kD = kPi / 180.0;
-constexpr double kK = 180.0 / kPi;
 inline double sgn(double v) { return v > 0 ? 1.0 : (v < 0 ? -1.0 : v); }
 inline double stop_distance(double u, double b, double dt) {
   const double n = std::floor(u / (b * dt));
@@ -326,14 +327,15 @@ void adversary_accept(int C, const double* P, const double* V, const double* lim
       good = good && inbox[i1] && inbox[i2] && inbox[i3] && inbox[i4];
       good = good && (lo[i1] >= -9.0 * kD + m) && (hi[i1] <= 160.0 * kD - m);
       good = good && (lo[i4] >= 20.0 * kD + m) && (hi[i4] <= 180.0 * kD - m);
-      const double l2 = -43.0 * kD + hi[i1] / 3.0, h2 = 153.0 * kD - hi[i1] / 6.0;
+      double l2, h2;
+      human::alpha2_range(hi[i1], l2, h2);
       good = good && (lo[i2] >= l2 + m) && (hi[i2] <= h2 - m);
       const double A1[4] = {lo[i1], lo[i1], hi[i1], hi[i1]}, A2[4] = {lo[i2], hi[i2], lo[i2], hi[i2]};
       double l3 = -kInf, h3 = kInf;
       for (int k = 0; k < 4; ++k) {
         const double a1 = A1[k], a2 = A2[k];
-        const double lo3 = -90.0 * kD + 7.0 * a1 / 9.0 - a2 / 9.0 + (2.0 * kK / 810.0) * a1 * a2;
-        const double hi3 = 60.0 * kD + 4.0 * a1 / 9.0 - 5.0 * a2 / 9.0 + (5.0 * kK / 810.0) * a1 * a2;
+        double lo3, hi3;
+        human::alpha3_range(a1, a2, lo3, hi3);
         l3 = std::max(l3, lo3);
         h3 = std::min(h3, hi3);
       }

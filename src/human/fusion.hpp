@@ -48,6 +48,17 @@ inline double nan_max(double a, double b) { return (a != a || a >= b) ? a : ((b 
 inline double nan_min(double a, double b) { return (a != a || a <= b) ? a : ((b != b) ? b : b); }
 inline double py_max(double a, double b) { return b > a ? b : a; }  // Python max(a, b)
 inline double py_min(double a, double b) { return b < a ? b : a; }  // Python min(a, b)
+// P h and h^T P h for a channel's 4x4 covariance block (row-major) and observation row h
+inline double quad4(const double* P, const double* h, double* Ph) {
+  for (int a = 0; a < 4; ++a) {
+    double acc = 0.0;
+    for (int b = 0; b < 4; ++b) acc += P[4 * a + b] * h[b];
+    Ph[a] = acc;
+  }
+  double hPh = 0.0;
+  for (int a = 0; a < 4; ++a) hPh += Ph[a] * h[a];
+  return hPh;
+}
 
 // Immutable constants of one FusionModel (+ its SaturationBounds), "limits" process model.
 struct FusionConsts {
@@ -202,13 +213,7 @@ class FusionKernel {
       for (int ch = 0; ch < kFCh; ++ch) {
         double* Pc = d.P + 16 * ch;
         double PH[4];
-        for (int a = 0; a < 4; ++a) {
-          double acc = 0.0;
-          for (int b = 0; b < 4; ++b) acc += Pc[4 * a + b] * h[b];
-          PH[a] = acc;
-        }
-        double s_inn = 0.0;
-        for (int a = 0; a < 4; ++a) s_inn += PH[a] * h[a];
+        double s_inn = quad4(Pc, h, PH);
         s_inn += c_.sigma_z2[ch] * rf;
         const double w = (valid[ch] ? 1.0 : 0.0) / s_inn;
         for (int a = 0; a < 4; ++a) K[ch][a] = PH[a] * w;
@@ -679,13 +684,7 @@ class FusionKernel {
       d.Zc[2 * ch + 1] -= k1 * zh;
       double* Pn = d.Pn + 16 * ch;
       double Ph[4];
-      for (int a = 0; a < 4; ++a) {
-        double acc = 0.0;
-        for (int b = 0; b < 4; ++b) acc += Pn[4 * a + b] * h[b];
-        Ph[a] = acc;
-      }
-      double hPh = 0.0;
-      for (int a = 0; a < 4; ++a) hPh += Ph[a] * h[a];
+      const double hPh = quad4(Pn, h, Ph);
       const double r = c_.sigma_z2[ch] * rf;
       for (int a = 0; a < 4; ++a)
         for (int b = 0; b < 4; ++b) Pn[4 * a + b] -= K[ch][a] * Ph[b] + Ph[a] * K[ch][b];

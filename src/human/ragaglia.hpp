@@ -35,6 +35,7 @@ extern "C" {
 }
 
 #include "human/human_model.hpp"
+#include "human/limits.hpp"
 
 namespace safe_traj {
 namespace human {
@@ -517,15 +518,14 @@ class RagagliaKernel {
       for (int s = 0; s < 2; ++s) {
         const int i1 = s == 0 ? kR1 : kL1, i2 = i1 + 1, i3 = i1 + 2;
         const double a1min = std::min(lo[i1], hi[i1]);
-        const double m2 = -43.0 * kDeg + a1min / 3.0, M2 = 153.0 * kDeg - a1min / 6.0;
+        double m2, M2;
+        alpha2_range(a1min, m2, M2);
         clip(lo[i2], hi[i2], m2, M2);
         const double A1[4] = {lo[i1], lo[i1], hi[i1], hi[i1]}, A2[4] = {lo[i2], hi[i2], lo[i2], hi[i2]};
-        const double K = 180.0 / M_PI;
         double m3 = INFINITY, M3 = -INFINITY;
         for (int c = 0; c < 4; ++c) {
-          const double a1 = A1[c], a2 = A2[c];
-          const double l3 = -90.0 * kDeg + 7.0 * a1 / 9.0 - a2 / 9.0 + (2.0 * K / 810.0) * a1 * a2;
-          const double h3 = 60.0 * kDeg + 4.0 * a1 / 9.0 - 5.0 * a2 / 9.0 + (5.0 * K / 810.0) * a1 * a2;
+          double l3, h3;
+          alpha3_range(A1[c], A2[c], l3, h3);
           m3 = std::min(m3, l3);
           M3 = std::max(M3, h3);
         }
